@@ -1,0 +1,175 @@
+"""Elastic 6-DOF bonds along grid connections: stiffness defaults and the Numba force kernel.
+
+Stiffnesses (defaults, from the node material E, ν and connection radius r, rest length L; as Yade
+sets them but without its hidden 2r/L scaling of shear):
+
+    kn  = E·π·r²/L        axial
+    ks  = 12·E·I/L³       shear        I = π r⁴/4
+    kr  = E·I/L           bending
+    ktw = G·J/L           twisting     J = π r⁴/2,  G = E / (2(1+ν))
+
+These are decoupled springs, as in Yade, not a consistent beam stiffness matrix.
+
+Deformation measures (total, objective: zero for any rigid motion of the pair)
+-------------------------------------------------------------------------------
+* axial: ``u_n = |x_j − x_i| − L``, force ``kn·u_n`` along the current axis ``e`` (central);
+* shear: both nodes carry a material point at the bond's rest midpoint (``bond_attach`` in each
+  node's body frame); the transverse part of their gap ``g = p_j − p_i`` is ``u_s = g − (g·e)e`` and
+  the shear force ``−ks·u_s`` acts on j (and ``+ks·u_s`` on i) at their common midpoint
+  ``c = (p_i + p_j)/2``, so the moment of the shear force is taken about the bond midpoint;
+* rotation: the relative rotation ``δ = conj(q_i) ⊗ q_j ⊗ conj(rot0)`` as a rotation vector θ
+  (space frame), split into twist ``(θ·e)e`` and bending ``θ − (θ·e)e``; the couple
+  ``M = kr·θ_bend + ktw·θ_twist`` acts as ``−M`` on j and ``+M`` on i.
+
+Forces are exactly equal and opposite and the couples cancel, and the shear force acts at one point
+for both nodes, so total linear and angular momentum are conserved to round-off.
+
+Strength limits (optional): a bond breaks, for good, when its axial tension exceeds
+``bond_strength[b, 0]`` [N], its shear force ``bond_strength[b, 1]`` [N] or its bending moment
+``bond_strength[b, 2]`` [N·m].
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["default_bond_stiffness", "bond_forces", "BOND_ENERGY_TERMS"]
+
+#: order of the energy terms returned in ``bond_forces``' energy array
+BOND_ENERGY_TERMS = ("axial", "shear", "bending", "twisting")
+
+
+def default_bond_stiffness(young, poisson, radius, length):
+    """(kn, ks, kr, ktw) of a connection; arguments broadcast (SI units)."""
+    young, poisson = np.asarray(young, float), np.asarray(poisson, float)
+    r, L = np.asarray(radius, float), np.asarray(length, float)
+    if np.any(~(L > 0)):
+        raise ValueError("bond rest length must be positive (two nodes at the same place?)")
+    if np.any(~(r > 0)):
+        raise ValueError("bond radius must be positive")
+    area = np.pi * r ** 2
+    second_moment = np.pi * r ** 4 / 4.0
+    polar = np.pi * r ** 4 / 2.0
+    shear_mod = young / (2.0 * (1.0 + poisson))
+    return (young * area / L, 12.0 * young * second_moment / L ** 3, young * second_moment / L,
+            shear_mod * polar / L)
+
+
+@njit(cache=True, inline="always")
+def _rotate(qw, qx, qy, qz, vx, vy, vz):
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@njit(cache=True)
+def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                force, torque, energy, time, break_log):
+    """Add every intact bond's forces and torques to ``force``/``torque`` (n, 3).
+
+    ``energy`` (4,) receives the elastic energy (axial, shear, bending, twisting) [J].
+    Bonds that exceed a strength limit are marked in ``broken`` and logged in ``break_log`` (a
+    (nb, 2) float array: time of failure, mode 1 = tension, 2 = shear, 3 = bending); they carry no
+    force from that evaluation on. Returns the number of bonds that broke in this call.
+    """
+    energy[:] = 0.0
+    n_broken = 0
+    for b in range(bond_nodes.shape[0]):
+        if broken[b]:
+            continue
+        i = bond_nodes[b, 0]
+        j = bond_nodes[b, 1]
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        dz = pos[j, 2] - pos[i, 2]
+        l = math.sqrt(dx * dx + dy * dy + dz * dz)
+        ex, ey, ez = dx / l, dy / l, dz / l
+        un = l - length0[b]
+        fn = kn[b] * un                      # > 0: tension
+        # material points at the rest midpoint, carried by each node
+        qiw, qix, qiy, qiz = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
+        qjw, qjx, qjy, qjz = quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3]
+        aix, aiy, aiz = _rotate(qiw, qix, qiy, qiz, attach[b, 0, 0], attach[b, 0, 1], attach[b, 0, 2])
+        ajx, ajy, ajz = _rotate(qjw, qjx, qjy, qjz, attach[b, 1, 0], attach[b, 1, 1], attach[b, 1, 2])
+        gx = dx + ajx - aix
+        gy = dy + ajy - aiy
+        gz = dz + ajz - aiz
+        ge = gx * ex + gy * ey + gz * ez
+        usx, usy, usz = gx - ge * ex, gy - ge * ey, gz - ge * ez
+        fsx, fsy, fsz = -ks[b] * usx, -ks[b] * usy, -ks[b] * usz      # shear force on j
+        # relative rotation δ = conj(q_i) ⊗ q_j ⊗ conj(rot0), in i's body frame
+        # r = conj(q_i) ⊗ q_j
+        rw = qiw * qjw + qix * qjx + qiy * qjy + qiz * qjz
+        rx = qiw * qjx - qix * qjw - qiy * qjz + qiz * qjy
+        ry = qiw * qjy + qix * qjz - qiy * qjw - qiz * qjx
+        rz = qiw * qjz - qix * qjy + qiy * qjx - qiz * qjw
+        sw, sx, sy, sz = rot0[b, 0], -rot0[b, 1], -rot0[b, 2], -rot0[b, 3]
+        dw = rw * sw - rx * sx - ry * sy - rz * sz
+        dxq = rw * sx + rx * sw + ry * sz - rz * sy
+        dyq = rw * sy - rx * sz + ry * sw + rz * sx
+        dzq = rw * sz + rx * sy - ry * sx + rz * sw
+        if dw < 0.0:
+            dw, dxq, dyq, dzq = -dw, -dxq, -dyq, -dzq
+        vn = math.sqrt(dxq * dxq + dyq * dyq + dzq * dzq)
+        if vn > 1e-300:
+            scale = 2.0 * math.atan2(vn, dw) / vn
+        else:
+            scale = 2.0
+        tbx, tby, tbz = _rotate(qiw, qix, qiy, qiz, scale * dxq, scale * dyq, scale * dzq)
+        tt = tbx * ex + tby * ey + tbz * ez
+        ttx, tty, ttz = tt * ex, tt * ey, tt * ez                  # twist part
+        tbx, tby, tbz = tbx - ttx, tby - tty, tbz - ttz            # bending part
+        mbx, mby, mbz = kr[b] * tbx, kr[b] * tby, kr[b] * tbz
+        mtx, mty, mtz = ktw[b] * ttx, ktw[b] * tty, ktw[b] * ttz
+        # strength limits
+        fs = math.sqrt(fsx * fsx + fsy * fsy + fsz * fsz)
+        mb = math.sqrt(mbx * mbx + mby * mby + mbz * mbz)
+        mode = 0
+        if fn > strength[b, 0]:
+            mode = 1
+        elif fs > strength[b, 1]:
+            mode = 2
+        elif mb > strength[b, 2]:
+            mode = 3
+        if mode:
+            broken[b] = 1
+            break_log[b, 0] = time
+            break_log[b, 1] = mode
+            n_broken += 1
+            continue
+        # forces: on j = −fn e + fs ; on i = opposite
+        fjx = -fn * ex + fsx
+        fjy = -fn * ey + fsy
+        fjz = -fn * ez + fsz
+        force[j, 0] += fjx
+        force[j, 1] += fjy
+        force[j, 2] += fjz
+        force[i, 0] -= fjx
+        force[i, 1] -= fjy
+        force[i, 2] -= fjz
+        # shear force acts at the common midpoint c = (p_i + p_j)/2
+        cjx = 0.5 * (-dx + aix + ajx)       # c − x_j
+        cjy = 0.5 * (-dy + aiy + ajy)
+        cjz = 0.5 * (-dz + aiz + ajz)
+        cix = cjx + dx                       # c − x_i
+        ciy = cjy + dy
+        ciz = cjz + dz
+        mx = mbx + mtx
+        my = mby + mty
+        mz = mbz + mtz
+        torque[j, 0] += cjy * fsz - cjz * fsy - mx
+        torque[j, 1] += cjz * fsx - cjx * fsz - my
+        torque[j, 2] += cjx * fsy - cjy * fsx - mz
+        torque[i, 0] -= ciy * fsz - ciz * fsy - mx
+        torque[i, 1] -= ciz * fsx - cix * fsz - my
+        torque[i, 2] -= cix * fsy - ciy * fsx - mz
+        energy[0] += 0.5 * kn[b] * un * un
+        energy[1] += 0.5 * ks[b] * (usx * usx + usy * usy + usz * usz)
+        energy[2] += 0.5 * kr[b] * (tbx * tbx + tby * tby + tbz * tbz)
+        energy[3] += 0.5 * ktw[b] * tt * tt
+    return n_broken

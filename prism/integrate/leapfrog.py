@@ -1,0 +1,315 @@
+"""The compiled time loop: leapfrog translation, Allen–Tildesley rotation, loads, damping, energy.
+
+The leapfrog is run in its kick–drift–kick form, which is the same trajectory as Yade's
+``v(n+½) = v(n−½) + dt·a(n)`` but with the correct half-step start: the stored state is always at a
+whole step, with synchronised velocities, so kinetic energies at whole steps are consistent and a run
+can be written and resumed anywhere. One step from ``t`` to ``t + dt``:
+
+1. kick ½dt with the forces at ``t`` (and the exact load impulse over ``[t, t + ½dt]``);
+2. drift: ``x += dt·v``; spherical nodes ``q ← exp(½dt·ω) ⊗ q`` with ``ω = L / I``; aspherical nodes
+   follow Fincham's rotational leapfrog (Allen & Tildesley): with ``A(q)`` the body → space rotation,
+   ``ω_b(n) = A(q(n))ᵀ L(n) / I``, ``q(n+½) = q(n) + ½dt·q̇(q(n), ω_b(n))``,
+   ``ω_b(n+½) = A(q(n+½))ᵀ L(n+½) / I`` (Yade reuses ``A(q(n))`` here), ``q(n+1) = q(n) +
+   dt·q̇(q(n+½), ω_b(n+½))``, normalised; ``q̇(q, ω_b) = ½ q ⊗ (0, ω_b)``;
+3. forces at ``t + dt``;
+4. kick ½dt with them (and the load impulse over ``[t + ½dt, t + dt]``).
+
+Because each half kick applies a load's exact impulse over its half interval, a force acting during
+``[t0, t1)`` delivers exactly ``F·(t1 − t0)`` whatever the time step.
+
+Energy bookkeeping: the work of a load in a half kick is ``J·(v_before + v_after)/2``, which is exactly
+the kinetic energy it adds; damping's removed energy is counted the same way; imposed-velocity nodes
+count the work of the constraint reaction. ``balance = KE + U_bond + U_gravity − W_ext + D − E(0)``.
+
+Local damping (Cundall, off by default): each force and torque component is reduced by
+``λ·|F_k|·sign(v_k)`` (``ω_k`` for torques), as in Yade's NewtonIntegrator.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..bonds import bond_forces
+
+__all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential",
+           "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "QUANTITY_NAMES"]
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+STATUS_RUNAWAY = 2
+QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy")
+
+FIX_T = 1
+FIX_R = 2
+
+
+@njit(cache=True)
+def compute_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                   force, torque, bond_energy, time, break_log):
+    """Zero and accumulate all internal forces/torques at the current configuration."""
+    force[:, :] = 0.0
+    torque[:, :] = 0.0
+    return bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                       force, torque, bond_energy, time, break_log)
+
+
+@njit(cache=True, inline="always")
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit(cache=True)
+def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+          force, torque, load_node, load_force, load_window, load_frame_node, acc):
+    """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
+    n = mass.shape[0]
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    for i in range(n):
+        if fixed[i] & FIX_T:
+            # imposed velocity: the reaction −(F + m g) does work on the moving node
+            fx = force[i, 0] + mass[i] * gx
+            fy = force[i, 1] + mass[i] * gy
+            fz = force[i, 2] + mass[i] * gz
+            acc[0] -= hdt * (fx * vel[i, 0] + fy * vel[i, 1] + fz * vel[i, 2])
+        else:
+            im = hdt / mass[i]
+            for k in range(3):
+                f = force[i, k] + mass[i] * gravity[k]
+                if damping > 0.0:
+                    fd = -damping * abs(f) * _sign(vel[i, k])
+                    v_new = vel[i, k] + im * (f + fd)
+                    acc[1] -= hdt * fd * 0.5 * (vel[i, k] + v_new)
+                    vel[i, k] = v_new
+                else:
+                    vel[i, k] += im * f
+        if fixed[i] & FIX_R:
+            continue
+        if damping > 0.0:
+            # damping follows the sign of the space-frame angular velocity component
+            if aspherical[i]:
+                bx, by, bz = _rot_inv(quat[i], angmom[i, 0], angmom[i, 1], angmom[i, 2])
+                wx, wy, wz = _rot(quat[i], bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2])
+            else:
+                wx, wy, wz = (angmom[i, 0] / inertia[i, 0], angmom[i, 1] / inertia[i, 0],
+                              angmom[i, 2] / inertia[i, 0])
+            for k in range(3):
+                w_k = wx if k == 0 else (wy if k == 1 else wz)
+                td = -damping * abs(torque[i, k]) * _sign(w_k)
+                angmom[i, k] += hdt * (torque[i, k] + td)
+                acc[1] -= hdt * td * w_k
+        else:
+            angmom[i, 0] += hdt * torque[i, 0]
+            angmom[i, 1] += hdt * torque[i, 1]
+            angmom[i, 2] += hdt * torque[i, 2]
+    # external loads: exact impulse over the overlap of [t_a, t_b] with each load's window
+    for l in range(load_node.shape[0]):
+        overlap = min(t_b, load_window[l, 1]) - max(t_a, load_window[l, 0])
+        if overlap <= 0.0:
+            continue
+        i = load_node[l]
+        fx, fy, fz = load_force[l, 0], load_force[l, 1], load_force[l, 2]
+        fr = load_frame_node[l]
+        if fr >= 0:
+            fx, fy, fz = _rot(quat[fr], fx, fy, fz)
+        if fixed[i] & FIX_T:
+            continue
+        im = overlap / mass[i]
+        vx0, vy0, vz0 = vel[i, 0], vel[i, 1], vel[i, 2]
+        vel[i, 0] += im * fx
+        vel[i, 1] += im * fy
+        vel[i, 2] += im * fz
+        acc[0] += overlap * (fx * 0.5 * (vx0 + vel[i, 0]) + fy * 0.5 * (vy0 + vel[i, 1])
+                             + fz * 0.5 * (vz0 + vel[i, 2]))
+
+
+@njit(cache=True, inline="always")
+def _rot(q, vx, vy, vz):
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@njit(cache=True, inline="always")
+def _rot_inv(q, vx, vy, vz):
+    qw, qx, qy, qz = q[0], -q[1], -q[2], -q[3]
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@njit(cache=True, inline="always")
+def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
+    """q + h · ½ q ⊗ (0, ω_b)."""
+    hh = 0.5 * h
+    return (qw + hh * (-qx * wx - qy * wy - qz * wz),
+            qx + hh * (qw * wx + qy * wz - qz * wy),
+            qy + hh * (qw * wy - qx * wz + qz * wx),
+            qz + hh * (qw * wz + qx * wy - qy * wx))
+
+
+@njit(cache=True)
+def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
+    """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
+    for i in range(quat.shape[0]):
+        if not aspherical[i]:
+            continue
+        q = quat[i]
+        bx, by, bz = _rot_inv(q, angmom[i, 0], angmom[i, 1], angmom[i, 2])
+        w, x, y, z = _qdot_step(q[0], q[1], q[2], q[3], 0.5 * dt,
+                                bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2])
+        nrm = math.sqrt(w * w + x * x + y * y + z * z)
+        qhalf[i, 0] = w / nrm
+        qhalf[i, 1] = x / nrm
+        qhalf[i, 2] = y / nrm
+        qhalf[i, 3] = z / nrm
+
+
+@njit(cache=True)
+def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
+    for i in range(pos.shape[0]):
+        pos[i, 0] += dt * vel[i, 0]
+        pos[i, 1] += dt * vel[i, 1]
+        pos[i, 2] += dt * vel[i, 2]
+        q = quat[i]
+        if aspherical[i]:
+            qh = qhalf[i]
+            bx, by, bz = _rot_inv(qh, angmom[i, 0], angmom[i, 1], angmom[i, 2])
+            wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
+            # q(n+1) = q(n) + dt · ½ q(n+½) ⊗ (0, ω_b(n+½))
+            hh = 0.5 * dt
+            w = q[0] + hh * (-qh[1] * wx - qh[2] * wy - qh[3] * wz)
+            x = q[1] + hh * (qh[0] * wx + qh[2] * wz - qh[3] * wy)
+            y = q[2] + hh * (qh[0] * wy - qh[1] * wz + qh[3] * wx)
+            z = q[3] + hh * (qh[0] * wz + qh[1] * wy - qh[2] * wx)
+        else:
+            # exact rotation by the space-frame angle dt·ω: q ← exp(½dt ω) ⊗ q
+            Ii = inertia[i, 0]
+            wx, wy, wz = angmom[i, 0] / Ii, angmom[i, 1] / Ii, angmom[i, 2] / Ii
+            ang = dt * math.sqrt(wx * wx + wy * wy + wz * wz)
+            if ang == 0.0:
+                continue
+            c = math.cos(0.5 * ang)
+            s = math.sin(0.5 * ang) * dt / ang
+            rw, rx, ry, rz = c, s * wx, s * wy, s * wz
+            w = rw * q[0] - rx * q[1] - ry * q[2] - rz * q[3]
+            x = rw * q[1] + rx * q[0] + ry * q[3] - rz * q[2]
+            y = rw * q[2] - rx * q[3] + ry * q[0] + rz * q[1]
+            z = rw * q[3] + rx * q[2] - ry * q[1] + rz * q[0]
+        nrm = math.sqrt(w * w + x * x + y * y + z * z)
+        q[0] = w / nrm
+        q[1] = x / nrm
+        q[2] = y / nrm
+        q[3] = z / nrm
+
+
+@njit(cache=True)
+def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
+    """(translational, rotational) kinetic energy [J] at the (synchronised) state."""
+    et = 0.0
+    er = 0.0
+    for i in range(mass.shape[0]):
+        et += 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+        if aspherical[i]:
+            bx, by, bz = _rot_inv(quat[i], angmom[i, 0], angmom[i, 1], angmom[i, 2])
+            er += 0.5 * (bx * bx / inertia[i, 0] + by * by / inertia[i, 1] + bz * bz / inertia[i, 2])
+        elif inertia[i, 0] > 0.0:
+            er += 0.5 * (angmom[i, 0] ** 2 + angmom[i, 1] ** 2 + angmom[i, 2] ** 2) / inertia[i, 0]
+    return et, er
+
+
+@njit(cache=True)
+def gravity_potential(mass, pos, gravity):
+    u = 0.0
+    for i in range(mass.shape[0]):
+        u -= mass[i] * (gravity[0] * pos[i, 0] + gravity[1] * pos[i, 1] + gravity[2] * pos[i, 2])
+    return u
+
+
+@njit(cache=True)
+def _find_bad(pos, vel, angmom):
+    """First node with a non-finite quantity, and which quantity (index into QUANTITY_NAMES)."""
+    for i in range(pos.shape[0]):
+        for k in range(3):
+            if not math.isfinite(pos[i, k]):
+                return i, 0
+            if not math.isfinite(vel[i, k]):
+                return i, 1
+            if not math.isfinite(angmom[i, k]):
+                return i, 2
+    return -1, 3
+
+
+@njit(cache=True)
+def _fastest_node(vel):
+    best, arg = -1.0, 0
+    for i in range(vel.shape[0]):
+        s = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
+        if s > best:
+            best, arg = s, i
+    return arg
+
+
+@njit(cache=True)
+def advance(n_steps, dt, t0, step0,
+            mass, inertia, aspherical, fixed, gravity, damping,
+            bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength,
+            load_node, load_force, load_window, load_frame_node,
+            pos, vel, quat, angmom, broken, break_log,
+            force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status):
+    """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
+
+    ``force``/``torque`` must hold the forces at the current state on entry (see compute_forces) and
+    hold those of the final state on return. ``acc`` = [work_external, dissipated] running totals.
+    ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
+    STATUS_RUNAWAY if the energy magnitude exceeds 10 × (scale + |W_ext| + D + |ΔU_g|). Non-finite
+    values stop it with STATUS_NONFINITE. ``status`` receives [code, step, node, quantity]; the
+    function returns the number of steps completed (the state is that of the last good step only for
+    STATUS_OK; callers must discard it otherwise).
+    """
+    hdt = 0.5 * dt
+    t = t0
+    status[0] = STATUS_OK
+    ug0 = energy_ref[2]
+    for s in range(n_steps):
+        _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf)
+        _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+              force, torque, load_node, load_force, load_window, load_frame_node, acc)
+        _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf)
+        t = t0 + (s + 1) * dt
+        compute_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                       force, torque, bond_energy, t, break_log)
+        _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+              force, torque, load_node, load_force, load_window, load_frame_node, acc)
+        # cheap per-step finiteness check on one accumulated scalar
+        chk = 0.0
+        for i in range(pos.shape[0]):
+            chk += vel[i, 0] + vel[i, 1] + vel[i, 2] + angmom[i, 0] + angmom[i, 1] + angmom[i, 2]
+        if not math.isfinite(chk) or not math.isfinite(bond_energy[0] + bond_energy[1]):
+            node, qty = _find_bad(pos, vel, angmom)
+            status[0] = STATUS_NONFINITE
+            status[1] = step0 + s + 1
+            status[2] = node
+            status[3] = qty
+            return s + 1
+        if check_every > 0 and (s + 1) % check_every == 0:
+            et, er = kinetic_energies(mass, inertia, aspherical, vel, quat, angmom)
+            ub = bond_energy[0] + bond_energy[1] + bond_energy[2] + bond_energy[3]
+            ug = gravity_potential(mass, pos, gravity)
+            magnitude = et + er + ub
+            allowed = 10.0 * (energy_ref[1] + abs(acc[0]) + abs(acc[1]) + abs(ug - ug0)) + 1e-300
+            if magnitude > allowed:
+                status[0] = STATUS_RUNAWAY
+                status[1] = step0 + s + 1
+                status[2] = _fastest_node(vel)
+                status[3] = 3
+                return s + 1
+    return n_steps

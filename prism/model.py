@@ -1,0 +1,162 @@
+"""The static model: everything about a scene that does not change while it runs.
+
+Following MuJoCo's ``mjModel``/``mjData`` split, :class:`Model` holds topology, masses, inertias,
+radii, materials, bond parameters, fixed flags and loads; :class:`prism.state.State` holds what the
+time loop advances. Both are plain structure-of-arrays NumPy data (float64 / int64, C-contiguous) that
+the Numba kernels read directly; a :class:`prism.scene.SceneBuilder` assembles them.
+
+Node conventions
+----------------
+* ``node_inertia`` holds principal moments; a node's quaternion (in the state) maps its principal
+  frame to space. Spherical nodes (``node_aspherical == 0``) have three equal moments.
+* ``node_fixed`` is a bit mask: ``FIX_TRANSLATION`` (1) keeps the node's velocity at its initial value
+  (zero for a fixed node, a constant for an imposed-velocity node); ``FIX_ROTATION`` (2) does the same
+  for its angular momentum.
+
+Bond conventions
+----------------
+A bond joins ``bond_nodes[b] = (i, j)``. ``bond_attach[b, 0]`` and ``bond_attach[b, 1]`` are the
+vectors from node i and node j to the bond's rest midpoint, in each node's body frame;
+``bond_rot0[b]`` is the rest relative rotation ``conj(q_i) ⊗ q_j``. ``bond_surface[b]`` is 1 for
+connections on a particle's surface (hull edges, wires), 0 for interior spokes. Strength limits are
+``+inf`` for unbreakable bonds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+__all__ = ["Material", "Model", "FIX_TRANSLATION", "FIX_ROTATION", "NO_PARTICLE"]
+
+FIX_TRANSLATION = 1
+FIX_ROTATION = 2
+NO_PARTICLE = -1
+
+
+@dataclass(frozen=True)
+class Material:
+    """An elastic frictional material (SI units)."""
+    name: str
+    young: float                 #: Young's modulus E [Pa]
+    poisson: float = 0.3         #: Poisson's ratio ν [-]
+    density: float = 2500.0      #: [kg/m³]
+    friction_angle: float = 0.0  #: [rad]
+
+    def __post_init__(self):
+        for key in ("young", "density"):
+            v = getattr(self, key)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"material {self.name!r}: {key} must be positive and finite, got {v!r}")
+        if not (-1.0 < self.poisson < 0.5):
+            raise ValueError(f"material {self.name!r}: poisson must lie in (-1, 0.5), got {self.poisson!r}")
+        if not (0.0 <= self.friction_angle < 0.5 * np.pi):
+            raise ValueError(f"material {self.name!r}: friction_angle must lie in [0, pi/2) rad, "
+                             f"got {self.friction_angle!r}")
+
+    @property
+    def shear_modulus(self) -> float:
+        return self.young / (2.0 * (1.0 + self.poisson))
+
+
+def _f64(n, *shape, fill=0.0):
+    return np.full((n, *shape), fill, dtype=np.float64)
+
+
+@dataclass
+class Model:
+    """Static scene description as structure-of-arrays (see the module docstring for conventions)."""
+    # --- nodes
+    node_mass: np.ndarray          #: (n,) [kg]
+    node_inertia: np.ndarray       #: (n, 3) principal moments [kg m²]
+    node_aspherical: np.ndarray    #: (n,) uint8, 1 = integrate with the Allen–Tildesley scheme
+    node_radius: np.ndarray        #: (n,) [m]
+    node_material: np.ndarray      #: (n,) int64 index into ``materials``
+    node_particle: np.ndarray      #: (n,) int64 particle index, NO_PARTICLE for free nodes
+    node_fixed: np.ndarray         #: (n,) uint8 bit mask FIX_TRANSLATION | FIX_ROTATION
+    # --- bonds (grid connections carrying a 6-DOF elastic bond)
+    bond_nodes: np.ndarray         #: (nb, 2) int64
+    bond_kn: np.ndarray            #: (nb,) axial stiffness [N/m]
+    bond_ks: np.ndarray            #: (nb,) shear stiffness [N/m]
+    bond_kr: np.ndarray            #: (nb,) bending stiffness [N m/rad]
+    bond_ktw: np.ndarray           #: (nb,) twisting stiffness [N m/rad]
+    bond_length0: np.ndarray       #: (nb,) rest length [m]
+    bond_radius: np.ndarray        #: (nb,) connection radius [m]
+    bond_attach: np.ndarray        #: (nb, 2, 3) node → rest midpoint, body frames [m]
+    bond_rot0: np.ndarray          #: (nb, 4) rest relative rotation conj(q_i) q_j
+    bond_strength: np.ndarray      #: (nb, 3) max tension [N], shear [N], bending moment [N m]
+    bond_surface: np.ndarray       #: (nb,) uint8, 1 = surface connection (contact element)
+    # --- pfacets
+    facet_nodes: np.ndarray        #: (nf, 3) int64, outward winding
+    facet_particle: np.ndarray     #: (nf,) int64
+    # --- particles (PRISM rocks)
+    particle_nodes: np.ndarray     #: (np + 1,) int64 CSR offsets into ``particle_node_index``
+    particle_node_index: np.ndarray  #: node indices of each particle, vertex nodes then centroid
+    particle_centroid_node: np.ndarray  #: (np,) int64
+    # --- external loads: force on a node during [t0, t1)
+    load_node: np.ndarray          #: (nl,) int64
+    load_force: np.ndarray         #: (nl, 3) [N]; space frame, or body frame of ``load_frame_node``
+    load_window: np.ndarray        #: (nl, 2) [s]
+    load_frame_node: np.ndarray    #: (nl,) int64; -1: fixed in space, else follows that node's rotation
+    # --- scene-wide settings
+    gravity: np.ndarray = field(default_factory=lambda: np.zeros(3))  #: (3,) [m/s²]
+    local_damping: float = 0.0     #: Cundall local damping coefficient λ (0 = off)
+    materials: tuple = ()          #: Material objects, indexed by ``node_material``
+    node_names: dict = field(default_factory=dict)  #: optional labels → node index
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.node_mass)
+
+    @property
+    def n_bonds(self) -> int:
+        return len(self.bond_nodes)
+
+    @property
+    def n_facets(self) -> int:
+        return len(self.facet_nodes)
+
+    @property
+    def n_particles(self) -> int:
+        return len(self.particle_centroid_node)
+
+    def particle_node_indices(self, p: int) -> np.ndarray:
+        return self.particle_node_index[self.particle_nodes[p]:self.particle_nodes[p + 1]]
+
+    def arrays(self) -> dict:
+        """All array fields by name (what the HDF5 writer stores)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if isinstance(getattr(self, f.name), np.ndarray)}
+
+    def validate(self) -> None:
+        """Check shapes, dtypes and values; raise ValueError naming the first problem."""
+        n, nb = self.n_nodes, self.n_bonds
+        expect = {
+            "node_inertia": (n, 3), "node_aspherical": (n,), "node_radius": (n,), "node_material": (n,),
+            "node_particle": (n,), "node_fixed": (n,), "bond_kn": (nb,), "bond_ks": (nb,),
+            "bond_kr": (nb,), "bond_ktw": (nb,), "bond_length0": (nb,), "bond_radius": (nb,),
+            "bond_attach": (nb, 2, 3), "bond_rot0": (nb, 4), "bond_strength": (nb, 3),
+            "bond_surface": (nb,), "gravity": (3,),
+        }
+        for name, shape in expect.items():
+            a = getattr(self, name)
+            if a.shape != shape:
+                raise ValueError(f"model.{name} has shape {a.shape}, expected {shape}")
+            if not a.flags.c_contiguous:
+                raise ValueError(f"model.{name} must be C-contiguous")
+        if nb and (self.bond_nodes.min() < 0 or self.bond_nodes.max() >= n):
+            raise ValueError("model.bond_nodes refers to nodes that do not exist")
+        if np.any(self.bond_nodes[:, 0] == self.bond_nodes[:, 1]):
+            raise ValueError("a bond joins a node to itself")
+        free = (self.node_fixed & FIX_TRANSLATION) == 0
+        if np.any(~(self.node_mass[free] > 0)):
+            raise ValueError(f"free nodes need positive mass: nodes "
+                             f"{np.flatnonzero(free & ~(self.node_mass > 0))[:10].tolist()}")
+        freer = (self.node_fixed & FIX_ROTATION) == 0
+        if np.any(~(self.node_inertia[freer] > 0)):
+            raise ValueError("nodes free to rotate need positive principal inertia")
+        for name in ("bond_kn", "bond_ks", "bond_kr", "bond_ktw"):
+            if np.any(~(getattr(self, name) >= 0)):
+                raise ValueError(f"model.{name} must be non-negative")
+        if len(self.load_node) and (self.load_node.min() < 0 or self.load_node.max() >= n):
+            raise ValueError("model.load_node refers to nodes that do not exist")

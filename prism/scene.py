@@ -1,0 +1,257 @@
+"""Scene builder: assembles PRISM particles, free nodes, bonds, pfacets and loads into a Model + State.
+
+>>> from prism.scene import SceneBuilder
+>>> from prism.model import Material
+>>> from prism.geometry import build_particle, cube_points
+>>> sb = SceneBuilder()
+>>> rock = sb.add_material(Material("rock", young=1e12, density=1000.0))
+>>> p = sb.add_particle(build_particle(cube_points(1.0), 1000.0, 0.08), rock)
+>>> model, state = sb.build()
+
+Set-up code only (Python loops over particles are fine here); the result is structure-of-arrays.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .bonds import default_bond_stiffness
+from .geometry.particle import PrismParticle
+from .geometry.rotation import quat_conj, quat_mul, quat_normalize, quat_to_matrix
+from .model import FIX_ROTATION, FIX_TRANSLATION, NO_PARTICLE, Material, Model
+from .state import State
+
+__all__ = ["SceneBuilder"]
+
+BOND_STIFFNESS_MODES = ("material", "mass_scaled")
+
+
+class SceneBuilder:
+    """Collects scene parts; :meth:`build` returns ``(Model, State)``."""
+
+    def __init__(self, gravity=(0.0, 0.0, 0.0), local_damping: float = 0.0):
+        g = np.asarray(gravity, dtype=np.float64)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"gravity must be a finite 3-vector, got {gravity!r}")
+        if not (0.0 <= local_damping < 1.0):
+            raise ValueError(f"local_damping must lie in [0, 1), got {local_damping!r}")
+        self.gravity = g
+        self.local_damping = float(local_damping)
+        self.materials: list[Material] = []
+        self._nodes: list[dict] = []
+        self._bonds: list[dict] = []
+        self._facets: list[tuple] = []
+        self._particles: list[dict] = []
+        self._loads: list[dict] = []
+        self._names: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ parts
+    def add_material(self, material: Material) -> int:
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def _check_material(self, material: int) -> Material:
+        if not 0 <= material < len(self.materials):
+            raise ValueError(f"unknown material index {material} ({len(self.materials)} defined)")
+        return self.materials[material]
+
+    def add_node(self, position, radius: float, material: int, mass: float | None = None,
+                 velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), fixed: bool = False,
+                 fix_rotation: bool | None = None, inertia=None, quaternion=(1.0, 0.0, 0.0, 0.0),
+                 particle: int = NO_PARTICLE, name: str | None = None) -> int:
+        """A spherical (or, with a 3-vector ``inertia``, aspherical) node. Returns its index.
+
+        Default mass is a solid sphere of ``radius`` in the material's density. ``fixed`` holds the node
+        at its initial ``velocity`` (zero by default: a fixed node; non-zero: imposed velocity);
+        ``fix_rotation`` (default: same as ``fixed``) holds its angular velocity.
+        """
+        mat = self._check_material(material)
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"node radius must be positive, got {radius!r}")
+        pos = np.asarray(position, dtype=np.float64)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise ValueError(f"node position must be a finite 3-vector, got {position!r}")
+        if mass is None:
+            mass = mat.density * 4.0 / 3.0 * np.pi * radius ** 3
+        if not (np.isfinite(mass) and mass >= 0):
+            raise ValueError(f"node mass must be non-negative, got {mass!r}")
+        if inertia is None:
+            moments, aspherical = np.full(3, 0.4 * mass * radius ** 2), 0
+        else:
+            moments, aspherical = np.asarray(inertia, dtype=np.float64), 1
+            if moments.shape != (3,):
+                raise ValueError("inertia must give three principal moments")
+        fix = (FIX_TRANSLATION if fixed else 0) | (FIX_ROTATION if (fixed if fix_rotation is None else fix_rotation) else 0)
+        self._nodes.append(dict(pos=pos, vel=np.asarray(velocity, float), omega=np.asarray(angular_velocity, float),
+                                quat=quat_normalize(quaternion), mass=float(mass), inertia=moments,
+                                aspherical=aspherical, radius=float(radius), material=material,
+                                particle=particle, fixed=fix))
+        idx = len(self._nodes) - 1
+        if name is not None:
+            self._names[name] = idx
+        return idx
+
+    def add_bond(self, i: int, j: int, radius: float | None = None, kn=None, ks=None, kr=None, ktw=None,
+                 strength=(np.inf, np.inf, np.inf), surface: bool = True) -> int:
+        """An elastic bond between nodes i and j, stiffness from node i's material unless given.
+
+        The rest state is the nodes' positions and orientations at :meth:`build` time.
+        """
+        n = len(self._nodes)
+        if not (0 <= i < n and 0 <= j < n) or i == j:
+            raise ValueError(f"a bond needs two different existing nodes, got ({i}, {j}) of {n}")
+        r = self._nodes[i]["radius"] if radius is None else float(radius)
+        self._bonds.append(dict(nodes=(i, j), radius=r, k=(kn, ks, kr, ktw),
+                                strength=np.asarray(strength, float), surface=int(surface)))
+        return len(self._bonds) - 1
+
+    def add_facet(self, i: int, j: int, k: int, particle: int = NO_PARTICLE) -> int:
+        n = len(self._nodes)
+        if not all(0 <= v < n for v in (i, j, k)) or len({i, j, k}) < 3:
+            raise ValueError(f"a pfacet needs three different existing nodes, got ({i}, {j}, {k})")
+        self._facets.append((i, j, k, particle))
+        return len(self._facets) - 1
+
+    def add_particle(self, particle: PrismParticle, material: int, position=None, quaternion=None,
+                     velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0),
+                     bond_stiffness: str = "material") -> int:
+        """Add a PRISM particle: its nodes, a bond on every connection, its pfacets.
+
+        ``position`` puts the centroid there (default: where the particle was built); ``quaternion``
+        rotates the particle about its centroid. ``velocity`` and ``angular_velocity`` (space frame,
+        rad/s) set a rigid-body motion. ``bond_stiffness``: ``"material"`` uses
+        :func:`prism.bonds.default_bond_stiffness`; ``"mass_scaled"`` multiplies each bond's
+        stiffnesses by μ_b / max μ, where μ_b is the reduced mass of its two nodes, so that every bond's
+        frequency √(k/μ) is that of the heaviest one at most — the paper's lever for a larger stable dt.
+        Returns the particle index.
+        """
+        self._check_material(material)
+        if bond_stiffness not in BOND_STIFFNESS_MODES:
+            raise ValueError(f"bond_stiffness must be one of {BOND_STIFFNESS_MODES}, got {bond_stiffness!r}")
+        pid = len(self._particles)
+        c0 = particle.node_positions[-1]
+        c = c0 if position is None else np.asarray(position, dtype=np.float64)
+        q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
+        R = quat_to_matrix(q)
+        v0 = np.asarray(velocity, float)
+        w0 = np.asarray(angular_velocity, float)
+        first = len(self._nodes)
+        for k, x in enumerate(particle.node_positions):
+            xk = c + R @ (x - c0)
+            qk = quat_mul(q, particle.node_quaternion[k])
+            aspherical = k == particle.centroid_node
+            self.add_node(xk, particle.radius, material, mass=particle.node_mass[k],
+                          velocity=v0 + np.cross(w0, xk - c), angular_velocity=w0,
+                          inertia=particle.node_inertia[k] if aspherical else None, quaternion=qk,
+                          particle=pid)
+            if not aspherical:   # keep the particle's exact sphere inertia for vertex nodes
+                self._nodes[-1]["inertia"] = particle.node_inertia[k].copy()
+        conns = particle.connections + first
+        n_edges = len(particle.edges)
+        bonds = []
+        for b, (i, j) in enumerate(conns):
+            bonds.append(self.add_bond(int(i), int(j), particle.radius, surface=b < n_edges))
+        if bond_stiffness == "mass_scaled":
+            m = np.array([self._nodes[int(i)]["mass"] for i in conns.ravel()]).reshape(-1, 2)
+            mu = m[:, 0] * m[:, 1] / (m[:, 0] + m[:, 1])
+            for b, s in zip(bonds, mu / mu.max()):
+                self._bonds[b]["scale"] = float(s)
+        for f in particle.facets:
+            self.add_facet(*(int(v) + first for v in f), particle=pid)
+        self._particles.append(dict(nodes=np.arange(first, len(self._nodes)),
+                                    centroid=first + particle.centroid_node))
+        return pid
+
+    def add_load(self, node: int, force, t_start: float, t_end: float, frame_node: int = -1) -> int:
+        """A force [N] on ``node`` during ``[t_start, t_end)`` s.
+
+        ``frame_node = -1``: the force is fixed in space. Otherwise ``force`` is given in the space
+        frame at t = 0 and follows the rotation of ``frame_node`` (e.g. a particle's centroid node).
+        The impulse delivered is exactly ``force · (t_end − t_start)`` for any time step.
+        """
+        if not 0 <= node < len(self._nodes):
+            raise ValueError(f"load on unknown node {node}")
+        if not -1 <= frame_node < len(self._nodes):
+            raise ValueError(f"load frame_node {frame_node} does not exist")
+        if not (t_end > t_start):
+            raise ValueError(f"load window must have t_end > t_start, got [{t_start}, {t_end})")
+        f = np.asarray(force, dtype=np.float64)
+        if f.shape != (3,) or not np.all(np.isfinite(f)):
+            raise ValueError("load force must be a finite 3-vector")
+        self._loads.append(dict(node=node, force=f, window=(float(t_start), float(t_end)),
+                                frame=int(frame_node)))
+        return len(self._loads) - 1
+
+    # ------------------------------------------------------------------ build
+    def build(self) -> tuple[Model, State]:
+        if not self._nodes:
+            raise ValueError("the scene has no nodes")
+        N = self._nodes
+        pos = np.array([d["pos"] for d in N])
+        quat = np.array([d["quat"] for d in N])
+        inertia = np.array([d["inertia"] for d in N])
+        mass = np.array([d["mass"] for d in N])
+        nb = len(self._bonds)
+        bond_nodes = np.array([b["nodes"] for b in self._bonds], dtype=np.int64).reshape(nb, 2)
+        radius = np.array([b["radius"] for b in self._bonds], dtype=np.float64)
+        L0 = np.linalg.norm(pos[bond_nodes[:, 1]] - pos[bond_nodes[:, 0]], axis=1) if nb else np.zeros(0)
+        if np.any(L0 <= 0):
+            bad = int(np.flatnonzero(L0 <= 0)[0])
+            raise ValueError(f"bond {bad} joins two nodes at the same position")
+        k = np.zeros((nb, 4))
+        for b, d in enumerate(self._bonds):
+            mat = self.materials[N[d["nodes"][0]]["material"]]
+            defaults = default_bond_stiffness(mat.young, mat.poisson, d["radius"], L0[b])
+            k[b] = [float(dflt if given is None else given) for given, dflt in zip(d["k"], defaults)]
+            k[b] *= d.get("scale", 1.0)
+        mid = 0.5 * (pos[bond_nodes[:, 0]] + pos[bond_nodes[:, 1]]) if nb else np.zeros((0, 3))
+        Ri = quat_to_matrix(quat[bond_nodes[:, 0]]) if nb else np.zeros((0, 3, 3))
+        Rj = quat_to_matrix(quat[bond_nodes[:, 1]]) if nb else np.zeros((0, 3, 3))
+        attach = np.zeros((nb, 2, 3))
+        if nb:
+            attach[:, 0] = np.einsum("bji,bj->bi", Ri, mid - pos[bond_nodes[:, 0]])
+            attach[:, 1] = np.einsum("bji,bj->bi", Rj, mid - pos[bond_nodes[:, 1]])
+        rot0 = quat_mul(quat_conj(quat[bond_nodes[:, 0]]), quat[bond_nodes[:, 1]]) if nb else np.zeros((0, 4))
+        nf = len(self._facets)
+        facets = np.array([f[:3] for f in self._facets], dtype=np.int64).reshape(nf, 3)
+        offsets = np.zeros(len(self._particles) + 1, dtype=np.int64)
+        for p, d in enumerate(self._particles):
+            offsets[p + 1] = offsets[p] + len(d["nodes"])
+        nl = len(self._loads)
+        load_force = np.array([d["force"] for d in self._loads], dtype=np.float64).reshape(nl, 3)
+        for l, d in enumerate(self._loads):   # following loads are stored in their node's body frame
+            if d["frame"] >= 0:
+                load_force[l] = quat_to_matrix(quat[d["frame"]]).T @ load_force[l]
+        model = Model(
+            node_mass=mass, node_inertia=inertia,
+            node_aspherical=np.array([d["aspherical"] for d in N], dtype=np.uint8),
+            node_radius=np.array([d["radius"] for d in N]),
+            node_material=np.array([d["material"] for d in N], dtype=np.int64),
+            node_particle=np.array([d["particle"] for d in N], dtype=np.int64),
+            node_fixed=np.array([d["fixed"] for d in N], dtype=np.uint8),
+            bond_nodes=bond_nodes, bond_kn=np.ascontiguousarray(k[:, 0]),
+            bond_ks=np.ascontiguousarray(k[:, 1]), bond_kr=np.ascontiguousarray(k[:, 2]),
+            bond_ktw=np.ascontiguousarray(k[:, 3]), bond_length0=L0, bond_radius=radius,
+            bond_attach=attach, bond_rot0=np.ascontiguousarray(rot0),
+            bond_strength=np.array([b["strength"] for b in self._bonds], dtype=np.float64).reshape(nb, 3),
+            bond_surface=np.array([b["surface"] for b in self._bonds], dtype=np.uint8),
+            facet_nodes=facets, facet_particle=np.array([f[3] for f in self._facets], dtype=np.int64),
+            particle_nodes=offsets,
+            particle_node_index=(np.concatenate([d["nodes"] for d in self._particles]).astype(np.int64)
+                                 if self._particles else np.zeros(0, dtype=np.int64)),
+            particle_centroid_node=np.array([d["centroid"] for d in self._particles], dtype=np.int64),
+            load_node=np.array([d["node"] for d in self._loads], dtype=np.int64),
+            load_force=load_force,
+            load_window=np.array([d["window"] for d in self._loads], dtype=np.float64).reshape(nl, 2),
+            load_frame_node=np.array([d["frame"] for d in self._loads], dtype=np.int64),
+            gravity=self.gravity.copy(), local_damping=self.local_damping,
+            materials=tuple(self.materials), node_names=dict(self._names),
+        )
+        model.validate()
+        # angular momentum of each node from its angular velocity: L = R I Rᵀ ω
+        R = quat_to_matrix(quat)
+        omega = np.array([d["omega"] for d in N])
+        wb = np.einsum("nji,nj->ni", R, omega)
+        angmom = np.einsum("nij,nj->ni", R, inertia * wb)
+        state = State(pos=pos, vel=np.array([d["vel"] for d in N]), quat=np.ascontiguousarray(quat),
+                      angmom=np.ascontiguousarray(angmom), bond_broken=np.zeros(nb, dtype=np.uint8))
+        return model, state

@@ -1,0 +1,183 @@
+"""Running a scene: time-step choice, chunked compiled time loop, output, progress, diagnostics.
+
+>>> sim = Simulation(model, state, dt="auto")          # doctest: +SKIP
+>>> sim.run(duration=1e-3, writer=writer, frame_every=100, progress=True)   # doctest: +SKIP
+
+Python only sets up, writes frames between chunks and reports; the steps run inside
+:func:`prism.integrate.leapfrog.advance`.
+"""
+from __future__ import annotations
+
+import sys
+import time as _time
+
+import numpy as np
+
+from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, advance, compute_forces,
+                                 gravity_potential, kinetic_energies)
+from .integrate.timestep import DEFAULT_SAFETY, critical_time_step
+from .model import Model
+from .state import State
+
+__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge"]
+
+
+class TimeStepTooLarge(ValueError):
+    """A requested time step is above the critical estimate."""
+
+
+class SimulationUnstable(RuntimeError):
+    """The run blew up; the state was rolled back to the last good chunk boundary."""
+
+    def __init__(self, message, step, node, quantity):
+        super().__init__(message)
+        self.step, self.node, self.quantity = step, node, quantity
+
+
+class Simulation:
+    """A model, its state, the time step and the work arrays of the time loop."""
+
+    def __init__(self, model: Model, state: State, dt="auto", safety: float = DEFAULT_SAFETY,
+                 force_dt: bool = False, check_every: int = 100):
+        model.validate()
+        if state.pos.shape != (model.n_nodes, 3) or state.bond_broken.shape != (model.n_bonds,):
+            raise ValueError("state does not match the model (node or bond counts differ)")
+        self.model, self.state = model, state
+        self.critical = critical_time_step(model)
+        if isinstance(dt, str):
+            if dt != "auto":
+                raise ValueError(f"dt must be a number of seconds or 'auto', got {dt!r}")
+            if not np.isfinite(self.critical.dt_crit):
+                raise ValueError("dt='auto' needs something stiff in the scene; give dt explicitly")
+            dt = safety * self.critical.dt_crit
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be positive and finite, got {dt!r}")
+        if dt > self.critical.dt_crit and not force_dt:
+            raise TimeStepTooLarge(
+                f"requested dt = {dt:.4g} s exceeds the critical time step estimate "
+                f"{self.critical.dt_crit:.4g} s ({self.critical}); use dt <= {self.critical.dt_crit:.4g} s "
+                f"or force it (force_dt=True / --force-dt)")
+        self.dt = dt
+        self.check_every = int(check_every)
+        n, nb = model.n_nodes, model.n_bonds
+        self.force = np.zeros((n, 3))
+        self.torque = np.zeros((n, 3))
+        self._qhalf = np.zeros((n, 4))
+        self.bond_energy = np.zeros(4)
+        self.break_log = np.full((nb, 2), np.nan)
+        self._status = np.zeros(4, dtype=np.int64)
+        self._acc = np.array([state.work_external, state.dissipated])
+        self.update_forces()
+        e = self.energies()
+        ug0 = e["gravity_potential"]
+        self._e0 = e["total"]
+        scale = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"]
+        self._energy_ref = np.array([self._e0, scale, ug0])
+        self.wall_time = 0.0
+        self.steps_run = 0
+
+    # ------------------------------------------------------------------ diagnostics
+    def update_forces(self) -> None:
+        """Forces and torques at the current state (e.g. after editing it)."""
+        m, s = self.model, self.state
+        compute_forces(s.pos, s.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw,
+                       m.bond_length0, m.bond_attach, m.bond_rot0, m.bond_strength, s.bond_broken,
+                       self.force, self.torque, self.bond_energy, s.time, self.break_log)
+
+    def energies(self) -> dict:
+        m, s = self.model, self.state
+        et, er = kinetic_energies(m.node_mass, m.node_inertia, m.node_aspherical, s.vel, s.quat, s.angmom)
+        ug = gravity_potential(m.node_mass, s.pos, m.gravity)
+        ub = float(self.bond_energy.sum())
+        total = et + er + ub + ug - self._acc[0] + self._acc[1]
+        out = {"kinetic_translational": et, "kinetic_rotational": er, "bond_elastic": ub,
+               "bond_axial": self.bond_energy[0], "bond_shear": self.bond_energy[1],
+               "bond_bending": self.bond_energy[2], "bond_twisting": self.bond_energy[3],
+               "gravity_potential": ug, "work_external": self._acc[0], "dissipated": self._acc[1],
+               "total": total}
+        out["balance"] = total - getattr(self, "_e0", total)
+        return {k: float(v) for k, v in out.items()}
+
+    def linear_momentum(self) -> np.ndarray:
+        return (self.model.node_mass[:, None] * self.state.vel).sum(axis=0)
+
+    def angular_momentum(self, about=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """Total angular momentum about a fixed point: Σ (x − o) × m v + Σ L_node."""
+        s = self.state
+        r = s.pos - np.asarray(about, float)
+        return np.cross(r, self.model.node_mass[:, None] * s.vel).sum(axis=0) + s.angmom.sum(axis=0)
+
+    # ------------------------------------------------------------------ running
+    def _advance(self, n_steps: int) -> int:
+        m, s = self.model, self.state
+        return advance(n_steps, self.dt, s.time, s.step,
+                       m.node_mass, m.node_inertia, m.node_aspherical, m.node_fixed, m.gravity,
+                       m.local_damping,
+                       m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
+                       m.bond_attach, m.bond_rot0, m.bond_strength,
+                       m.load_node, m.load_force, m.load_window, m.load_frame_node,
+                       s.pos, s.vel, s.quat, s.angmom, s.bond_broken, self.break_log,
+                       self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
+                       self._energy_ref, self.check_every, self._status)
+
+    def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
+            writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:
+        """Advance by ``duration`` seconds (rounded to whole steps) or ``n_steps`` steps.
+
+        ``writer`` (a :class:`prism.io.TrajectoryWriter`) gets a frame every ``frame_every`` steps (and
+        the initial frame if the file is empty). ``callback(sim)`` is called between chunks.
+        ``progress`` prints time, steps/s and the energy balance to stderr about every 2 s.
+        Raises :class:`SimulationUnstable` on a blow-up, after restoring the last good state.
+        """
+        if (duration is None) == (n_steps is None):
+            raise ValueError("give exactly one of duration or n_steps")
+        total = int(round(duration / self.dt)) if n_steps is None else int(n_steps)
+        if total < 0:
+            raise ValueError("cannot run backwards")
+        if writer is not None:
+            frame_every = int(frame_every or chunk)
+            if writer.n_frames == 0:
+                writer.write_frame(self.state, self.energies())
+        done = 0
+        t_wall0 = _time.perf_counter()
+        t_report = t_wall0
+        while done < total:
+            k = min(chunk, total - done)
+            if writer is not None:
+                k = min(k, frame_every - self.state.step % frame_every)
+            backup = self.state.copy()
+            acc_backup = self._acc.copy()
+            ran = self._advance(k)
+            if self._status[0] != STATUS_OK:
+                code, step, node, qty = (int(v) for v in self._status)
+                self.state = backup
+                self._acc[:] = acc_backup
+                self.update_forces()
+                what = "non-finite value" if code == STATUS_NONFINITE else "runaway energy"
+                raise SimulationUnstable(
+                    f"simulation unstable at step {step} (t = {step * self.dt:.6g} s): {what} in "
+                    f"{QUANTITY_NAMES[qty]} at node {node}; dt = {self.dt:.4g} s, critical estimate "
+                    f"{self.critical.dt_crit:.4g} s. State restored to step {backup.step}; no frame "
+                    f"was written past it.", step, node, QUANTITY_NAMES[qty])
+            s = self.state
+            s.step += ran
+            s.time = s.time + ran * self.dt
+            s.work_external, s.dissipated = float(self._acc[0]), float(self._acc[1])
+            done += ran
+            if writer is not None and s.step % frame_every == 0:
+                writer.write_frame(s, self.energies())
+            if callback is not None:
+                callback(self)
+            now = _time.perf_counter()
+            if progress and (now - t_report > 2.0 or done == total):
+                rate = done / max(now - t_wall0, 1e-12)
+                eta = (total - done) / max(rate, 1e-12)
+                e = self.energies()
+                print(f"  t = {s.time:.6g} s  step {s.step}  {100.0 * done / total:5.1f} %  "
+                      f"{rate:,.0f} steps/s  ETA {eta:.1f} s  energy balance {e['balance']:.3e} J",
+                      file=sys.stderr, flush=True)
+                t_report = now
+        self.wall_time += _time.perf_counter() - t_wall0
+        self.steps_run += done
+        return done
