@@ -116,25 +116,26 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
         if dw < 0.0:
             dw, dxq, dyq, dzq = -dw, -dxq, -dyq, -dzq
         vn = math.sqrt(dxq * dxq + dyq * dyq + dzq * dzq)
-        if vn > 1e-300:
-            scale = 2.0 * math.atan2(vn, dw) / vn
+        # rotation vector = (2 atan2(|v|, w) / |v|) v; small angles (the elastic case) by the series
+        # of atan(x)/x, x = |v|/w < 0.01, exact to round-off (next term x^10/11 < 1e-20)
+        if vn < 0.01 * dw:
+            x2 = (vn / dw) ** 2
+            scale = 2.0 / dw * (1.0 - x2 * (1.0 / 3.0 - x2 * (0.2 - x2 * (1.0 / 7.0 - x2 / 9.0))))
         else:
-            scale = 2.0
+            scale = 2.0 * math.atan2(vn, dw) / vn
         tbx, tby, tbz = _rotate(qiw, qix, qiy, qiz, scale * dxq, scale * dyq, scale * dzq)
         tt = tbx * ex + tby * ey + tbz * ez
         ttx, tty, ttz = tt * ex, tt * ey, tt * ez                  # twist part
         tbx, tby, tbz = tbx - ttx, tby - tty, tbz - ttz            # bending part
         mbx, mby, mbz = kr[b] * tbx, kr[b] * tby, kr[b] * tbz
         mtx, mty, mtz = ktw[b] * ttx, ktw[b] * tty, ktw[b] * ttz
-        # strength limits
-        fs = math.sqrt(fsx * fsx + fsy * fsy + fsz * fsz)
-        mb = math.sqrt(mbx * mbx + mby * mby + mbz * mbz)
+        # strength limits (squared comparisons: no square roots for unbreakable bonds)
         mode = 0
         if fn > strength[b, 0]:
             mode = 1
-        elif fs > strength[b, 1]:
+        elif fsx * fsx + fsy * fsy + fsz * fsz > strength[b, 1] * strength[b, 1]:
             mode = 2
-        elif mb > strength[b, 2]:
+        elif mbx * mbx + mby * mby + mbz * mbz > strength[b, 2] * strength[b, 2]:
             mode = 3
         if mode:
             broken[b] = 1

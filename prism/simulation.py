@@ -13,6 +13,7 @@ import time as _time
 
 import numpy as np
 
+from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, advance, compute_forces,
                                  gravity_potential, kinetic_energies)
 from .integrate.timestep import DEFAULT_SAFETY, critical_time_step
@@ -107,6 +108,30 @@ class Simulation:
         s = self.state
         r = s.pos - np.asarray(about, float)
         return np.cross(r, self.model.node_mass[:, None] * s.vel).sum(axis=0) + s.angmom.sum(axis=0)
+
+    def centre_of_mass(self, nodes=None) -> np.ndarray:
+        m = self.model.node_mass if nodes is None else self.model.node_mass[nodes]
+        x = self.state.pos if nodes is None else self.state.pos[nodes]
+        return (m[:, None] * x).sum(axis=0) / m.sum()
+
+    def inertia_tensor(self, about=None, nodes=None) -> np.ndarray:
+        """Current inertia tensor of (a subset of) the nodes about a point (default: their COM)."""
+        idx = np.arange(self.model.n_nodes) if nodes is None else np.asarray(nodes)
+        about = self.centre_of_mass(idx) if about is None else np.asarray(about, float)
+        m = self.model.node_mass[idx]
+        d = self.state.pos[idx] - about
+        I = (m * (d * d).sum(axis=1)).sum() * np.eye(3) - np.einsum("n,ni,nj->ij", m, d, d)
+        R = quat_to_matrix(self.state.quat[idx])
+        return I + np.einsum("nij,nj,nkj->ik", R, self.model.node_inertia[idx], R)
+
+    def body_angular_velocity(self, nodes=None) -> np.ndarray:
+        """ω of a node set as a whole: its inertia tensor⁻¹ × its angular momentum about its COM."""
+        idx = np.arange(self.model.n_nodes) if nodes is None else np.asarray(nodes)
+        c = self.centre_of_mass(idx)
+        s = self.state
+        L = np.cross(s.pos[idx] - c, self.model.node_mass[idx, None] * s.vel[idx]).sum(axis=0) \
+            + s.angmom[idx].sum(axis=0)
+        return np.linalg.solve(self.inertia_tensor(c, idx), L)
 
     # ------------------------------------------------------------------ running
     def _advance(self, n_steps: int) -> int:

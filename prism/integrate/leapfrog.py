@@ -197,8 +197,13 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
             ang = dt * math.sqrt(wx * wx + wy * wy + wz * wz)
             if ang == 0.0:
                 continue
-            c = math.cos(0.5 * ang)
-            s = math.sin(0.5 * ang) * dt / ang
+            if ang < 1e-3:   # Taylor series, exact to round-off here (next term < 1e-22)
+                a2 = ang * ang
+                c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
+                s = (0.5 - a2 / 48.0 + a2 * a2 / 3840.0) * dt
+            else:
+                c = math.cos(0.5 * ang)
+                s = math.sin(0.5 * ang) * dt / ang
             rw, rx, ry, rz = c, s * wx, s * wy, s * wz
             w = rw * q[0] - rx * q[1] - ry * q[2] - rz * q[3]
             x = rw * q[1] + rx * q[0] + ry * q[3] - rz * q[2]
