@@ -57,7 +57,7 @@ def default_bond_stiffness(young, poisson, radius, length):
             shear_mod * polar / L)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rotate(qw, qx, qy, qz, vx, vy, vz):
     tx = 2.0 * (qy * vz - qz * vy)
     ty = 2.0 * (qz * vx - qx * vz)
@@ -67,7 +67,7 @@ def _rotate(qw, qx, qy, qz, vx, vy, vz):
             vz + qw * tz + (qx * ty - qy * tx))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                 force, torque, energy, time, break_log):
     """Add every intact bond's forces and torques to ``force``/``torque`` (n, 3).

@@ -153,7 +153,7 @@ def quat_to_euler_zyx(q) -> tuple[float, float, float]:
 
 
 # ---------------------------------------------------------------- Numba kernels (hot paths)
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def quat_mul_nb(p, q, out):
     """out = p ⊗ q (out may not alias p or q)."""
     out[0] = p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3]
@@ -162,7 +162,7 @@ def quat_mul_nb(p, q, out):
     out[3] = p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def quat_to_matrix_nb(q, R):
     """R = R(q) for a unit quaternion q (no normalisation here)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -177,7 +177,7 @@ def quat_to_matrix_nb(q, R):
     R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def quat_rotate_nb(q, v, out):
     """out = R(q) v for a unit quaternion."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -190,7 +190,7 @@ def quat_rotate_nb(q, v, out):
     out[2] = v[2] + w * tz + (x * ty - y * tx)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def quat_rotate_inv_nb(q, v, out):
     """out = R(q)ᵀ v for a unit quaternion."""
     w, x, y, z = q[0], -q[1], -q[2], -q[3]

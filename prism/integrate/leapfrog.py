@@ -43,9 +43,10 @@ QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy")
 
 FIX_T = 1
 FIX_R = 2
+MAX_MIDPOINT_ITERATIONS = 50
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def compute_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                    force, torque, bond_energy, time, break_log):
     """Zero and accumulate all internal forces/torques at the current configuration."""
@@ -55,12 +56,12 @@ def compute_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0
                        force, torque, bond_energy, time, break_log)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
           force, torque, load_node, load_force, load_window, load_frame_node, acc):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
@@ -124,7 +125,7 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
                              + fz * 0.5 * (vz0 + vel[i, 2]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rot(q, vx, vy, vz):
     qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     tx = 2.0 * (qy * vz - qz * vy)
@@ -135,7 +136,7 @@ def _rot(q, vx, vy, vz):
             vz + qw * tz + (qx * ty - qy * tx))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rot_inv(q, vx, vy, vz):
     qw, qx, qy, qz = q[0], -q[1], -q[2], -q[3]
     tx = 2.0 * (qy * vz - qz * vy)
@@ -146,7 +147,7 @@ def _rot_inv(q, vx, vy, vz):
             vz + qw * tz + (qx * ty - qy * tx))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
     """q + h · ½ q ⊗ (0, ω_b)."""
     hh = 0.5 * h
@@ -156,7 +157,7 @@ def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
             qz + hh * (qw * wz + qx * wy - qy * wx))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
     """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
     for i in range(quat.shape[0]):
@@ -173,7 +174,7 @@ def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
         qhalf[i, 3] = z / nrm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
     for i in range(pos.shape[0]):
         pos[i, 0] += dt * vel[i, 0]
@@ -181,15 +182,31 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
         pos[i, 2] += dt * vel[i, 2]
         q = quat[i]
         if aspherical[i]:
-            qh = qhalf[i]
-            bx, by, bz = _rot_inv(qh, angmom[i, 0], angmom[i, 1], angmom[i, 2])
-            wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
-            # q(n+1) = q(n) + dt · ½ q(n+½) ⊗ (0, ω_b(n+½))
+            # Fincham / Allen–Tildesley step from the half-step predictor q(n+½) ...
             hh = 0.5 * dt
-            w = q[0] + hh * (-qh[1] * wx - qh[2] * wy - qh[3] * wz)
-            x = q[1] + hh * (qh[0] * wx + qh[2] * wz - qh[3] * wy)
-            y = q[2] + hh * (qh[0] * wy - qh[1] * wz + qh[3] * wx)
-            z = q[3] + hh * (qh[0] * wz + qh[1] * wy - qh[2] * wx)
+            hw, hx, hy, hz = qhalf[i, 0], qhalf[i, 1], qhalf[i, 2], qhalf[i, 3]
+            Lx, Ly, Lz = angmom[i, 0], angmom[i, 1], angmom[i, 2]
+            bx, by, bz = _rot_inv4(hw, hx, hy, hz, Lx, Ly, Lz)
+            wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
+            w = q[0] + hh * (-hx * wx - hy * wy - hz * wz)
+            x = q[1] + hh * (hw * wx + hy * wz - hz * wy)
+            y = q[2] + hh * (hw * wy - hx * wz + hz * wx)
+            z = q[3] + hh * (hw * wz + hx * wy - hy * wx)
+            # ... iterated to the implicit midpoint q(n+½) = (q(n) + q(n+1))/2, which makes the step
+            # time-reversible and keeps |q| = 1 (no secular energy drift, no normalisation drift)
+            for it in range(MAX_MIDPOINT_ITERATIONS):
+                hw, hx, hy, hz = 0.5 * (q[0] + w), 0.5 * (q[1] + x), 0.5 * (q[2] + y), 0.5 * (q[3] + z)
+                inv = 1.0 / math.sqrt(hw * hw + hx * hx + hy * hy + hz * hz)
+                bx, by, bz = _rot_inv4(hw * inv, hx * inv, hy * inv, hz * inv, Lx, Ly, Lz)
+                wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
+                w1 = q[0] + hh * (-hx * wx - hy * wy - hz * wz)
+                x1 = q[1] + hh * (hw * wx + hy * wz - hz * wy)
+                y1 = q[2] + hh * (hw * wy - hx * wz + hz * wx)
+                z1 = q[3] + hh * (hw * wz + hx * wy - hy * wx)
+                change = abs(w1 - w) + abs(x1 - x) + abs(y1 - y) + abs(z1 - z)
+                w, x, y, z = w1, x1, y1, z1
+                if change < 1e-15:
+                    break
         else:
             # exact rotation by the space-frame angle dt·ω: q ← exp(½dt ω) ⊗ q
             Ii = inertia[i, 0]
@@ -216,7 +233,7 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
         q[3] = z / nrm
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
     """(translational, rotational) kinetic energy [J] at the (synchronised) state."""
     et = 0.0
@@ -231,7 +248,7 @@ def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
     return et, er
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gravity_potential(mass, pos, gravity):
     u = 0.0
     for i in range(mass.shape[0]):
@@ -239,7 +256,18 @@ def gravity_potential(mass, pos, gravity):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
+def _rot_inv4(qw, qx, qy, qz, vx, vy, vz):
+    qx, qy, qz = -qx, -qy, -qz
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@njit(cache=True, error_model="numpy")
 def _find_bad(pos, vel, angmom):
     """First node with a non-finite quantity, and which quantity (index into QUANTITY_NAMES)."""
     for i in range(pos.shape[0]):
@@ -253,7 +281,7 @@ def _find_bad(pos, vel, angmom):
     return -1, 3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fastest_node(vel):
     best, arg = -1.0, 0
     for i in range(vel.shape[0]):
@@ -263,7 +291,7 @@ def _fastest_node(vel):
     return arg
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(n_steps, dt, t0, step0,
             mass, inertia, aspherical, fixed, gravity, damping,
             bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength,

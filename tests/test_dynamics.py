@@ -1,0 +1,338 @@
+"""Dynamics core: bonds, integrators, loads, time step, energy, conservation, torque scene."""
+import numpy as np
+import pytest
+from scipy.special import ellipk
+
+from prism.bonds import default_bond_stiffness
+from prism.geometry import build_particle, cube_points, random_rock_points
+from prism.geometry.rotation import quat_from_axis_angle, quat_mul, quat_to_matrix
+from prism.model import Material
+from prism.scene import SceneBuilder
+from prism.scenes.torque import build_torque_scene, run_torque, theory_omega
+from prism.simulation import Simulation, SimulationUnstable, TimeStepTooLarge
+
+STEEL = Material("steel", young=2e11, poisson=0.3, density=7900.0)
+
+
+def two_nodes(mass_i=2.0, mass_j=3.0, inertia_j=None, fixed_i=False, L=0.5, r=0.01, **k):
+    sb = SceneBuilder()
+    mat = sb.add_material(STEEL)
+    i = sb.add_node([0, 0, 0], r, mat, mass=mass_i, fixed=fixed_i)
+    j = sb.add_node([L, 0, 0], r, mat, mass=mass_j,
+                    inertia=None if inertia_j is None else [inertia_j] * 3)
+    sb.add_bond(i, j, **k)
+    return sb.build()
+
+
+def measured_frequency(signal, dt):
+    """Angular frequency from the mean spacing of upward zero crossings (linear interpolation)."""
+    s = signal - signal.mean()
+    idx = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
+    t = (idx + s[idx] / (s[idx] - s[idx + 1])) * dt
+    return 2 * np.pi / np.mean(np.diff(t))
+
+
+def sample(sim, n_samples, every, fn):
+    out = []
+    for _ in range(n_samples):
+        sim.run(n_steps=every, chunk=every)
+        out.append(fn(sim))
+    return np.array(out)
+
+
+# ----------------------------------------------------------------------------- single bonds
+def test_bond_stiffness_defaults_are_yades_without_shear_scaling():
+    E, nu, r, L = 2e11, 0.3, 0.005, 0.1
+    kn, ks, kr, ktw = default_bond_stiffness(E, nu, r, L)
+    I = np.pi * r ** 4 / 4
+    assert kn == pytest.approx(E * np.pi * r ** 2 / L, rel=1e-15)
+    assert ks == pytest.approx(12 * E * I / L ** 3, rel=1e-15)
+    assert kr == pytest.approx(E * I / L, rel=1e-15)
+    assert ktw == pytest.approx(E / (2 * (1 + nu)) * np.pi * r ** 4 / 2 / L, rel=1e-15)
+
+
+def test_axial_oscillation_frequency():
+    model, state = two_nodes(mass_i=2.0, mass_j=3.0)
+    state.vel[1, 0] = 1e-3
+    state.vel[0, 0] = -1.5e-3            # zero total momentum
+    mu = 2.0 * 3.0 / 5.0
+    omega = np.sqrt(model.bond_kn[0] / mu)
+    dt = 0.01 / omega
+    sim = Simulation(model, state, dt=dt)
+    x = sample(sim, 4000, 1, lambda s: s.state.pos[1, 0] - s.state.pos[0, 0])
+    assert measured_frequency(x, dt) == pytest.approx(omega, rel=5e-3)
+    assert measured_frequency(x, dt) == pytest.approx(omega, rel=1e-4)   # leapfrog error (ωdt)²/24
+
+
+@pytest.mark.parametrize("mode", ["twist", "bend"])
+def test_rotational_oscillation_frequencies(mode):
+    # node i fixed; j free to rotate; for bending the shear spring is off so that √(kr/I) is exact
+    model, state = two_nodes(fixed_i=True, inertia_j=1e-4, ks=0.0 if mode == "bend" else None)
+    axis = [1, 0, 0] if mode == "twist" else [0, 0, 1]
+    state.angmom[1] = 1e-4 * 1e-2 * np.array(axis)
+    k = model.bond_ktw[0] if mode == "twist" else model.bond_kr[0]
+    omega = np.sqrt(k / 1e-4)
+    dt = 0.01 / omega
+    model.node_fixed[1] = 1          # translation of j held too, so only its rotation moves
+    sim = Simulation(model, state, dt=dt)
+    a = sample(sim, 4000, 1, lambda s: s.state.angmom[1] @ axis)
+    assert measured_frequency(a, dt) == pytest.approx(omega, rel=5e-3)
+    assert measured_frequency(a, dt) == pytest.approx(omega, rel=1e-4)
+
+
+def test_bond_forces_equal_opposite_and_moment_free():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        model, state = two_nodes(mass_i=1.0, mass_j=1.0, inertia_j=0.01)
+        state.pos[1] += rng.normal(scale=0.02, size=3)
+        for n in (0, 1):
+            q = quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 0.3))
+            state.quat[n] = quat_mul(q, state.quat[n])
+        sim = Simulation(model, state, dt=1e-9, force_dt=True)
+        F, T = sim.force, sim.torque
+        np.testing.assert_allclose(F[0], -F[1], rtol=0, atol=1e-12 * np.abs(F).max())
+        moment = np.cross(state.pos, F).sum(axis=0) + T.sum(axis=0)
+        scale = np.abs(np.cross(state.pos, F)).max() + np.abs(T).max()
+        assert np.abs(moment).max() < 1e-12 * scale
+        assert np.all(sim.bond_energy > 0)
+
+
+def test_rigid_motion_of_a_bond_gives_no_force():
+    model, state = two_nodes(mass_i=1.0, mass_j=1.0, inertia_j=0.01)
+    q = quat_from_axis_angle([1, 2, 3], 1.1)
+    R = quat_to_matrix(q)
+    state.pos[:] = state.pos @ R.T + [5.0, -2.0, 1.0]
+    state.quat[:] = quat_mul(q, state.quat)
+    sim = Simulation(model, state, dt=1e-9, force_dt=True)
+    assert np.abs(sim.force).max() < 1e-3 and np.abs(sim.torque).max() < 1e-4  # kn·1e-16 m noise
+    assert sim.bond_energy.sum() < 1e-20
+
+
+def test_bond_breaks_at_its_tension_limit():
+    model, state = two_nodes(strength=(1e4, np.inf, np.inf))
+    state.vel[1, 0] = 1.0                 # peak force kn·v/ω ≈ 1.26e4 N > 1e4 N
+    sim = Simulation(model, state, dt="auto")
+    sim.run(n_steps=2000)
+    assert sim.state.bond_broken[0] == 1
+    t_break, mode = sim.break_log[0]
+    assert mode == 1
+    # it broke within one step of the analytic time: stretch kn·u = 1e4 N in free oscillation
+    mu = 2.0 * 3.0 / 5.0
+    omega = np.sqrt(model.bond_kn[0] / mu)
+    v_rel = 1.0
+    t_exact = np.arcsin(1e4 / model.bond_kn[0] * omega / v_rel) / omega
+    assert abs(t_break - t_exact) <= 1.01 * sim.dt
+    assert np.abs(sim.force).max() == 0.0
+
+
+# ----------------------------------------------------------------------------- free rigid rotation
+def single_aspherical(I, omega_body, q=(1.0, 0, 0, 0)):
+    sb = SceneBuilder()
+    mat = sb.add_material(STEEL)
+    sb.add_node([0, 0, 0], 0.1, mat, mass=1.0, inertia=I, quaternion=q,
+                angular_velocity=quat_to_matrix(np.asarray(q) / np.linalg.norm(q)) @ omega_body)
+    return sb.build()
+
+
+def test_free_asymmetric_body_conserves_angular_momentum_and_energy():
+    """1e5+ steps of torque-free rotation: L to 1e-12, |q| = 1, energy error bounded (no drift)."""
+    I = np.array([1.0, 2.0, 3.0])
+    model, state = single_aspherical(I, [0.3, 1.0, 0.2], q=quat_from_axis_angle([1, 1, 0], 0.4))
+    sim = Simulation(model, state, dt=1e-3)
+    L0 = state.angmom[0].copy()
+    E0 = sim.energies()["kinetic_rotational"]
+    E = sample(sim, 2000, 100, lambda s: s.energies()["kinetic_rotational"])
+    np.testing.assert_allclose(sim.state.angmom[0], L0, rtol=1e-12, atol=0)
+    err = (E - E0) / E0
+    assert np.abs(err).max() < 1e-7                 # second-order error at ω·dt = 1e-3
+    # no secular drift: the error band in the last quarter is that of the first quarter
+    q = len(err) // 4
+    assert np.abs(err[-q:]).max() < 1.2 * np.abs(err[:q]).max()
+    assert abs(err[-q:].mean()) < 1.2 * abs(err[:q]).max()
+    assert abs(np.linalg.norm(sim.state.quat[0]) - 1) < 1e-14
+
+
+def test_dzhanibekov_flip_period():
+    I = np.array([1.0, 2.0, 3.0])
+    w0 = np.array([1e-3, 1.0, 1e-3])          # near the intermediate axis
+    model, state = single_aspherical(I, w0)
+    L2 = np.sum((I * w0) ** 2)
+    E2 = np.sum(I * w0 ** 2)                  # 2E
+    I1, I2, I3 = I if L2 > E2 * I[1] else I[::-1]
+    lam = np.sqrt(abs((I3 - I2) * (L2 - E2 * I1) / (I1 * I2 * I3)))
+    m = (I2 - I1) * (E2 * I3 - L2) / ((I3 - I2) * (L2 - E2 * I1))
+    period = 4 * ellipk(m) / lam
+    dt = 2e-3
+    sim = Simulation(model, state, dt=dt)
+
+    def omega2(s):
+        R = quat_to_matrix(s.state.quat[0])
+        return (R.T @ s.state.angmom[0])[1] / I[1]
+    every = 5
+    w2 = sample(sim, int(2.5 * period / (every * dt)), every, omega2)
+    s = np.sign(w2)
+    down = np.flatnonzero((s[:-1] > 0) & (s[1:] <= 0))
+    assert len(down) >= 2
+    measured = np.mean(np.diff(down)) * every * dt
+    assert measured == pytest.approx(period, rel=0.01)
+
+
+# ----------------------------------------------------------------------------- loads, gravity, constraints
+@pytest.mark.parametrize("dt", [1e-5, 3.3e-5, 7.77e-5])
+def test_load_impulse_is_exact_for_any_dt(dt):
+    sb = SceneBuilder()
+    mat = sb.add_material(STEEL)
+    n = sb.add_node([0, 0, 0], 0.1, mat, mass=2.0)
+    sb.add_load(n, [3.0, -1.0, 0.5], 1.234e-4, 1.234e-4 + 1e-3)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=dt)
+    sim.run(duration=3e-3)
+    np.testing.assert_allclose(sim.state.vel[0], np.array([3.0, -1.0, 0.5]) * 1e-3 / 2.0, rtol=1e-12)
+    e = sim.energies()
+    assert e["work_external"] == pytest.approx(e["kinetic_translational"], rel=1e-12)
+
+
+def test_free_fall_is_exact_and_fixed_and_imposed_nodes_obey():
+    sb = SceneBuilder(gravity=(0, 0, -9.81))
+    mat = sb.add_material(STEEL)
+    sb.add_node([0, 0, 10], 0.1, mat, mass=1.0)
+    sb.add_node([1, 0, 0], 0.1, mat, mass=1.0, fixed=True)
+    sb.add_node([2, 0, 0], 0.1, mat, mass=1.0, fixed=True, velocity=(0.5, 0, 0))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=1e-3)
+    sim.run(duration=1.0)
+    t = sim.state.time
+    assert t == pytest.approx(1.0)
+    assert sim.state.pos[0, 2] == pytest.approx(10 - 0.5 * 9.81 * t ** 2, rel=1e-12)
+    assert sim.state.vel[0, 2] == pytest.approx(-9.81 * t, rel=1e-12)
+    np.testing.assert_array_equal(sim.state.pos[1], [1, 0, 0])
+    assert sim.state.pos[2, 0] == pytest.approx(2 + 0.5 * t, rel=1e-12)
+    assert abs(sim.energies()["balance"]) < 1e-9
+
+
+def test_local_damping_dissipation_is_accounted():
+    model, state = two_nodes(mass_i=2.0, mass_j=3.0)
+    model.local_damping = 0.2
+    state.vel[1, 0], state.vel[0, 0] = 1e-2, -1.5e-2
+    omega = np.sqrt(model.bond_kn[0] / 1.2)
+    sim = Simulation(model, state, dt=0.02 / omega)
+    e0 = sim.energies()
+    sim.run(n_steps=20000)
+    e = sim.energies()
+    mech = e["kinetic_translational"] + e["bond_elastic"]
+    assert mech < 1e-3 * e0["kinetic_translational"]
+    assert e["dissipated"] == pytest.approx(e0["kinetic_translational"], rel=1e-2)
+    assert abs(e["balance"]) < 1e-2 * e0["kinetic_translational"]
+
+
+# ----------------------------------------------------------------------------- PRISM particle dynamics
+def spinning_rock(seed=3):
+    sb = SceneBuilder()
+    mat = sb.add_material(Material("rock", young=1e10, density=2500.0))
+    part = build_particle(random_rock_points(seed, sieve=0.3, elongation=0.7, flatness=0.6), 2500.0, 0.02)
+    sb.add_particle(part, mat, velocity=(1, 2, 3), angular_velocity=(5.0, -20.0, 12.0))
+    model, state = sb.build()
+    state.vel += np.random.default_rng(seed).normal(size=state.vel.shape) * 0.05   # vibration
+    return model, state
+
+
+def test_spinning_vibrating_particle_conserves_momentum():
+    model, state = spinning_rock()
+    sim = Simulation(model, state, dt="auto")
+    P0, L0 = sim.linear_momentum(), sim.angular_momentum()
+    sim.run(n_steps=10000)
+    assert np.abs(sim.linear_momentum() - P0).max() <= 1e-12 * np.abs(P0).max()
+    assert np.abs(sim.angular_momentum() - L0).max() <= 1e-12 * np.abs(L0).max()
+
+
+def test_energy_error_is_second_order_and_bounded():
+    errors = []
+    for f in (1.0, 0.5):
+        model, state = spinning_rock()
+        sim = Simulation(model, state, dt="auto")
+        sim = Simulation(model, state, dt=sim.dt * f)
+        ke = sim.energies()["kinetic_translational"]
+        err = sample(sim, 20, int(500 / f), lambda s: abs(s.energies()["balance"]))
+        errors.append(err.max() / ke)
+        assert err[-5:].max() < 3 * err[:5].max()            # no secular growth
+    assert errors[0] < 1e-6
+    assert np.log2(errors[0] / errors[1]) == pytest.approx(2.0, abs=0.3)
+
+
+def test_mass_scaled_bonds_allow_a_larger_step():
+    part = build_particle(random_rock_points(1, sieve=0.2), 2500.0, 0.02)
+    dts = {}
+    for mode in ("material", "mass_scaled"):
+        sb = SceneBuilder()
+        mat = sb.add_material(Material("rock", young=1e11, density=2500.0))
+        sb.add_particle(part, mat, bond_stiffness=mode)
+        model, _ = sb.build()
+        dts[mode] = Simulation(model, _, dt="auto").critical.dt_crit
+        mu = model.node_mass[model.bond_nodes].prod(axis=1) / model.node_mass[model.bond_nodes].sum(axis=1)
+        if mode == "mass_scaled":
+            ratio = model.bond_kn / kn_material / (mu / mu.max())
+            np.testing.assert_allclose(ratio, 1.0, rtol=1e-12)
+        else:
+            kn_material = model.bond_kn.copy()
+    assert dts["mass_scaled"] > dts["material"]
+
+
+# ----------------------------------------------------------------------------- time step and blow-ups
+def test_dt_above_critical_is_refused_with_both_numbers():
+    model, state, _ = build_torque_scene()
+    crit = Simulation(model, state).critical.dt_crit
+    with pytest.raises(TimeStepTooLarge, match=f"{2 * crit:.4g}.*{crit:.4g}"):
+        Simulation(model, state, dt=2 * crit)
+
+
+def test_critical_estimate_is_stable_and_forced_large_dt_is_caught():
+    model, state = spinning_rock()
+    sim = Simulation(model, state.copy(), dt="auto")
+    crit = sim.critical.dt_crit
+    stable = Simulation(model, state.copy(), dt=0.999 * crit)
+    stable.run(n_steps=20000)
+    assert abs(stable.energies()["balance"]) < 1e-2 * stable.energies()["kinetic_translational"]
+    bad = Simulation(model, state.copy(), dt=5 * crit, force_dt=True)
+    with pytest.raises(SimulationUnstable, match=r"unstable at step \d+ .* at node \d+") as exc:
+        bad.run(n_steps=20000, chunk=500)
+    assert exc.value.step > 0 and exc.value.node >= 0
+    # the state was rolled back to a finite chunk boundary
+    assert np.all(np.isfinite(bad.state.pos)) and bad.state.step % 500 == 0
+    assert bad.state.step < exc.value.step
+
+
+# ----------------------------------------------------------------------------- torque test
+def test_torque_scene_matches_theory():
+    omega = theory_omega()
+    assert omega == pytest.approx(0.848528137, rel=1e-9)
+    r = run_torque(dt=1e-6, duration=1e-3, sample_steps=200)
+    assert r["omega_body_relative_error"] < 1e-5
+    assert abs(r["off_axis_omega_body"][0]) < 1e-9 and abs(r["off_axis_omega_body"][1]) < 1e-9
+    assert np.abs(r["linear_momentum_kgms"]).max() < 1e-9
+    r_auto = run_torque(dt="auto", duration=1e-3, sample_steps=200)
+    assert r_auto["dt"] > 1e-6 and r_auto["omega_body_relative_error"] < 1e-5
+
+
+def test_torque_trajectory_converges_second_order():
+    angles, omegas = [], []
+    for dt in (1e-6, 5e-7, 2.5e-7):
+        model, state, info = build_torque_scene()
+        sim = Simulation(model, state, dt=dt)
+        sim.run(duration=5e-4)
+        q = sim.state.quat[info["centroid_node"]]
+        angles.append(2 * np.arctan2(q[3], q[0]))
+        omegas.append(sim.body_angular_velocity()[2])
+    d = np.abs(np.diff(angles))
+    assert np.log2(d[0] / d[1]) == pytest.approx(2.0, abs=0.2)
+    # the body's ω does not depend on dt (impulse exact): differences at round-off level
+    assert np.ptp(omegas) < 1e-9 * omegas[0]
+
+
+def test_torque_scene_cli_json(capsys):
+    import json
+    from prism.scenes.torque import main
+    assert main(["--json", "--duration", "2e-4", "--dt", "1e-6"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["steps"] == 200 and r["omega_theory"] == pytest.approx(0.848528137, rel=1e-9)
+    assert main(["--dt", "1", "--quiet"]) == 2
+    assert "exceeds the critical time step" in capsys.readouterr().err
