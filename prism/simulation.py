@@ -77,6 +77,8 @@ class Simulation:
         self._energy_ref = np.array([self._e0, scale, ug0])
         self.wall_time = 0.0
         self.steps_run = 0
+        # time origin: t = t_origin + step·dt (0 for a fresh run and for one resumed from a file)
+        self._t_origin = state.time - state.step * dt
 
     # ------------------------------------------------------------------ diagnostics
     def update_forces(self) -> None:
@@ -136,7 +138,7 @@ class Simulation:
     # ------------------------------------------------------------------ running
     def _advance(self, n_steps: int) -> int:
         m, s = self.model, self.state
-        return advance(n_steps, self.dt, s.time, s.step,
+        return advance(n_steps, self.dt, self._t_origin, s.step,
                        m.node_mass, m.node_inertia, m.node_aspherical, m.node_fixed, m.gravity,
                        m.local_damping,
                        m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
@@ -187,7 +189,7 @@ class Simulation:
                     f"was written past it.", step, node, QUANTITY_NAMES[qty])
             s = self.state
             s.step += ran
-            s.time = s.time + ran * self.dt
+            s.time = self._t_origin + s.step * self.dt
             s.work_external, s.dissipated = float(self._acc[0]), float(self._acc[1])
             done += ran
             if writer is not None and s.step % frame_every == 0:

@@ -336,3 +336,41 @@ def test_torque_scene_cli_json(capsys):
     assert r["steps"] == 200 and r["omega_theory"] == pytest.approx(0.848528137, rel=1e-9)
     assert main(["--dt", "1", "--quiet"]) == 2
     assert "exceeds the critical time step" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- HDF5 output and resume
+def test_resume_from_file_gives_the_uninterrupted_trajectory(tmp_path):
+    from prism.io import TrajectoryWriter, load_model, load_state, read_trajectory
+    model, state, _ = build_torque_scene()
+    ref = Simulation(model, state.copy(), dt=1e-6)
+    ref.run(n_steps=400)
+    path = tmp_path / "run.h5"
+    first = Simulation(model, state.copy(), dt=1e-6)
+    with TrajectoryWriter(path, model, dt=1e-6, frame_every=50, scene="torque") as w:
+        first.run(n_steps=200, writer=w, frame_every=50)
+    traj = read_trajectory(path)
+    assert traj.n_frames == 5 and traj.frames["step"].tolist() == [0, 50, 100, 150, 200]
+    np.testing.assert_array_equal(traj.frames["pos"][-1], first.state.pos)
+    resumed = Simulation(load_model(path), load_state(path), dt=1e-6)
+    with TrajectoryWriter(path, resumed.model, dt=1e-6, frame_every=50, mode="a") as w:
+        resumed.run(n_steps=200, writer=w, frame_every=50)
+    for name in ("pos", "vel", "quat", "angmom"):
+        np.testing.assert_array_equal(getattr(resumed.state, name), getattr(ref.state, name))
+    assert resumed.state.step == 400 and resumed.state.time == pytest.approx(4e-4)
+    assert resumed.state.work_external == pytest.approx(ref.state.work_external, rel=1e-14)
+    assert read_trajectory(path).n_frames == 9
+
+
+def test_blow_up_writes_no_garbage_frames(tmp_path):
+    from prism.io import TrajectoryWriter, read_trajectory
+    model, state = spinning_rock()
+    crit = Simulation(model, state.copy()).critical.dt_crit
+    sim = Simulation(model, state.copy(), dt=5 * crit, force_dt=True)
+    path = tmp_path / "bad.h5"
+    with TrajectoryWriter(path, model, dt=sim.dt, frame_every=20) as w:
+        with pytest.raises(SimulationUnstable):
+            sim.run(n_steps=100000, writer=w, frame_every=20)
+    traj = read_trajectory(path)
+    assert traj.n_frames >= 1
+    assert np.all(np.isfinite(traj.frames["pos"])) and np.all(np.isfinite(traj.frames["vel"]))
+    assert traj.frames["step"][-1] <= sim.state.step

@@ -76,7 +76,7 @@ def _omega_of(sim, node):
     return R @ wb
 
 
-def run_torque(dt="auto", duration=2e-3, force_dt=False, output=None, frame_every=100, progress=False,
+def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_every=100, progress=False,
                sample_steps=3000, **scene):
     """Run the torque test and return a dict of results (SI units)."""
     model, state, info = build_torque_scene(**scene)
@@ -92,6 +92,7 @@ def run_torque(dt="auto", duration=2e-3, force_dt=False, output=None, frame_ever
     t0 = time.perf_counter()
     try:
         sim.run(n_steps=n_total - n_sample, writer=writer, frame_every=frame_every, progress=progress)
+        bulk_steps, bulk_wall = sim.steps_run, sim.wall_time
         # the last n_sample steps one at a time, sampling the centroid node's ω_z
         samples = np.empty(n_sample)
         for k in range(n_sample):
@@ -117,7 +118,9 @@ def run_torque(dt="auto", duration=2e-3, force_dt=False, output=None, frame_ever
     return {
         "scene": "torque", "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit,
         "steps": sim.state.step, "time": sim.state.time, "wall_time_s": wall,
-        "steps_per_second": sim.state.step / wall,
+        "steps_per_second": bulk_steps / bulk_wall if bulk_wall > 0 else None,
+        "steps_per_second_note": "compiled loop, first phase (before the step-by-step sampling), "
+                                 + ("with" if output else "without") + " trajectory output",
         "omega_theory": omega_th, "omega_body": float(omega_body[2]),
         "omega_body_relative_error": abs(omega_body[2] - omega_th) / omega_th,
         "omega_centroid_node": omega_c,
@@ -136,7 +139,7 @@ def run_torque(dt="auto", duration=2e-3, force_dt=False, output=None, frame_ever
 def main(argv=None) -> int:
     ap = scene_parser("python -m prism.scenes.torque", "Torque test of one deformable PRISM cube "
                       "(paper section 2.3.1).")
-    ap.add_argument("--duration", type=float, default=2e-3, help="simulated time [s]")
+    ap.add_argument("--duration", type=float, default=1e-2, help="simulated time [s]")
     ap.add_argument("--mass", type=float, default=1000.0, help="cube mass [kg]")
     ap.add_argument("--side", type=float, default=1.0, help="cube side [m]")
     ap.add_argument("--young", type=float, default=1e12, help="Young's modulus [Pa]")
@@ -169,7 +172,7 @@ def main(argv=None) -> int:
         f"  omega centroid node, period average = {r['omega_centroid_node_period_average']:.8f} 1/s   "
         f"rel. error {r['omega_centroid_node_period_average_relative_error']:.2e} "
         f"(period {r['centroid_oscillation_period_s']:.3g} s)",
-        f"  wall time {r['wall_time_s']:.3f} s, {r['steps_per_second']:,.0f} steps/s "
+        f"  wall time {r['wall_time_s']:.3f} s; time loop {r['steps_per_second'] or 0:,.0f} steps/s "
         f"(paper's Yade: {PAPER['steps_per_second_one_cube']:,} steps/s)",
     ]
     emit(r, a.json, lines)
