@@ -1,0 +1,596 @@
+"""Exact closest points between the core primitives of swept spheres (Numba kernels).
+
+A PRISM particle is a union of swept spheres: a node is a sphere around a point, a connection a
+capsule around a segment, a pfacet a rounded triangle around a triangle. Two swept spheres of radii
+``r1``, ``r2`` touch when the distance between their *core* primitives is below ``r1 + r2``; the
+closest points of the cores give the overlap, the normal and the contact point
+(:func:`swept_sphere_contact`).
+
+All public kernels are ``@njit(cache=True)`` scalar code in float64. Point arguments are 1-D float64
+arrays of length 3 (only read, never written); nothing is allocated; results are flat tuples of floats
+(and one int). ``d2`` is always the *squared* distance ``|q − p|²`` recomputed from the returned
+points, so the points reproduce it exactly.
+
+Conventions
+-----------
+Segments
+    A point of segment ``(a, b)`` is ``(1 − t)·a + t·b`` with ``t ∈ [0, 1]`` (``t = 0`` gives ``a`` and
+    ``t = 1`` gives ``b`` bit-exactly). A zero-length segment (``a == b``) is the point ``a``, ``t = 0``.
+Triangles
+    A point of triangle ``(a, b, c)`` is ``u·a + v·b + w·c`` with ``u, v, w ≥ 0``, ``u + v + w = 1``
+    (to round-off). A triangle is treated as *degenerate* when its height is below ``1e-12`` times its
+    longest edge (``|ab × ac|² ≤ 1e-24·max|edge|⁴``, which includes zero area, coincident vertices and
+    collinear vertices): it is then the union of its three edges, and nothing is divided by its area.
+Voronoi region codes of :func:`closest_point_triangle` (Ericson, *Real-Time Collision Detection*
+    §5.1.5): 0 face interior, 1/2/3 vertex a/b/c, 4/5/6 edge ab/bc/ca. The code names the feature
+    whose relative interior holds the closest point ``q``; a point exactly on a region boundary gets
+    the lower-dimensional feature (a point on edge ab is region 4, not 0; the corner of a vertex
+    region is the vertex), as Ericson's ``<=`` tests do.
+Parallel segments (:func:`closest_segment_segment`)
+    Segments whose directions make an angle with ``sin θ ≤ 1e-13`` (tested on ``|d1 × d2|``, which
+    is accurate for nearly parallel directions) are treated as parallel. When their projections
+    overlap, every point of the overlap has the same distance to the other segment, so the kernel
+    returns the pair at the **midpoint of the overlap interval** (measured on the first segment,
+    the second point is its projection). This is deterministic, symmetric in the roles of the two
+    endpoints of either segment, and continuous while one segment slides along the other; when the
+    overlap shrinks to a point it joins continuously the endpoint-to-endpoint pair of disjoint
+    parallel segments. Collinear segments are a special case (overlap → ``d2 = 0`` at the overlap's
+    midpoint).
+Segment parallel to a triangle (:func:`closest_segment_triangle`)
+    By the same rule, a segment parallel to a (non-degenerate) triangle's plane (``sin ≤ 1e-13``)
+    whose projection meets the triangle returns the midpoint of the part of the segment lying over
+    the triangle, and the projection of that point onto the triangle (also for a segment lying in
+    the plane: then ``d2 = 0``).
+Ties
+    Candidate pairs are evaluated in a fixed order (given in each kernel's docstring). A later
+    candidate replaces the best so far only if its ``d2`` is smaller by more than a round-off
+    margin (``1e-14·d·S + 1e-28·S²``, ``S`` the size plus position scale of the configuration), or
+    if it ties within that margin and comes from the parallel overlap-midpoint rule while the best
+    does not. Exact ties and ties blurred by rounding are therefore broken the same way (the earlier
+    candidate wins, midpoint pairs are preferred), which keeps the choice reproducible under rigid
+    motions; the returned ``d2`` exceeds the true minimum by at most the margin.
+
+All kernels return finite numbers for finite input (degenerate primitives included).
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+__all__ = ["closest_point_segment", "closest_segment_segment", "closest_point_triangle",
+           "closest_segment_triangle", "closest_triangle_triangle", "swept_sphere_contact",
+           "REGION_FACE", "REGION_VERTEX_A", "REGION_VERTEX_B", "REGION_VERTEX_C",
+           "REGION_EDGE_AB", "REGION_EDGE_BC", "REGION_EDGE_CA"]
+
+#: region codes of :func:`closest_point_triangle`
+REGION_FACE = 0
+REGION_VERTEX_A = 1
+REGION_VERTEX_B = 2
+REGION_VERTEX_C = 3
+REGION_EDGE_AB = 4
+REGION_EDGE_BC = 5
+REGION_EDGE_CA = 6
+
+_PAR_SIN2 = 1e-26      # sin² of the angle below which directions count as parallel
+_AREA_TOL = 1e-24      # |ab × ac|² ≤ _AREA_TOL · max|edge|⁴  →  degenerate triangle
+_TIE_EPS = 1e-14       # tie margin on d2: _TIE_EPS·d·S + _TIE_ABS·S² (S: size and position scale)
+_TIE_ABS = 1e-28
+
+
+# ----------------------------------------------------------------------------- scalar helpers
+@njit(cache=True, inline="always")
+def _clamp01(x):
+    if x < 0.0:
+        return 0.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit(cache=True, inline="always")
+def _dot(ax, ay, az, bx, by, bz):
+    return ax * bx + ay * by + az * bz
+
+
+@njit(cache=True, inline="always")
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(cache=True, inline="always")
+def _margin(best, scale2):
+    """Round-off margin of a squared distance ``best`` in a configuration of squared scale S²."""
+    return _TIE_EPS * math.sqrt(best * scale2) + _TIE_ABS * scale2
+
+
+@njit(cache=True, inline="always")
+def _better(d2, par, best, best_par, scale2):
+    """Does candidate (d2, par) replace the best so far (best, best_par)?
+
+    Yes if it is smaller beyond round-off, or if it ties within round-off and comes from the
+    parallel overlap-midpoint rule while the best does not.
+    """
+    m = _margin(best, scale2)
+    return d2 < best - m or (par and not best_par and d2 <= best + m)
+
+
+@njit(cache=True)
+def _pt_seg(px, py, pz, ax, ay, az, bx, by, bz):
+    """Closest point of segment ab to p → (t, qx, qy, qz, d2)."""
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    dd = _dot(dx, dy, dz, dx, dy, dz)
+    t = 0.0
+    if dd > 0.0:
+        t = _clamp01(_dot(px - ax, py - ay, pz - az, dx, dy, dz) / dd)
+    s = 1.0 - t
+    qx, qy, qz = s * ax + t * bx, s * ay + t * by, s * az + t * bz
+    ex, ey, ez = px - qx, py - qy, pz - qz
+    return t, qx, qy, qz, _dot(ex, ey, ez, ex, ey, ez)
+
+
+@njit(cache=True)
+def _seg_seg(a0x, a0y, a0z, a1x, a1y, a1z, b0x, b0y, b0z, b1x, b1y, b1z):
+    """Closest points of segments a0a1 and b0b1 → (s, t, px, py, pz, qx, qy, qz, d2, par).
+
+    ``par`` is True when the pair comes from the overlap-midpoint rule of parallel segments.
+    """
+    par = False
+    d1x, d1y, d1z = a1x - a0x, a1y - a0y, a1z - a0z
+    d2x, d2y, d2z = b1x - b0x, b1y - b0y, b1z - b0z
+    rx, ry, rz = a0x - b0x, a0y - b0y, a0z - b0z
+    a = _dot(d1x, d1y, d1z, d1x, d1y, d1z)
+    e = _dot(d2x, d2y, d2z, d2x, d2y, d2z)
+    f = _dot(d2x, d2y, d2z, rx, ry, rz)
+    s = 0.0
+    t = 0.0
+    if a <= 0.0:
+        if e > 0.0:
+            t = _clamp01(f / e)
+    elif e <= 0.0:
+        s = _clamp01(-_dot(d1x, d1y, d1z, rx, ry, rz) / a)
+    else:
+        c = _dot(d1x, d1y, d1z, rx, ry, rz)
+        b = _dot(d1x, d1y, d1z, d2x, d2y, d2z)
+        nx, ny, nz = _cross(d1x, d1y, d1z, d2x, d2y, d2z)
+        nn = _dot(nx, ny, nz, nx, ny, nz)
+        if nn > _PAR_SIN2 * a * e:
+            # line–line parameter s = n·(d2 × r)/|n|² (the cross-product form of Ericson's
+            # (bf − ce)/(ae − b²), better conditioned), then Ericson's clamping sequence
+            cx, cy, cz = _cross(d2x, d2y, d2z, rx, ry, rz)
+            s = _clamp01(_dot(nx, ny, nz, cx, cy, cz) / nn)
+            tnom = b * s + f
+            if tnom < 0.0:
+                t = 0.0
+                s = _clamp01(-c / a)
+            elif tnom > e:
+                t = 1.0
+                s = _clamp01((b - c) / a)
+            else:
+                t = tnom / e
+        else:
+            # parallel: parameters of b0 and b1 on the first segment's line
+            sb0 = -c / a
+            sb1 = (b - c) / a
+            lo = min(sb0, sb1)
+            hi = max(sb0, sb1)
+            olo = max(lo, 0.0)
+            ohi = min(hi, 1.0)
+            if olo <= ohi:
+                s = 0.5 * (olo + ohi)      # midpoint of the overlap
+                par = True
+            elif hi < 0.0:
+                s = 0.0
+            else:
+                s = 1.0
+            t = _clamp01((b * s + f) / e)
+    s1 = 1.0 - s
+    t1 = 1.0 - t
+    px, py, pz = s1 * a0x + s * a1x, s1 * a0y + s * a1y, s1 * a0z + s * a1z
+    qx, qy, qz = t1 * b0x + t * b1x, t1 * b0y + t * b1y, t1 * b0z + t * b1z
+    ex, ey, ez = qx - px, qy - py, qz - pz
+    return s, t, px, py, pz, qx, qy, qz, _dot(ex, ey, ez, ex, ey, ez), par
+
+
+@njit(cache=True, inline="always")
+def _max_edge2(abx, aby, abz, acx, acy, acz, bcx, bcy, bcz):
+    return max(_dot(abx, aby, abz, abx, aby, abz), _dot(acx, acy, acz, acx, acy, acz),
+               _dot(bcx, bcy, bcz, bcx, bcy, bcz))
+
+
+@njit(cache=True)
+def _edge_bary(k, t):
+    """Barycentrics (u, v, w) of parameter t on edge k (0: a→b, 1: b→c, 2: c→a)."""
+    if k == 0:
+        return 1.0 - t, t, 0.0
+    if k == 1:
+        return 0.0, 1.0 - t, t
+    return t, 0.0, 1.0 - t
+
+
+@njit(cache=True)
+def _edge_region(k, t):
+    if k == 0:
+        return 1 if t <= 0.0 else (2 if t >= 1.0 else 4)
+    if k == 1:
+        return 2 if t <= 0.0 else (3 if t >= 1.0 else 5)
+    return 3 if t <= 0.0 else (1 if t >= 1.0 else 6)
+
+
+@njit(cache=True)
+def _pt_tri(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """Closest point of triangle abc to p → (u, v, w, qx, qy, qz, d2, region)."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    bcx, bcy, bcz = cx - bx, cy - by, cz - bz
+    nx, ny, nz = _cross(abx, aby, abz, acx, acy, acz)
+    nn = _dot(nx, ny, nz, nx, ny, nz)
+    l2 = _max_edge2(abx, aby, abz, acx, acy, acz, bcx, bcy, bcz)
+    if nn > _AREA_TOL * l2 * l2:
+        # orthogonal projection p' of p on the plane, then the unnormalised barycentrics of p'
+        # (Ericson's va, vb, vc) as triple products; p' rather than p keeps their round-off small
+        h = _dot(nx, ny, nz, px - ax, py - ay, pz - az) / nn
+        sx, sy, sz = px - h * nx, py - h * ny, pz - h * nz
+        kx, ky, kz = _cross(abx, aby, abz, sx - ax, sy - ay, sz - az)
+        vc = _dot(nx, ny, nz, kx, ky, kz)
+        kx, ky, kz = _cross(sx - ax, sy - ay, sz - az, acx, acy, acz)
+        vb = _dot(nx, ny, nz, kx, ky, kz)
+        kx, ky, kz = _cross(bcx, bcy, bcz, sx - bx, sy - by, sz - bz)
+        va = _dot(nx, ny, nz, kx, ky, kz)
+        if va > 0.0 and vb > 0.0 and vc > 0.0:
+            sm = va + vb + vc
+            u, v, w = va / sm, vb / sm, vc / sm
+            # q from the barycentrics (not p' itself): exactly on the triangle even when the
+            # normal of a thin triangle is inaccurate, and the error is then along the face
+            qx, qy, qz = u * ax + v * bx + w * cx, u * ay + v * by + w * cy, u * az + v * bz + w * cz
+            ex, ey, ez = px - qx, py - qy, pz - qz
+            return u, v, w, qx, qy, qz, _dot(ex, ey, ez, ex, ey, ez), 0
+    # projection outside (or on the boundary of) the triangle, or degenerate triangle:
+    # the closest point is on the boundary — closest of the edges ab, bc, ca (first wins ties)
+    t, qx, qy, qz, d2 = _pt_seg(px, py, pz, ax, ay, az, bx, by, bz)
+    k = 0
+    t2, rx, ry, rz, e2 = _pt_seg(px, py, pz, bx, by, bz, cx, cy, cz)
+    if e2 < d2:
+        t, qx, qy, qz, d2, k = t2, rx, ry, rz, e2, 1
+    t2, rx, ry, rz, e2 = _pt_seg(px, py, pz, cx, cy, cz, ax, ay, az)
+    if e2 < d2:
+        t, qx, qy, qz, d2, k = t2, rx, ry, rz, e2, 2
+    u, v, w = _edge_bary(k, t)
+    return u, v, w, qx, qy, qz, d2, _edge_region(k, t)
+
+
+@njit(cache=True, inline="always")
+def _clip(lo, hi, f0, f1):
+    """Restrict [lo, hi] to where f0 + s(f1 − f0) ≥ 0."""
+    if f0 < 0.0:
+        if f1 < 0.0:
+            return 2.0, -1.0
+        return max(lo, f0 / (f0 - f1)), hi
+    if f1 < 0.0:
+        return lo, min(hi, f0 / (f0 - f1))
+    return lo, hi
+
+
+@njit(cache=True)
+def _seg_plane_cross(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz,
+                     nx, ny, nz, nn):
+    """Proper crossing of segment a0a1 through non-degenerate triangle abc (normal n, nn = |n|²).
+
+    Returns (hit, s, u, v, w, x, y, z); segments parallel to the plane (sin ≤ 1e-13, including
+    segments lying in it) never hit here.
+    """
+    h0 = _dot(nx, ny, nz, a0x - ax, a0y - ay, a0z - az)
+    h1 = _dot(nx, ny, nz, a1x - ax, a1y - ay, a1z - az)
+    if (h0 > 0.0 and h1 > 0.0) or (h0 < 0.0 and h1 < 0.0):
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    dx, dy, dz = a1x - a0x, a1y - a0y, a1z - a0z
+    dh = h1 - h0
+    if dh * dh <= _PAR_SIN2 * nn * _dot(dx, dy, dz, dx, dy, dz):
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    s = _clamp01(h0 / (h0 - h1))
+    s1 = 1.0 - s
+    x, y, z = s1 * a0x + s * a1x, s1 * a0y + s * a1y, s1 * a0z + s * a1z
+    kx, ky, kz = _cross(bx - ax, by - ay, bz - az, x - ax, y - ay, z - az)
+    vc = _dot(nx, ny, nz, kx, ky, kz)
+    kx, ky, kz = _cross(x - ax, y - ay, z - az, cx - ax, cy - ay, cz - az)
+    vb = _dot(nx, ny, nz, kx, ky, kz)
+    kx, ky, kz = _cross(cx - bx, cy - by, cz - bz, x - bx, y - by, z - bz)
+    va = _dot(nx, ny, nz, kx, ky, kz)
+    if va >= 0.0 and vb >= 0.0 and vc >= 0.0:
+        sm = va + vb + vc
+        if sm > 0.0:
+            return True, s, va / sm, vb / sm, vc / sm, x, y, z
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True)
+def _seg_tri(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """Closest points of segment a0a1 and triangle abc → (s, u, v, w, p…, q…, d2)."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    bcx, bcy, bcz = cx - bx, cy - by, cz - bz
+    nx, ny, nz = _cross(abx, aby, abz, acx, acy, acz)
+    nn = _dot(nx, ny, nz, nx, ny, nz)
+    l2 = _max_edge2(abx, aby, abz, acx, acy, acz, bcx, bcy, bcz)
+    dx, dy, dz = a1x - a0x, a1y - a0y, a1z - a0z
+    dd = _dot(dx, dy, dz, dx, dy, dz)
+    if nn > _AREA_TOL * l2 * l2 and dd > 0.0:
+        h0 = _dot(nx, ny, nz, a0x - ax, a0y - ay, a0z - az)
+        h1 = _dot(nx, ny, nz, a1x - ax, a1y - ay, a1z - az)
+        dh = h1 - h0
+        if dh * dh <= _PAR_SIN2 * nn * dd:
+            # parallel to the plane: the part of the segment over the triangle, by clipping the
+            # (affine in s) barycentric numerators of the projected point to ≥ 0
+            kx, ky, kz = _cross(abx, aby, abz, a0x - ax, a0y - ay, a0z - az)
+            vc0 = _dot(nx, ny, nz, kx, ky, kz)
+            kx, ky, kz = _cross(a0x - ax, a0y - ay, a0z - az, acx, acy, acz)
+            vb0 = _dot(nx, ny, nz, kx, ky, kz)
+            kx, ky, kz = _cross(bcx, bcy, bcz, a0x - bx, a0y - by, a0z - bz)
+            va0 = _dot(nx, ny, nz, kx, ky, kz)
+            kx, ky, kz = _cross(abx, aby, abz, a1x - ax, a1y - ay, a1z - az)
+            vc1 = _dot(nx, ny, nz, kx, ky, kz)
+            kx, ky, kz = _cross(a1x - ax, a1y - ay, a1z - az, acx, acy, acz)
+            vb1 = _dot(nx, ny, nz, kx, ky, kz)
+            kx, ky, kz = _cross(bcx, bcy, bcz, a1x - bx, a1y - by, a1z - bz)
+            va1 = _dot(nx, ny, nz, kx, ky, kz)
+            lo, hi = _clip(0.0, 1.0, va0, va1)
+            lo, hi = _clip(lo, hi, vb0, vb1)
+            lo, hi = _clip(lo, hi, vc0, vc1)
+            if lo <= hi:
+                s = 0.5 * (lo + hi)
+                s1 = 1.0 - s
+                fa = max(s1 * va0 + s * va1, 0.0)
+                fb = max(s1 * vb0 + s * vb1, 0.0)
+                fc = max(s1 * vc0 + s * vc1, 0.0)
+                sm = fa + fb + fc
+                if sm > 0.0:
+                    px, py, pz = s1 * a0x + s * a1x, s1 * a0y + s * a1y, s1 * a0z + s * a1z
+                    u, v, w = fa / sm, fb / sm, fc / sm
+                    qx = u * ax + v * bx + w * cx
+                    qy = u * ay + v * by + w * cy
+                    qz = u * az + v * bz + w * cz
+                    ex, ey, ez = qx - px, qy - py, qz - pz
+                    return s, u, v, w, px, py, pz, qx, qy, qz, _dot(ex, ey, ez, ex, ey, ez)
+        else:
+            hit, s, u, v, w, x, y, z = _seg_plane_cross(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az,
+                                                        bx, by, bz, cx, cy, cz, nx, ny, nz, nn)
+            if hit:
+                return s, u, v, w, x, y, z, x, y, z, 0.0
+    scale2 = dd + l2 + _dot(a0x, a0y, a0z, a0x, a0y, a0z) + _dot(ax, ay, az, ax, ay, az)
+    X = (ax, bx, cx)
+    Y = (ay, by, cy)
+    Z = (az, bz, cz)
+    # segment against the edges ab, bc, ca
+    best = math.inf
+    best_par = False
+    s = u = v = w = px = py = pz = qx = qy = qz = 0.0
+    for k in range(3):
+        k2 = (k + 1) % 3
+        s2, t2, rx, ry, rz, gx, gy, gz, e2, par = _seg_seg(a0x, a0y, a0z, a1x, a1y, a1z,
+                                                           X[k], Y[k], Z[k], X[k2], Y[k2], Z[k2])
+        if k == 0 or _better(e2, par, best, best_par, scale2):
+            best, best_par, s, px, py, pz, qx, qy, qz = e2, par, s2, rx, ry, rz, gx, gy, gz
+            u, v, w = _edge_bary(k, t2)
+    # the endpoints a0, a1 against the triangle
+    u2, v2, w2, gx, gy, gz, e2, _ = _pt_tri(a0x, a0y, a0z, ax, ay, az, bx, by, bz, cx, cy, cz)
+    if _better(e2, False, best, best_par, scale2):
+        s, u, v, w, px, py, pz, qx, qy, qz, best = 0.0, u2, v2, w2, a0x, a0y, a0z, gx, gy, gz, e2
+    u2, v2, w2, gx, gy, gz, e2, _ = _pt_tri(a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz)
+    if _better(e2, False, best, best_par, scale2):
+        s, u, v, w, px, py, pz, qx, qy, qz, best = 1.0, u2, v2, w2, a1x, a1y, a1z, gx, gy, gz, e2
+    return s, u, v, w, px, py, pz, qx, qy, qz, best
+
+
+@njit(cache=True)
+def _tri_tri(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz, ex, ey, ez, fx, fy, fz):
+    """Closest points of triangles abc and def → (u1, v1, w1, u2, v2, w2, p…, q…, d2)."""
+    n1x, n1y, n1z = _cross(bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az)
+    nn1 = _dot(n1x, n1y, n1z, n1x, n1y, n1z)
+    l21 = _max_edge2(bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az, cx - bx, cy - by, cz - bz)
+    n2x, n2y, n2z = _cross(ex - dx, ey - dy, ez - dz, fx - dx, fy - dy, fz - dz)
+    nn2 = _dot(n2x, n2y, n2z, n2x, n2y, n2z)
+    l22 = _max_edge2(ex - dx, ey - dy, ez - dz, fx - dx, fy - dy, fz - dz, fx - ex, fy - ey, fz - ez)
+    ok1 = nn1 > _AREA_TOL * l21 * l21
+    ok2 = nn2 > _AREA_TOL * l22 * l22
+    X1 = (ax, bx, cx)
+    Y1 = (ay, by, cy)
+    Z1 = (az, bz, cz)
+    X2 = (dx, ex, fx)
+    Y2 = (dy, ey, fy)
+    Z2 = (dz, ez, fz)
+
+    # 1. intersection: an edge of one triangle crossing the other (skipped when one triangle lies
+    #    strictly on one side of the other's plane)
+    sep = False
+    if ok1:
+        h0 = _dot(n1x, n1y, n1z, dx - ax, dy - ay, dz - az)
+        h1 = _dot(n1x, n1y, n1z, ex - ax, ey - ay, ez - az)
+        h2 = _dot(n1x, n1y, n1z, fx - ax, fy - ay, fz - az)
+        sep = (h0 > 0.0 and h1 > 0.0 and h2 > 0.0) or (h0 < 0.0 and h1 < 0.0 and h2 < 0.0)
+    if ok2 and not sep:
+        h0 = _dot(n2x, n2y, n2z, ax - dx, ay - dy, az - dz)
+        h1 = _dot(n2x, n2y, n2z, bx - dx, by - dy, bz - dz)
+        h2 = _dot(n2x, n2y, n2z, cx - dx, cy - dy, cz - dz)
+        sep = (h0 > 0.0 and h1 > 0.0 and h2 > 0.0) or (h0 < 0.0 and h1 < 0.0 and h2 < 0.0)
+    if not sep:
+        if ok2:
+            for k in range(3):
+                k2 = (k + 1) % 3
+                hit, s, u, v, w, x, y, z = _seg_plane_cross(
+                    X1[k], Y1[k], Z1[k], X1[k2], Y1[k2], Z1[k2],
+                    dx, dy, dz, ex, ey, ez, fx, fy, fz, n2x, n2y, n2z, nn2)
+                if hit:
+                    u1, v1, w1 = _edge_bary(k, s)
+                    return u1, v1, w1, u, v, w, x, y, z, x, y, z, 0.0
+        if ok1:
+            for k in range(3):
+                k2 = (k + 1) % 3
+                hit, s, u, v, w, x, y, z = _seg_plane_cross(
+                    X2[k], Y2[k], Z2[k], X2[k2], Y2[k2], Z2[k2],
+                    ax, ay, az, bx, by, bz, cx, cy, cz, n1x, n1y, n1z, nn1)
+                if hit:
+                    u2, v2, w2 = _edge_bary(k, s)
+                    return u, v, w, u2, v2, w2, x, y, z, x, y, z, 0.0
+
+    scale2 = l21 + l22 + _dot(ax, ay, az, ax, ay, az) + _dot(dx, dy, dz, dx, dy, dz)
+    best = math.inf
+    best_par = False
+    u1 = v1 = w1 = u2 = v2 = w2 = 0.0
+    px = py = pz = qx = qy = qz = 0.0
+    # 2. the nine edge pairs, (ab, bc, ca) × (de, ef, fd), row-major
+    for i in range(3):
+        i2 = (i + 1) % 3
+        for j in range(3):
+            j2 = (j + 1) % 3
+            s, t, rx, ry, rz, gx, gy, gz, e2, par = _seg_seg(
+                X1[i], Y1[i], Z1[i], X1[i2], Y1[i2], Z1[i2],
+                X2[j], Y2[j], Z2[j], X2[j2], Y2[j2], Z2[j2])
+            if (i == 0 and j == 0) or _better(e2, par, best, best_par, scale2):
+                best, best_par, px, py, pz, qx, qy, qz = e2, par, rx, ry, rz, gx, gy, gz
+                u1, v1, w1 = _edge_bary(i, s)
+                u2, v2, w2 = _edge_bary(j, t)
+    # 3. the vertices a, b, c against def, then d, e, f against abc
+    for k in range(3):
+        u, v, w, gx, gy, gz, e2, _ = _pt_tri(X1[k], Y1[k], Z1[k],
+                                             dx, dy, dz, ex, ey, ez, fx, fy, fz)
+        if _better(e2, False, best, best_par, scale2):
+            best, px, py, pz, qx, qy, qz = e2, X1[k], Y1[k], Z1[k], gx, gy, gz
+            u1, v1, w1 = _edge_bary(k, 0.0)
+            u2, v2, w2 = u, v, w
+    for k in range(3):
+        u, v, w, gx, gy, gz, e2, _ = _pt_tri(X2[k], Y2[k], Z2[k],
+                                             ax, ay, az, bx, by, bz, cx, cy, cz)
+        if _better(e2, False, best, best_par, scale2):
+            best, px, py, pz, qx, qy, qz = e2, gx, gy, gz, X2[k], Y2[k], Z2[k]
+            u1, v1, w1 = u, v, w
+            u2, v2, w2 = _edge_bary(k, 0.0)
+    return u1, v1, w1, u2, v2, w2, px, py, pz, qx, qy, qz, best
+
+
+# ----------------------------------------------------------------------------- public kernels
+@njit(cache=True)
+def closest_point_segment(p, a, b):
+    """Closest point of segment ``ab`` to point ``p``.
+
+    Returns ``(t, qx, qy, qz, d2)`` with ``q = (1 − t)·a + t·b``, ``t ∈ [0, 1]`` and
+    ``d2 = |p − q|²``. A zero-length segment (``a == b``) gives ``t = 0``, ``q = a``.
+    """
+    return _pt_seg(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2])
+
+
+@njit(cache=True)
+def closest_segment_segment(a0, a1, b0, b1):
+    """Closest points of segments ``a0a1`` and ``b0b1`` (Ericson §5.1.9).
+
+    Returns ``(s, t, px, py, pz, qx, qy, qz, d2)`` with ``p = (1 − s)·a0 + s·a1`` on the first
+    segment, ``q = (1 − t)·b0 + t·b1`` on the second, ``s, t ∈ [0, 1]``, ``d2 = |q − p|²``.
+
+    * Zero-length segments are points (their parameter is 0; both degenerate → ``s = t = 0``).
+    * Non-parallel segments: the unique closest pair; the line–line solution uses
+      ``s = n·(d2 × r)/|n|²`` with ``n = d1 × d2`` followed by Ericson's clamping sequence.
+    * Parallel segments (``sin θ ≤ 1e-13``) whose projections overlap: the pair at the **midpoint of
+      the overlap interval** (on the first segment; ``q`` is its projection on the second), which is
+      continuous while the segments slide along each other. Disjoint parallel segments: the pair of
+      nearest endpoints (``s`` = 0 or 1 and the projection of that endpoint).
+    """
+    s, t, px, py, pz, qx, qy, qz, d2, _ = _seg_seg(a0[0], a0[1], a0[2], a1[0], a1[1], a1[2],
+                                                   b0[0], b0[1], b0[2], b1[0], b1[1], b1[2])
+    return s, t, px, py, pz, qx, qy, qz, d2
+
+
+@njit(cache=True)
+def closest_point_triangle(p, a, b, c):
+    """Closest point of triangle ``abc`` to point ``p`` (Ericson §5.1.5 Voronoi regions).
+
+    Returns ``(u, v, w, qx, qy, qz, d2, region)`` with ``q = u·a + v·b + w·c`` (``u, v, w ≥ 0``,
+    ``u + v + w = 1``), ``d2 = |p − q|²`` and the Voronoi region of ``p``: 0 face interior,
+    1/2/3 vertex a/b/c, 4/5/6 edge ab/bc/ca. Points on a region boundary get the lower-dimensional
+    feature (a point on edge ab → 4, on vertex b → 2).
+
+    Face region: the barycentrics of the orthogonal projection ``p'`` come from triple products
+    ``n·(ab × ap')`` etc. (``n = ab × ac``) normalised to sum 1, and ``q`` is their combination of
+    the vertices (for a thin triangle this stays on the triangle although its normal, hence ``p'``,
+    is less accurate). Otherwise the
+    closest point lies on the boundary and is the closest of the edges ab, bc, ca (first wins ties).
+    A degenerate triangle (height ≤ 1e-12 × longest edge, zero area in particular) is treated as
+    its three edges only, so no NaN is produced; its region codes are the vertex/edge codes.
+    """
+    return _pt_tri(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
+
+
+@njit(cache=True)
+def closest_segment_triangle(a0, a1, a, b, c):
+    """Closest points of segment ``a0a1`` and triangle ``abc``.
+
+    Returns ``(s, u, v, w, px, py, pz, qx, qy, qz, d2)``: ``p = (1 − s)·a0 + s·a1`` on the
+    segment, ``q = u·a + v·b + w·c`` on the triangle, ``d2 = |q − p|²``.
+
+    Candidates, in this order (a later one wins only if smaller beyond round-off, or if it ties and
+    is an overlap-midpoint pair of a segment parallel to an edge):
+
+    1. the segment parallel to the (non-degenerate) triangle's plane with its projection meeting the
+       triangle: the midpoint of the part of the segment over the triangle and its projection
+       (as a barycentric combination; optimal, returned at once; ``d2 = 0`` for a segment lying in
+       the plane across the triangle);
+       otherwise the segment crossing the plane inside the triangle: ``p = q`` = the intersection
+       point, ``d2 = 0`` (returned at once);
+    2. the segment against the edges ab, bc, ca (:func:`closest_segment_segment`, so a segment
+       parallel to an edge gets the overlap-midpoint pair);
+    3. the endpoints a0, a1 against the triangle (:func:`closest_point_triangle`).
+
+    Degenerate triangles use only 2–3 (their edges); a zero-length segment is the point a0 (``s = 0``).
+    """
+    return _seg_tri(a0[0], a0[1], a0[2], a1[0], a1[1], a1[2],
+                    a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
+
+
+@njit(cache=True)
+def closest_triangle_triangle(a, b, c, d, e, f):
+    """Closest points of triangles ``abc`` and ``def``.
+
+    Returns ``(u1, v1, w1, u2, v2, w2, px, py, pz, qx, qy, qz, d2)``: ``p = u1·a + v1·b + w1·c``,
+    ``q = u2·d + v2·e + w2·f``, ``d2 = |q − p|²``.
+
+    Candidates, in this order (a later one wins only if smaller beyond round-off, or if it ties and
+    is an overlap-midpoint pair of parallel edges):
+
+    1. intersection: the first of the edges ab, bc, ca crossing def, then of de, ef, fd crossing abc
+       (skipped when all vertices of one triangle are strictly on one side of the other's plane):
+       ``p = q`` = the crossing point, ``d2 = 0``, returned at once. Edges lying in the other
+       triangle's plane do not count as crossings; coplanar overlaps are found by 2–3 (``d2 = 0``);
+    2. the nine edge pairs (ab, bc, ca) × (de, ef, fd), row-major (parallel edges get the
+       overlap-midpoint pair of :func:`closest_segment_segment`);
+    3. the vertices a, b, c against def, then d, e, f against abc.
+
+    The distance is exact for any configuration; for parallel faces over each other (a continuum of
+    closest pairs) the pair is chosen by this order, not by a midpoint rule. Degenerate triangles
+    take part through their edges and vertices only.
+    """
+    return _tri_tri(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2],
+                    d[0], d[1], d[2], e[0], e[1], e[2], f[0], f[1], f[2])
+
+
+@njit(cache=True)
+def swept_sphere_contact(px, py, pz, qx, qy, qz, r1, r2):
+    """Contact geometry of two swept spheres from the closest points of their cores.
+
+    ``p`` is the closest point on primitive 1 (radius ``r1``), ``q`` on primitive 2 (radius ``r2``).
+    Returns ``(overlap, nx, ny, nz, cx, cy, cz)``:
+
+    * ``overlap = r1 + r2 − |q − p|`` (positive: the swept spheres interpenetrate; negative: gap);
+    * ``n = (q − p)/|q − p|``, the unit normal from 1 to 2 (force on 2 is along +n when pushed apart);
+    * ``c = ((p + r1·n) + (q − r2·n))/2``, midway between the two surface points (inside both
+      bodies when they overlap, in the gap otherwise).
+
+    If ``|q − p| = 0`` (the cores touch or intersect, so no normal follows from the closest points)
+    the kernel returns ``n = (0, 0, 0)``, ``overlap = r1 + r2`` and ``c = (p + q)/2``; the caller must
+    then supply a normal (e.g. from the previous step or the centroid line).
+    """
+    dx, dy, dz = qx - px, qy - py, qz - pz
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    mx, my, mz = 0.5 * (px + qx), 0.5 * (py + qy), 0.5 * (pz + qz)
+    if not dist > 0.0:
+        return r1 + r2, 0.0, 0.0, 0.0, mx, my, mz
+    nx, ny, nz = dx / dist, dy / dist, dz / dist
+    h = 0.5 * (r1 - r2)
+    return r1 + r2 - dist, nx, ny, nz, mx + h * nx, my + h * ny, mz + h * nz
