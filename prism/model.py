@@ -17,9 +17,13 @@ Bond conventions
 ----------------
 A bond joins ``bond_nodes[b] = (i, j)``. ``bond_attach[b, 0]`` and ``bond_attach[b, 1]`` are the
 vectors from node i and node j to the bond's rest midpoint, in each node's body frame;
-``bond_rot0[b]`` is the rest relative rotation ``conj(q_i) ⊗ q_j``. ``bond_surface[b]`` is 1 for
-connections on a particle's surface (hull edges, wires), 0 for interior spokes. Strength limits are
-``+inf`` for unbreakable bonds.
+``bond_rot0[b]`` is the rest relative rotation ``conj(q_i) ⊗ q_j``. Strength limits are ``+inf``
+for unbreakable bonds.
+
+Contact geometry is separate from bonds: ``connection_nodes`` lists the cylindrical grid connections
+that can touch other bodies (a particle's hull edges, wires, a fixed box's edges), whether or not a
+bond runs along them; interior spokes are bonds without a connection. Surface nodes (spheres) are the
+nodes of connections and pfacets, plus nodes that belong to nothing else (free spheres).
 """
 from __future__ import annotations
 
@@ -41,7 +45,9 @@ class Material:
     young: float                 #: Young's modulus E [Pa]
     poisson: float = 0.3         #: Poisson's ratio ν [-]
     density: float = 2500.0      #: [kg/m³]
-    friction_angle: float = 0.0  #: [rad]
+    friction_angle: float = 0.0  #: contact friction angle φ [rad]
+    shear_ratio: float = 0.25    #: contact ks/kn ratio (what Yade calls "poisson" in FrictMat)
+    restitution: float = 1.0     #: contact coefficient of restitution (1: no normal damping)
 
     def __post_init__(self):
         for key in ("young", "density"):
@@ -50,6 +56,10 @@ class Material:
                 raise ValueError(f"material {self.name!r}: {key} must be positive and finite, got {v!r}")
         if not (-1.0 < self.poisson < 0.5):
             raise ValueError(f"material {self.name!r}: poisson must lie in (-1, 0.5), got {self.poisson!r}")
+        if not (0.0 <= self.shear_ratio < np.inf):
+            raise ValueError(f"material {self.name!r}: shear_ratio must be >= 0, got {self.shear_ratio!r}")
+        if not (0.0 <= self.restitution <= 1.0):
+            raise ValueError(f"material {self.name!r}: restitution must lie in [0, 1], got {self.restitution!r}")
         if not (0.0 <= self.friction_angle < 0.5 * np.pi):
             raise ValueError(f"material {self.name!r}: friction_angle must lie in [0, pi/2) rad, "
                              f"got {self.friction_angle!r}")
@@ -85,8 +95,9 @@ class Model:
     bond_attach: np.ndarray        #: (nb, 2, 3) node → rest midpoint, body frames [m]
     bond_rot0: np.ndarray          #: (nb, 4) rest relative rotation conj(q_i) q_j
     bond_strength: np.ndarray      #: (nb, 3) max tension [N], shear [N], bending moment [N m]
-    bond_surface: np.ndarray       #: (nb,) uint8, 1 = surface connection (contact element)
-    # --- pfacets
+    # --- contact geometry: surface connections (cylinders) and pfacets (triangles)
+    connection_nodes: np.ndarray   #: (nc, 2) int64
+    connection_radius: np.ndarray  #: (nc,) [m]
     facet_nodes: np.ndarray        #: (nf, 3) int64, outward winding
     facet_particle: np.ndarray     #: (nf,) int64
     # --- particles (PRISM rocks)
@@ -136,7 +147,7 @@ class Model:
             "node_particle": (n,), "node_fixed": (n,), "bond_kn": (nb,), "bond_ks": (nb,),
             "bond_kr": (nb,), "bond_ktw": (nb,), "bond_length0": (nb,), "bond_radius": (nb,),
             "bond_attach": (nb, 2, 3), "bond_rot0": (nb, 4), "bond_strength": (nb, 3),
-            "bond_surface": (nb,), "gravity": (3,),
+            "gravity": (3,), "connection_radius": (len(self.connection_nodes),),
         }
         for name, shape in expect.items():
             a = getattr(self, name)

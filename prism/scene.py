@@ -40,6 +40,7 @@ class SceneBuilder:
         self._nodes: list[dict] = []
         self._bonds: list[dict] = []
         self._facets: list[tuple] = []
+        self._connections: list[tuple] = []
         self._particles: list[dict] = []
         self._loads: list[dict] = []
         self._names: dict[str, int] = {}
@@ -94,6 +95,7 @@ class SceneBuilder:
                  strength=(np.inf, np.inf, np.inf), surface: bool = True) -> int:
         """An elastic bond between nodes i and j, stiffness from node i's material unless given.
 
+        ``surface=True`` also makes it a contact connection (a cylinder other bodies can touch).
         The rest state is the nodes' positions and orientations at :meth:`build` time.
         """
         n = len(self._nodes)
@@ -101,8 +103,21 @@ class SceneBuilder:
             raise ValueError(f"a bond needs two different existing nodes, got ({i}, {j}) of {n}")
         r = self._nodes[i]["radius"] if radius is None else float(radius)
         self._bonds.append(dict(nodes=(i, j), radius=r, k=(kn, ks, kr, ktw),
-                                strength=np.asarray(strength, float), surface=int(surface)))
+                                strength=np.asarray(strength, float)))
+        if surface:
+            self.add_connection(i, j, r)
         return len(self._bonds) - 1
+
+    def add_connection(self, i: int, j: int, radius: float | None = None) -> int:
+        """A contact connection (cylinder of the given radius between nodes i and j), no bond."""
+        n = len(self._nodes)
+        if not (0 <= i < n and 0 <= j < n) or i == j:
+            raise ValueError(f"a connection needs two different existing nodes, got ({i}, {j}) of {n}")
+        r = self._nodes[i]["radius"] if radius is None else float(radius)
+        if not (np.isfinite(r) and r > 0):
+            raise ValueError(f"connection radius must be positive, got {radius!r}")
+        self._connections.append((min(i, j), max(i, j), r))
+        return len(self._connections) - 1
 
     def add_facet(self, i: int, j: int, k: int, particle: int = NO_PARTICLE) -> int:
         n = len(self._nodes)
@@ -160,6 +175,29 @@ class SceneBuilder:
         self._particles.append(dict(nodes=np.arange(first, len(self._nodes)),
                                     centroid=first + particle.centroid_node))
         return pid
+
+    def add_fixed_box(self, center, size, material: int, radius: float, quaternion=None) -> list[int]:
+        """A fixed closed box of pfacets (ground, walls): 8 fixed nodes, 12 outward pfacets, its hull
+        edges (including face diagonals) as contact connections, no bonds. ``size`` = (a, b, c) [m].
+        Returns its node indices."""
+        from .geometry import box_points
+        from .geometry.polyhedron import hull_topology
+        from scipy.spatial import ConvexHull
+        self._check_material(material)
+        pts = box_points(*size)
+        hull = ConvexHull(pts)
+        facets, edges = hull_topology(pts, hull)
+        q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
+        R = quat_to_matrix(q)
+        c = np.asarray(center, dtype=np.float64)
+        first = len(self._nodes)
+        for x in pts:
+            self.add_node(c + R @ x, radius, material, mass=0.0, fixed=True)
+        for i, j in edges:
+            self.add_connection(first + int(i), first + int(j), radius)
+        for f in facets:
+            self.add_facet(*(first + int(v) for v in f))
+        return list(range(first, first + 8))
 
     def add_load(self, node: int, force, t_start: float, t_end: float, frame_node: int = -1) -> int:
         """A force [N] on ``node`` during ``[t_start, t_end)`` s.
@@ -233,7 +271,8 @@ class SceneBuilder:
             bond_ktw=np.ascontiguousarray(k[:, 3]), bond_length0=L0, bond_radius=radius,
             bond_attach=attach, bond_rot0=np.ascontiguousarray(rot0),
             bond_strength=np.array([b["strength"] for b in self._bonds], dtype=np.float64).reshape(nb, 3),
-            bond_surface=np.array([b["surface"] for b in self._bonds], dtype=np.uint8),
+            connection_nodes=np.array([c[:2] for c in self._connections], dtype=np.int64).reshape(-1, 2),
+            connection_radius=np.array([c[2] for c in self._connections], dtype=np.float64),
             facet_nodes=facets, facet_particle=np.array([f[3] for f in self._facets], dtype=np.int64),
             particle_nodes=offsets,
             particle_node_index=(np.concatenate([d["nodes"] for d in self._particles]).astype(np.int64)

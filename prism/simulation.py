@@ -14,13 +14,27 @@ import time as _time
 import numpy as np
 
 from .geometry.rotation import quat_to_matrix
-from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, advance, compute_forces,
-                                 gravity_potential, kinetic_energies)
+from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
+                                 compute_forces, gravity_potential, kinetic_energies)
 from .integrate.timestep import DEFAULT_SAFETY, critical_time_step
 from .model import Model
 from .state import State
 
-__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge"]
+__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "CONTACTS_PER_NODE"]
+
+#: number of simultaneous contacts per surface node assumed by the critical time step estimate
+CONTACTS_PER_NODE = 2
+
+
+def _empty_contact_args():
+    i1, i2, f1, f2 = (np.zeros(0, np.int64), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)))
+    return (f1, i1, i1, i1, i2, f1, i2, i2, np.zeros((0, 3), np.int64), np.zeros((0, 3), np.int64),
+            np.zeros((0, 3), np.int64), np.zeros((0, 5), np.int64), f1, f1, f1, f1, f2,
+            np.zeros(0, np.uint8), f2, f1, f1, np.zeros((0, 6), np.int64), np.zeros((0, 6)),
+            np.zeros((0, 6)), f2)
+
+
+_EMPTY_CONTACT_ARGS = _empty_contact_args()
 
 
 class TimeStepTooLarge(ValueError):
@@ -39,12 +53,31 @@ class Simulation:
     """A model, its state, the time step and the work arrays of the time loop."""
 
     def __init__(self, model: Model, state: State, dt="auto", safety: float = DEFAULT_SAFETY,
-                 force_dt: bool = False, check_every: int = 100):
+                 force_dt: bool = False, check_every: int = 100, contacts="auto",
+                 contact_margin: float | None = None, collision_groups=None, group_mask=None):
+        """``contacts``: "auto" (a contact engine when the scene has two or more bodies with surface
+        features), True or False. ``contact_margin`` is the Verlet distance [m] (default half the
+        smallest surface radius); ``collision_groups``/``group_mask`` rule pairs out (see
+        :func:`prism.contact.broadphase.sweep_and_prune`)."""
         model.validate()
         if state.pos.shape != (model.n_nodes, 3) or state.bond_broken.shape != (model.n_bonds,):
             raise ValueError("state does not match the model (node or bond counts differ)")
         self.model, self.state = model, state
-        self.critical = critical_time_step(model)
+        self.contacts = None
+        if contacts:
+            from .contact.engine import ContactEngine
+            engine = ContactEngine(model, state.pos, margin=contact_margin, groups=collision_groups,
+                                   group_mask=group_mask)
+            if contacts is True or engine.topology.n_bodies >= 2:
+                self.contacts = engine
+        extra_t = extra_r = None
+        if self.contacts is not None:
+            # contact stiffness estimate: up to CONTACTS_PER_NODE contacts of the stiffest kind on a node;
+            # friction acts at the node radius, so it also loads the node's rotation
+            k = CONTACTS_PER_NODE * self.contacts.max_stiffness_per_node(model.n_nodes)
+            extra_t = 2.0 * k
+            extra_r = 2.0 * k * model.node_radius ** 2
+        self.critical = critical_time_step(model, extra_t, extra_r)
         if isinstance(dt, str):
             if dt != "auto":
                 raise ValueError(f"dt must be a number of seconds or 'auto', got {dt!r}")
@@ -65,7 +98,7 @@ class Simulation:
         self.force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
         self._qhalf = np.zeros((n, 4))
-        self.bond_energy = np.zeros(4)
+        self.bond_energy = np.zeros(6)   # bond axial, shear, bending, twisting, contact, n touching
         self.break_log = np.full((nb, 2), np.nan)
         self._status = np.zeros(4, dtype=np.int64)
         self._acc = np.array([state.work_external, state.dissipated])
@@ -82,21 +115,33 @@ class Simulation:
 
     # ------------------------------------------------------------------ diagnostics
     def update_forces(self) -> None:
-        """Forces and torques at the current state (e.g. after editing it)."""
+        """Forces and torques at the current state (e.g. after editing it). The contact history is
+        kept as it is (no shear increment, no dissipation counted)."""
         m, s = self.model, self.state
-        compute_forces(s.pos, s.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw,
-                       m.bond_length0, m.bond_attach, m.bond_rot0, m.bond_strength, s.bond_broken,
-                       self.force, self.torque, self.bond_energy, s.time, self.break_log)
+        n_cand, cargs, friction, _ = self._contact_args()
+        acc = self._acc.copy()     # a re-evaluation must not count dissipation twice
+        compute_forces(s.pos, s.vel, s.quat, s.angmom, m.node_inertia, m.node_aspherical, m.bond_nodes,
+                       m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
+                       m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
+                       self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc)
+
+    def _contact_args(self):
+        c = self.contacts
+        if c is None:
+            return 0, _EMPTY_CONTACT_ARGS, False, 0.0
+        return c.n_cand, c.kernel_args(), c.friction, c.half_margin
 
     def energies(self) -> dict:
         m, s = self.model, self.state
         et, er = kinetic_energies(m.node_mass, m.node_inertia, m.node_aspherical, s.vel, s.quat, s.angmom)
         ug = gravity_potential(m.node_mass, s.pos, m.gravity)
-        ub = float(self.bond_energy.sum())
-        total = et + er + ub + ug - self._acc[0] + self._acc[1]
+        ub = float(self.bond_energy[:4].sum())
+        uc = float(self.bond_energy[4])
+        total = et + er + ub + uc + ug - self._acc[0] + self._acc[1]
         out = {"kinetic_translational": et, "kinetic_rotational": er, "bond_elastic": ub,
                "bond_axial": self.bond_energy[0], "bond_shear": self.bond_energy[1],
                "bond_bending": self.bond_energy[2], "bond_twisting": self.bond_energy[3],
+               "contact_elastic": uc,
                "gravity_potential": ug, "work_external": self._acc[0], "dissipated": self._acc[1],
                "total": total}
         out["balance"] = total - getattr(self, "_e0", total)
@@ -146,7 +191,7 @@ class Simulation:
                        m.load_node, m.load_force, m.load_window, m.load_frame_node,
                        s.pos, s.vel, s.quat, s.angmom, s.bond_broken, self.break_log,
                        self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
-                       self._energy_ref, self.check_every, self._status)
+                       self._energy_ref, self.check_every, self._status, *self._contact_args())
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
             writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:
@@ -176,7 +221,9 @@ class Simulation:
             backup = self.state.copy()
             acc_backup = self._acc.copy()
             ran = self._advance(k)
-            if self._status[0] != STATUS_OK:
+            if self._status[0] == STATUS_REFRESH:
+                self.contacts.refresh(self.state.pos)
+            elif self._status[0] != STATUS_OK:
                 code, step, node, qty = (int(v) for v in self._status)
                 self.state = backup
                 self._acc[:] = acc_backup

@@ -94,7 +94,7 @@ def test_bond_forces_equal_opposite_and_moment_free():
         moment = np.cross(state.pos, F).sum(axis=0) + T.sum(axis=0)
         scale = np.abs(np.cross(state.pos, F)).max() + np.abs(T).max()
         assert np.abs(moment).max() < 1e-12 * scale
-        assert np.all(sim.bond_energy > 0)
+        assert np.all(sim.bond_energy[:4] > 0)
 
 
 def test_rigid_motion_of_a_bond_gives_no_force():
@@ -199,7 +199,8 @@ def test_free_fall_is_exact_and_fixed_and_imposed_nodes_obey():
     sb.add_node([1, 0, 0], 0.1, mat, mass=1.0, fixed=True)
     sb.add_node([2, 0, 0], 0.1, mat, mass=1.0, fixed=True, velocity=(0.5, 0, 0))
     model, state = sb.build()
-    sim = Simulation(model, state, dt=1e-3)
+    sim = Simulation(model, state, dt=1e-3, contacts=False)    # far apart: a scene without contacts
+    assert sim.contacts is None
     sim.run(duration=1.0)
     t = sim.state.time
     assert t == pytest.approx(1.0)

@@ -227,7 +227,9 @@ def test_unclosed_writer_leaves_readable_file(tmp_path):
         traj = read_trajectory(snapshot)
         assert traj.n_frames == k + 1
         assert_frames(traj, state0, range(k + 1))
-        shutil.copyfile(path.with_suffix(".xdmf"), snapshot.with_suffix(".xdmf.incremental"))
+        incremental = snapshot.with_suffix(".xdmf.incremental")
+        shutil.copyfile(path.with_suffix(".xdmf"), incremental)
+        assert len(ET.parse(incremental).getroot().findall("Domain/Grid/Grid")) == k + 1
     w.close()
     # the XDMF kept up to date frame by frame is the one regenerated on close
     assert (tmp_path / "killed_after_2.xdmf.incremental").read_text() == path.with_suffix(".xdmf").read_text()

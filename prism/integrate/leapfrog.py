@@ -35,13 +35,15 @@ import numpy as np
 from numba import njit
 
 from ..bonds import bond_forces
+from ..contact.law import contact_forces
 
 __all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential",
-           "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "QUANTITY_NAMES"]
+           "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "STATUS_REFRESH", "QUANTITY_NAMES"]
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_RUNAWAY = 2
+STATUS_REFRESH = 3      #: not an error: the contact candidates must be refreshed before going on
 QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy")
 
 FIX_T = 1
@@ -50,13 +52,41 @@ MAX_MIDPOINT_ITERATIONS = 50
 
 
 @njit(cache=True, error_model="numpy")
-def compute_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
-                   force, torque, bond_energy, time, break_log):
-    """Zero and accumulate all internal forces/torques at the current configuration."""
+def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
+                   attach, rot0, strength, broken, force, torque, energy, time, break_log,
+                   n_cand, cargs, dt, friction, acc):
+    """Zero and accumulate all internal forces/torques at the current configuration.
+
+    ``energy`` (6,) receives [bond axial, shear, bending, twisting, contact elastic, touching
+    contacts]. ``n_cand`` = 0 skips contacts entirely; ``cargs`` is ContactEngine.kernel_args().
+    """
     force[:, :] = 0.0
     torque[:, :] = 0.0
-    return bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
-                       force, torque, bond_energy, time, break_log)
+    nb = bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                     force, torque, energy, time, break_log)
+    energy[4] = 0.0
+    energy[5] = 0.0
+    if n_cand > 0:
+        e, nt = contact_forces(pos, vel, quat, angmom, inertia, aspherical, cargs[0], cargs[1], cargs[2],
+                               cargs[3], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
+                               cargs[10], n_cand, cargs[11], cargs[12], cargs[13], cargs[14],
+                               cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
+                               cargs[21], cargs[22], cargs[23], dt, friction, force, torque, acc)
+        energy[4] = e
+        energy[5] = nt
+    return nb
+
+
+@njit(cache=True, error_model="numpy")
+def _moved_beyond(pos, vel, ref, dt, limit):
+    """True if some node, after one more drift, could be further than ``limit`` from ``ref``."""
+    for i in range(pos.shape[0]):
+        d = math.sqrt((pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2
+                      + (pos[i, 2] - ref[i, 2]) ** 2)
+        v = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+        if d + v * dt > limit:
+            return True
+    return False
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -300,7 +330,8 @@ def advance(n_steps, dt, t0, step0,
             bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength,
             load_node, load_force, load_window, load_frame_node,
             pos, vel, quat, angmom, broken, break_log,
-            force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status):
+            force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
+            n_cand, cargs, friction, half_margin):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
@@ -324,24 +355,29 @@ def advance(n_steps, dt, t0, step0,
               force, torque, load_node, load_force, load_window, load_frame_node, acc)
         _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf)
         t = t0 + (step0 + s + 1) * dt
-        compute_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
-                       force, torque, bond_energy, t, break_log)
+        compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
+                       attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
+                       n_cand, cargs, dt, friction, acc)
         _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
               force, torque, load_node, load_force, load_window, load_frame_node, acc)
         # cheap per-step finiteness check on one accumulated scalar
         chk = 0.0
         for i in range(pos.shape[0]):
             chk += vel[i, 0] + vel[i, 1] + vel[i, 2] + angmom[i, 0] + angmom[i, 1] + angmom[i, 2]
-        if not math.isfinite(chk) or not math.isfinite(bond_energy[0] + bond_energy[1]):
+        if not math.isfinite(chk) or not math.isfinite(bond_energy[0] + bond_energy[1] + bond_energy[4]):
             node, qty = _find_bad(pos, vel, angmom)
             status[0] = STATUS_NONFINITE
             status[1] = step0 + s + 1
             status[2] = node
             status[3] = qty
             return s + 1
+        if half_margin > 0.0 and _moved_beyond(pos, vel, cargs[24], dt, half_margin):
+            status[0] = STATUS_REFRESH
+            status[1] = step0 + s + 1
+            return s + 1
         if check_every > 0 and (s + 1) % check_every == 0:
             et, er = kinetic_energies(mass, inertia, aspherical, vel, quat, angmom)
-            ub = bond_energy[0] + bond_energy[1] + bond_energy[2] + bond_energy[3]
+            ub = bond_energy[0] + bond_energy[1] + bond_energy[2] + bond_energy[3] + bond_energy[4]
             ug = gravity_potential(mass, pos, gravity)
             magnitude = et + er + ub
             allowed = 10.0 * (energy_ref[1] + abs(acc[0]) + abs(acc[1]) + abs(ug - ug0)) + 1e-300

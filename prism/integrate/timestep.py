@@ -37,7 +37,7 @@ class CriticalStep:
                 f"omega_max <= {self.omega_max:.4g} rad/s)")
 
 
-def _rows(model: Model, extra_translational=None):
+def _rows(model: Model, extra_translational=None, extra_rotational=None):
     n = model.n_nodes
     m = model.node_mass
     I = model.node_inertia.min(axis=1)
@@ -61,15 +61,19 @@ def _rows(model: Model, extra_translational=None):
                     + c / np.sqrt(Ia * ma) + np.where(ft_b, c / np.sqrt(Ia * mb), 0.0)
                 np.add.at(row_t, a, np.where(free_t[a], rt, 0.0))
                 np.add.at(row_r, a, np.where(free_r[a], rr, 0.0))
-    if extra_translational is not None:
-        row_t += np.where(free_t, extra_translational / np.where(m > 0, m, np.inf), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if extra_translational is not None:
+            row_t += np.where(free_t & (m > 0), extra_translational / m, 0.0)
+        if extra_rotational is not None:
+            row_r += np.where(free_r & (I > 0), extra_rotational / I, 0.0)
     return row_t, row_r
 
 
-def critical_time_step(model: Model, extra_translational_stiffness=None) -> CriticalStep:
-    """Critical time step estimate of the model (bonds; plus an optional per-node stiffness sum, N/m,
-    e.g. from contacts)."""
-    row_t, row_r = _rows(model, extra_translational_stiffness)
+def critical_time_step(model: Model, extra_translational_stiffness=None,
+                       extra_rotational_stiffness=None) -> CriticalStep:
+    """Critical time step estimate of the model (bonds; plus optional per-node Gershgorin row sums
+    from contacts: translational [N/m] and rotational [N m/rad])."""
+    row_t, row_r = _rows(model, extra_translational_stiffness, extra_rotational_stiffness)
     rows = np.maximum(row_t, row_r)
     if not np.any(rows > 0):
         return CriticalStep(np.inf, -1, "none", 0.0)

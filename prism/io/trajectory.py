@@ -30,24 +30,25 @@ Group ``/model`` (written once, never rewritten)
   ``name``, ``young`` [Pa], ``poisson``, ``density`` [kg/m³], ``friction_angle`` [rad], in
   ``node_material`` index order) and ``node_names`` (JSON object label → node index).
 
-Group ``/frames`` (first axis = frame, extendable, chunked one frame per chunk)
--------------------------------------------------------------------------------
-=================  =================  =======  ==============================================
-``time``           (F,)               float64  simulated time [s]
-``step``           (F,)               int64    time step index
-``pos``            (F, n, 3)          float64  node positions [m]
-``vel``            (F, n, 3)          float64  node velocities [m/s]
-``quat``           (F, n, 4)          float64  node orientations (w, x, y, z), body → space
-``angmom``         (F, n, 3)          float64  space-frame angular momenta [kg m²/s]
-``bond_broken``    (F, nb)            uint8    1 once a bond has failed
-``work_external``  (F,)               float64  running work of external loads [J]
-``dissipated``     (F,)               float64  running energy removed by damping [J]
-=================  =================  =======  ==============================================
+Group ``/frames`` (first axis = frame, extendable along it)
+-----------------------------------------------------------
+=================  =========  =======  ==============================================
+``time``           (F,)       float64  simulated time [s]
+``step``           (F,)       int64    time step index
+``pos``            (F, n, 3)  float64  node positions [m]
+``vel``            (F, n, 3)  float64  node velocities [m/s]
+``quat``           (F, n, 4)  float64  node orientations (w, x, y, z), body → space
+``angmom``         (F, n, 3)  float64  space-frame angular momenta [kg m²/s]
+``bond_broken``    (F, nb)    uint8    1 once a bond has failed
+``work_external``  (F,)       float64  running work of external loads [J]
+``dissipated``     (F,)       float64  running energy removed by damping [J]
+=================  =========  =======  ==============================================
 
-``n`` is the number of nodes, ``nb`` of bonds. The ``(F, n, ·)`` and ``(F, nb)`` datasets use chunks of
-one frame (``(1, n, 3)`` …); the 1-D series use chunks of 256 frames. Optional gzip compression
-applies to this group. Datasets may hold one more row than ``n_frames`` (a frame cut by a crash):
-readers use the first ``n_frames`` rows only.
+``n`` is the number of nodes, ``nb`` the number of bonds, ``F`` the number of rows. The ``(F, n, ·)``
+and ``(F, nb)`` datasets are chunked one frame per chunk (``(1, n, 3)``, ``(1, n, 4)``, ``(1, nb)``)
+and take the optional gzip compression. The 1-D series are chunked 256 frames per chunk and never
+compressed. A dataset may hold one row more than ``n_frames`` (a frame cut by a crash): readers use
+the first ``n_frames`` rows only.
 
 Group ``/energy`` (optional content)
 ------------------------------------
@@ -65,10 +66,16 @@ HDF5 *virtual* datasets of shape (n, 3), each a view of row k of ``/frames/pos``
 
 Crash safety
 ------------
-Each :meth:`TrajectoryWriter.write_frame` appends the frame to every dataset, then increments
-``n_frames`` and flushes the file. A process killed at any point leaves a file that reads as its
-last complete frame; ``TrajectoryWriter(path, model, ..., mode="a")`` resumes it, overwriting any
-half-written frame.
+Each :meth:`TrajectoryWriter.write_frame` writes the frame's rows and flushes the file, then sets
+``n_frames`` and flushes again. A process killed at any point leaves a file that reads as its last
+complete frame;
+``TrajectoryWriter(path, model, ..., mode="a")`` resumes it and overwrites any half-written frame.
+Written data is never moved: chunks of one frame are written once, the uncompressed 1-D chunks are
+rewritten in place, and the file is created with HDF5's file space strategy ``"none"`` (freed space
+is never reused). That needs HDF5 ≥ 1.10 (superblock version 2) to read. HDF5 has no journal, so a
+kill *during* the flush itself remains a small risk; the tests kill writers at random points.
+While a writer runs, HDF5's file locking keeps other processes out; set the environment variable
+``HDF5_USE_FILE_LOCKING=FALSE`` in the reading process to look at a trajectory being written.
 """
 from __future__ import annotations
 
@@ -149,9 +156,10 @@ def _py(value):
     return value
 
 
-def open_trajectory(path, mode: str = "r") -> h5py.File:
+def open_trajectory(path, mode: str = "r", **h5py_kwargs) -> h5py.File:
     """Open ``path`` as an h5py file after checking it is a PRISM trajectory of a supported version.
 
+    ``h5py_kwargs`` go to :class:`h5py.File` (e.g. ``rdcc_nbytes``).
     Raises FileNotFoundError if it does not exist and :class:`TrajectoryFormatError` if it is not
     HDF5, lacks the ``format`` attribute, has another ``format`` or an unsupported ``format_version``.
     """
@@ -161,7 +169,11 @@ def open_trajectory(path, mode: str = "r") -> h5py.File:
     if not h5py.is_hdf5(path):
         raise TrajectoryFormatError(f"{path}: not an HDF5 file (no HDF5 signature found); expected a "
                                     f"PRISM trajectory (HDF5 with format = {FORMAT!r})")
-    f = h5py.File(path, mode)
+    try:
+        f = h5py.File(path, mode, **h5py_kwargs)
+    except BlockingIOError as e:
+        raise BlockingIOError(e.errno, f"{path}: locked by another process (a TrajectoryWriter still "
+                                       f"running?); set HDF5_USE_FILE_LOCKING=FALSE to read it anyway") from e
     try:
         _check_format(f, path)
     except BaseException:
@@ -201,8 +213,12 @@ def _group(f: h5py.File, name: str, path) -> h5py.Group:
     return f[name]
 
 
-def _rows(ds: h5py.Dataset, n_frames: int, path, index=None) -> np.ndarray:
-    """The first ``n_frames`` rows of ``ds`` (or row ``index`` of them)."""
+def _rows(group: h5py.Group, name: str, n_frames: int, path, index=None) -> np.ndarray:
+    """The first ``n_frames`` rows of dataset ``group[name]`` (or row ``index`` of them)."""
+    ds = group.get(name)
+    if not isinstance(ds, h5py.Dataset):
+        raise TrajectoryFormatError(f"{path}: incomplete PRISM trajectory: dataset {group.name}/{name} "
+                                    f"is missing")
     if ds.shape[0] < n_frames:
         raise TrajectoryFormatError(f"{path}: corrupt PRISM trajectory: {ds.name} has {ds.shape[0]} "
                                     f"rows but n_frames = {n_frames}")
@@ -222,7 +238,8 @@ def _model_settings(g: h5py.Group, path) -> dict:
                 "materials": json.loads(_py(g.attrs["materials"])),
                 "node_names": {str(k): int(v) for k, v in json.loads(_py(g.attrs["node_names"])).items()}}
     except KeyError as e:
-        raise TrajectoryFormatError(f"{path}: incomplete PRISM trajectory: /model attribute {e} is missing") from None
+        raise TrajectoryFormatError(f"{path}: incomplete PRISM trajectory: /model attribute {e} "
+                                    f"is missing") from None
 
 
 def _write_model(g: h5py.Group, model: Model) -> None:
@@ -240,9 +257,10 @@ class TrajectoryWriter:
 
     ``dt`` is the time step [s] and ``frame_every`` the number of steps between frames (metadata);
     ``scene`` and ``parameters`` (a JSON-serialisable dict) describe the run. ``compression`` is
-    ``None`` or ``"gzip"`` for the ``/frames`` datasets. ``xdmf``: ``True`` (or ``"views"``) keeps an
-    XDMF file beside the HDF5 one (same stem, ``.xdmf``) up to date after every frame; ``"hyperslab"``
-    selects the hyperslab-only XDMF layout (see :mod:`prism.io.xdmf`); ``False`` writes none.
+    ``None`` or ``"gzip"`` for the per-node and per-bond ``/frames`` datasets. ``xdmf``: ``True``
+    (or ``"views"``) keeps an XDMF file beside the HDF5 one (same stem, ``.xdmf``) up to date after
+    every frame; ``"hyperslab"`` selects the hyperslab-only XDMF layout (see :mod:`prism.io.xdmf`);
+    ``False`` writes none.
 
     ``mode="w"`` creates (or truncates) the file. ``mode="a"`` reopens an existing trajectory of the
     same model (same numbers of nodes, bonds and pfacets, same ``dt`` and ``frame_every``) and appends
@@ -275,31 +293,36 @@ class TrajectoryWriter:
         self.path = Path(path)
         self.model = model
         self._row = _frame_spec(model.n_nodes, model.n_bonds)
-        if mode == "a" and self.path.exists():
-            self._file = open_trajectory(self.path, "r+")
-            try:
-                self._check_append(model, float(dt), int(frame_every))
-            except BaseException:
-                self._file.close()
-                raise
-        else:
-            self._file = h5py.File(self.path, "w", fs_strategy="none")
-            self._create(model, float(dt), int(frame_every), str(scene), params_json, compression)
-        self._n_frames = _n_frames(self._file, self.path)
-        energy = self._file["energy"]
-        if self._n_frames == 0:        # energy of a frame that never completed does not count
-            for name in list(energy):
-                del energy[name]
-            energy.attrs.pop("keys", None)
-        self._energy_keys = _energy_keys(energy)
-
         self._xdmf = None
-        if layout is not None:
-            from .xdmf import XdmfSeries
-            self._xdmf = XdmfSeries(self._file, self.path, layout=layout)
-            self._xdmf.prepare()
-            self._file.flush()
-            self._xdmf.rewrite()
+        append = mode == "a" and self.path.exists()
+        # No raw-data chunk cache: a frame's chunks are written by write_frame itself, leaving the
+        # flushes only metadata. File space strategy "none": freed space is never reused.
+        if append:
+            self._file = open_trajectory(self.path, "r+", rdcc_nbytes=0)
+        else:
+            self._file = h5py.File(self.path, "w", fs_strategy="none", rdcc_nbytes=0)
+        try:
+            if append:
+                self._check_append(model, float(dt), int(frame_every))
+            else:
+                self._create(model, float(dt), int(frame_every), str(scene), params_json, compression)
+            self._n_frames = _n_frames(self._file, self.path)
+            energy = self._file["energy"]
+            if self._n_frames == 0:    # energy of a frame that never completed does not count
+                for name in list(energy):
+                    del energy[name]
+                energy.attrs.pop("keys", None)
+            self._energy_keys = _energy_keys(energy)
+            if layout is not None:
+                from .xdmf import XdmfSeries
+                self._xdmf = XdmfSeries(self._file, self.path, layout=layout)
+                self._xdmf.prepare()
+                self._file.flush()
+                self._xdmf.rewrite()
+        except BaseException:
+            self._file.close()
+            self._file = None
+            raise
 
     # ------------------------------------------------------------------ set-up
     def _create(self, model, dt, frame_every, scene, params_json, compression):
@@ -376,7 +399,10 @@ class TrajectoryWriter:
                 _put(g[key], k, v)
         if self._xdmf is not None:
             self._xdmf.add_frame(k)
-        self._file.attrs["n_frames"] = np.int64(k + 1)   # last: the frame is complete
+        # Two flushes: the frame's data and metadata reach the file before the frame is declared
+        # complete; HDF5 orders nothing within one flush.
+        self._file.flush()
+        self._file.attrs["n_frames"] = np.int64(k + 1)
         self._file.flush()
         self._n_frames = k + 1
         if self._xdmf is not None:
@@ -434,7 +460,8 @@ class Trajectory:
     frames: dict       #: ``/frames`` datasets, first ``n_frames`` rows
     energy: dict       #: ``/energy`` datasets (``time`` then the caller's keys), first ``n_frames`` rows
     n_frames: int
-    model_attrs: dict = dataclasses.field(default_factory=dict)  #: gravity, local_damping, materials, node_names
+    #: decoded ``/model`` attributes: gravity, local_damping, materials (dicts), node_names
+    model_attrs: dict = dataclasses.field(default_factory=dict)
     path: str = ""
 
     @property
@@ -449,10 +476,11 @@ def read_trajectory(path) -> Trajectory:
         attrs = {k: _py(v) for k, v in f.attrs.items()}
         g = _group(f, "model", path)
         model = {k: ds[()] for k, ds in g.items() if isinstance(ds, h5py.Dataset)}
-        frames = {k: _rows(ds, n, path) for k, ds in _group(f, "frames", path).items()}
+        fg = _group(f, "frames", path)
+        frames = {name: _rows(fg, name, n, path) for name in FRAME_DATASETS}
         eg = _group(f, "energy", path)
         keys = _energy_keys(eg) or []
-        energy = {k: _rows(eg[k], n, path) for k in (["time", *keys] if keys else [])}
+        energy = {name: _rows(eg, name, n, path) for name in (["time", *keys] if keys else [])}
         return Trajectory(attrs=attrs, parameters=json.loads(attrs.get("parameters", "{}")), model=model,
                           frames=frames, energy=energy, n_frames=n, model_attrs=_model_settings(g, path),
                           path=str(path))
@@ -487,7 +515,7 @@ def load_state(path, frame: int = -1) -> State:
         if not 0 <= k < n:
             raise IndexError(f"{path}: frame {frame} out of range, the trajectory has {n} frames")
         g = _group(f, "frames", path)
-        row = {name: _rows(g[name], n, path, index=k) for name in FRAME_DATASETS}
+        row = {name: _rows(g, name, n, path, index=k) for name in FRAME_DATASETS}
         return State(pos=row["pos"], vel=row["vel"], quat=row["quat"], angmom=row["angmom"],
                      bond_broken=row["bond_broken"], time=float(row["time"]), step=int(row["step"]),
                      work_external=float(row["work_external"]), dissipated=float(row["dissipated"]))

@@ -26,8 +26,10 @@ Layouts of frame k's positions and velocities
 ``layout="views"`` (default)
     Plain ``Format="HDF"`` references to ``/xdmf/pos/<k>`` and ``/xdmf/vel/<k>``, HDF5 *virtual*
     datasets mapping row k of ``/frames/pos`` and ``/frames/vel`` (nothing is copied). Every XDMF
-    reader handles them, including meshio's ``TimeSeriesReader``, and a reader loads one frame at a
-    time. Creating the views needs write access to the HDF5 file (once; they are kept).
+    reader built on HDF5 ≥ 1.10 handles them, including meshio's ``TimeSeriesReader``, and loads one
+    frame at a time. Creating the views needs write access to the HDF5 file (once; they are kept).
+    (meshio's ``read_points_cells()`` reads the geometry of the first grid only; for frame k set
+    ``reader.mesh_grid = reader.collection[k]`` first, or use :func:`~prism.io.read_trajectory`.)
 ``layout="hyperslab"``
     ``DataItem ItemType="HyperSlab"`` selecting row k of ``run.h5:/frames/pos`` (start ``k 0 0``,
     stride ``1 1 1``, count ``1 n 3``); the source is declared with k + 1 rows. Pure XDMF, nothing
@@ -47,7 +49,7 @@ from xml.sax.saxutils import escape, quoteattr
 import h5py
 import numpy as np
 
-from .trajectory import _n_frames, _rows, open_trajectory
+from .trajectory import _group, _n_frames, _rows, open_trajectory
 
 __all__ = ["write_xdmf", "xdmf_topology", "XdmfSeries", "XDMF_LAYOUTS"]
 
@@ -108,10 +110,11 @@ class XdmfSeries:
         except ValueError:                    # different drives: fall back to an absolute path
             ref = str(self.h5_path.resolve())
         self.ref = Path(ref).as_posix()
-        self.n_nodes = int(h5file["model/node_mass"].shape[0])
+        self.n_nodes = int(_group(h5file, "model", self.h5_path)["node_mass"].shape[0])
         if self.n_nodes == 0:
             raise ValueError(f"{self.h5_path}: the model has no nodes, there is nothing to show")
         self._n_written = None               # grids in the XDMF file, when known
+        self._topology_xml = None
 
     # ------------------------------------------------------------------ HDF5 side
     def missing(self) -> bool:
@@ -169,17 +172,25 @@ class XdmfSeries:
                 f'{pad}{_data_item(self.ref, f"/frames/{quantity}", (k + 1, n, 3), np.float64)}\n'
                 f'{_INDENT}    </DataItem>')
 
+    def _topology(self) -> str:
+        """The ``<Topology>`` element (the same in every grid), read once from ``/xdmf/topology``."""
+        if self._topology_xml is None:
+            topo = self.file[TOPOLOGY]
+            kind = str(topo.attrs["topology_type"])
+            per = ' NodesPerElement="1"' if kind == "Polyvertex" else ""
+            i = _INDENT
+            self._topology_xml = (
+                f'{i}  <Topology TopologyType="{kind}" '
+                f'NumberOfElements="{int(topo.attrs["number_of_elements"])}"{per}>\n'
+                f'{i}    {_data_item(self.ref, TOPOLOGY, topo.shape, topo.dtype)}\n'
+                f'{i}  </Topology>\n')
+        return self._topology_xml
+
     def _grid(self, k: int, time: float) -> str:
-        topo = self.file[TOPOLOGY]
-        kind = str(topo.attrs["topology_type"])
-        n_elements = int(topo.attrs["number_of_elements"])
-        per = ' NodesPerElement="1"' if kind == "Polyvertex" else ""
         i = _INDENT
         return (f'{i}<Grid Name="frame_{k:06d}" GridType="Uniform">\n'
                 f'{i}  <Time Value={quoteattr(repr(float(time)))}/>\n'
-                f'{i}  <Topology TopologyType="{kind}" NumberOfElements="{n_elements}"{per}>\n'
-                f'{i}    {_data_item(self.ref, TOPOLOGY, topo.shape, topo.dtype)}\n'
-                f'{i}  </Topology>\n'
+                f'{self._topology()}'
                 f'{i}  <Geometry GeometryType="XYZ">\n'
                 f'{i}    {self._frame_item("pos", k)}\n'
                 f'{i}  </Geometry>\n'
@@ -195,7 +206,7 @@ class XdmfSeries:
     def rewrite(self) -> Path:
         """Write the whole XDMF file for the complete frames (atomically: temp file + rename)."""
         n = _n_frames(self.file, self.h5_path)
-        times = _rows(self.file["frames/time"], n, self.h5_path)
+        times = _rows(self.file["frames"], "time", n, self.h5_path)
         text = self._head() + "".join(self._grid(k, t) for k, t in enumerate(times)) + _TAIL
         tmp = self.xdmf_path.with_name(self.xdmf_path.name + ".tmp")
         tmp.write_text(text, encoding="utf-8")

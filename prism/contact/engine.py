@@ -1,0 +1,195 @@
+"""Contact engine: owns the contact topology, the candidate list and the contact history.
+
+Set up once per simulation from the model; :meth:`ContactEngine.refresh` (broadphase in Numba) runs
+whenever the time loop reports that some node has moved more than half the Verlet margin since the
+last refresh; the narrowphase and the contact law run inside the compiled time loop every step.
+
+A scene without surface features pays nothing (no engine is created); a scene whose materials all
+have a zero friction angle skips the shear history.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..model import Model
+from .broadphase import body_boxes, feature_boxes, feature_candidates, sweep_and_prune
+from .law import contact_physics
+from .topology import build_contact_topology
+
+__all__ = ["ContactEngine"]
+
+_NJ = dict(cache=True, error_model="numpy")
+
+
+@njit(**_NJ)
+def _physics_all(n, cand, vert_node, edge_nodes, edge_radius, face_nodes, node_radius, node_material,
+                 young, shear_ratio, friction, restitution, body_mass, kn, ks, mu, cn):
+    for c in range(n):
+        kn[c], ks[c], mu[c], cn[c] = contact_physics(
+            cand[c, 0], cand[c, 1], cand[c, 2], vert_node, edge_nodes, edge_radius, face_nodes,
+            node_radius, node_material, young, shear_ratio, friction, restitution, body_mass,
+            cand[c, 3], cand[c, 4])
+
+
+@njit(**_NJ)
+def _lex_order(cand, n, nb, nf):
+    k1 = cand[:n, 3] * nb + cand[:n, 4]
+    k2 = (cand[:n, 0] * nf + cand[:n, 1]) * nf + cand[:n, 2]
+    o = np.argsort(k2, kind="mergesort")
+    o = o[np.argsort(k1[o], kind="mergesort")]
+    return k1, k2, o
+
+
+@njit(**_NJ)
+def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point,
+              new_shear, new_active, new_point):
+    """Copy the history of candidates present before and after a refresh (same feature pair)."""
+    k1o, k2o, oo = _lex_order(old, n_old, nb, nf)
+    k1n, k2n, on = _lex_order(new, n_new, nb, nf)
+    i = 0
+    j = 0
+    while i < n_old and j < n_new:
+        a = oo[i]
+        b = on[j]
+        if k1o[a] < k1n[b] or (k1o[a] == k1n[b] and k2o[a] < k2n[b]):
+            i += 1
+        elif k1o[a] == k1n[b] and k2o[a] == k2n[b]:
+            for k in range(3):
+                new_shear[b, k] = old_shear[a, k]
+                new_point[b, k] = old_point[a, k]
+            new_active[b] = old_active[a]
+            i += 1
+            j += 1
+        else:
+            j += 1
+
+
+class ContactEngine:
+    """Candidates and history of all contacts of a model (see the module docstring)."""
+
+    def __init__(self, model: Model, pos: np.ndarray, margin: float | None = None, groups=None,
+                 group_mask=None):
+        self.topology = t = build_contact_topology(model, pos)
+        radii = np.concatenate([model.node_radius[t.vert_node], t.edge_radius])
+        r_min = float(radii.min()) if radii.size else 0.0
+        self.margin = 0.5 * r_min if margin is None else float(margin)
+        if not self.margin > 0:
+            raise ValueError(f"contact margin must be positive, got {self.margin!r}")
+        mats = model.materials
+        self.mat_young = np.array([m.young for m in mats], dtype=np.float64)
+        self.mat_shear_ratio = np.array([m.shear_ratio for m in mats], dtype=np.float64)
+        self.mat_friction = np.array([m.friction_angle for m in mats], dtype=np.float64)
+        self.mat_restitution = np.array([m.restitution for m in mats], dtype=np.float64)
+        self.friction = bool(np.any(self.mat_friction > 0))
+        self.node_radius = model.node_radius
+        self.node_material = model.node_material
+        nb = t.n_bodies
+        self.group = np.zeros(nb, dtype=np.int64) if groups is None else np.asarray(groups, np.int64)
+        self.group_mask = (np.full(int(self.group.max()) + 1 if nb else 1, -1, dtype=np.int64)
+                           if group_mask is None else np.asarray(group_mask, np.int64))
+        self.order = np.arange(nb, dtype=np.int64)
+        self.vbox = np.zeros((t.n_vertices, 6))
+        self.ebox = np.zeros((t.n_edges, 6))
+        self.fbox = np.zeros((t.n_faces, 6))
+        self.bbox = np.zeros((nb, 6))
+        self.pairs = np.zeros((max(16, 4 * nb), 2), dtype=np.int64)
+        per_body = max(np.diff(t.body_vert_ptr).max(initial=0), np.diff(t.body_edge_ptr).max(initial=0),
+                       np.diff(t.body_face_ptr).max(initial=0), 1)
+        self.scratch = np.zeros(6 * per_body, dtype=np.int64)
+        self.n_features = max(t.n_vertices, t.n_edges, t.n_faces) + 1
+        self._alloc(256)
+        self.n_cand = 0
+        self.n_pairs = 0
+        self.ref_pos = pos.copy()
+        self.refreshes = 0
+        self.refresh(pos)
+
+    def _alloc(self, cap):
+        self.cand = np.zeros((cap, 5), dtype=np.int64)
+        self.kn = np.zeros(cap)
+        self.ks = np.zeros(cap)
+        self.mu = np.zeros(cap)
+        self.cn = np.zeros(cap)
+        self.shear = np.zeros((cap, 3))
+        self.active = np.zeros(cap, dtype=np.uint8)
+        self.point = np.zeros((cap, 3))
+        self.overlap = np.zeros(cap)
+        self.fn = np.zeros(cap)
+        self.nodes = np.zeros((cap, 6), dtype=np.int64)
+        self.weights = np.zeros((cap, 6))
+        self.geo = np.zeros((cap, 6))
+
+    @property
+    def half_margin(self) -> float:
+        return 0.5 * self.margin
+
+    def refresh(self, pos: np.ndarray) -> None:
+        """Rebuild the candidate list at ``pos`` (keeps the history of surviving candidates)."""
+        t = self.topology
+        hm = self.half_margin
+        feature_boxes(pos, self.node_radius, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, hm,
+                      self.vbox, self.ebox, self.fbox)
+        body_boxes(t.n_bodies, t.body_vert_ptr, t.body_vert, t.body_edge_ptr, t.body_edge,
+                   t.body_face_ptr, t.body_face, self.vbox, self.ebox, self.fbox, self.bbox)
+        while True:
+            m = sweep_and_prune(self.bbox, self.order, t.body_fixed, self.group, self.group_mask, self.pairs)
+            if m >= 0:
+                break
+            self.pairs = np.zeros((2 * -m, 2), dtype=np.int64)
+        self.n_pairs = m
+        old = (self.cand, self.n_cand, self.shear, self.active, self.point)
+        cap = len(self.cand)
+        new_cand = np.zeros((cap, 5), dtype=np.int64)
+        while True:
+            n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
+                                   t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
+                                   self.fbox, self.scratch, new_cand)
+            if n >= 0:
+                break
+            cap = 2 * -n
+            new_cand = np.zeros((cap, 5), dtype=np.int64)
+        if cap != len(self.cand):
+            self._alloc(cap)
+        shear = np.zeros((cap, 3))
+        active = np.zeros(cap, dtype=np.uint8)
+        point = np.zeros((cap, 3))
+        _transfer(old[0], old[1], new_cand, n, max(t.n_bodies, 1), self.n_features, old[2], old[3],
+                  old[4], shear, active, point)
+        self.cand, self.shear, self.active, self.point = new_cand, shear, active, point
+        self.n_cand = n
+        _physics_all(n, new_cand, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, self.node_radius,
+                     self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
+                     self.mat_restitution, t.body_mass, self.kn, self.ks, self.mu, self.cn)
+        self.ref_pos[:] = pos
+        self.refreshes += 1
+
+    # ------------------------------------------------------------------ for the time loop
+    def kernel_args(self):
+        """The arrays the compiled loop needs, in the order of leapfrog.contact_args."""
+        t = self.topology
+        return (self.node_radius, t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.edge_nodes, t.edge_radius,
+                t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
+                self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
+                self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos)
+
+    def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
+        """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""
+        t = self.topology
+        out = np.zeros(n_nodes)
+        if not len(self.mat_young):
+            return out
+        er_max = 0.0
+        for r in np.concatenate([self.node_radius[t.vert_node], t.edge_radius]):
+            er_max = max(er_max, r)
+        er_max *= self.mat_young.max()
+        nodes = np.concatenate([t.vert_node, t.edge_nodes.ravel(), t.face_nodes.ravel()])
+        er = self.mat_young[self.node_material[nodes]] * self.node_radius[nodes]
+        kn = 2 * er * er_max / (er + er_max)
+        kmax = np.maximum(kn, kn * self.mat_shear_ratio.max())
+        np.maximum.at(out, nodes, kmax)
+        return out
+
+    def touching(self) -> np.ndarray:
+        """Indices of the candidates that touch (after the last force evaluation)."""
+        return np.flatnonzero(self.overlap[:self.n_cand] > 0)

@@ -1,0 +1,267 @@
+"""Contact law: forces from contact geometry (narrowphase) and contact physics (stiffness, friction).
+
+Linear normal spring with optional viscous damping, Cundall–Strack tangential spring with a Coulomb
+cap (Numba kernel, called every step for the current candidates):
+
+* ``Fn = kn·δ − cn·v_n`` (clamped at 0: no attraction), ``v_n`` the normal approach velocity;
+* shear: the stored shear force is first turned into the new tangent plane (projected, length
+  kept), then ``Fs −= ks·v_t·dt`` with ``v_t`` the tangential relative velocity of the two contact
+  points, then capped at ``|Fs| ≤ tan φ · kn·δ`` (the slip work is counted as dissipated energy).
+
+Both forces reach the nodes through the weights. The normal force acts at the closest points of the
+two cores (``Σ w_k x_k``), which lie on the line of the normal, so it needs no moments and is the exact
+gradient of ``½ kn δ²``. The shear force acts at the contact point ``c`` on both sides, so every node
+also gets the moment ``(c − x_k) × w_k Fs`` — including on pfacet faces, where Yade drops it. Total
+linear and angular momentum are therefore conserved to round-off, with or without friction. The
+contact-point velocity ``Σ w_k (v_k + ω_k × (c − x_k))`` is work-conjugate to that force distribution.
+
+When a contact passes from one feature pair to a neighbouring one (face → edge → vertex → next face),
+the new pair takes over the shear force of the pair that stopped touching in the same step, nearest
+contact point first: the friction history is carried over.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .narrowphase import pair_geometry
+
+__all__ = ["contact_forces", "contact_physics"]
+
+_NJ = dict(cache=True, error_model="numpy")
+
+
+@njit(**_NJ)
+def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes, node_radius,
+                    node_material, mat_young, mat_shear_ratio, mat_friction, mat_restitution,
+                    body_mass, A, B):
+    """(kn, ks, tan φ, cn) of a candidate from its two features' materials and radii.
+
+    kn = 2·E₁R₁·E₂R₂/(E₁R₁ + E₂R₂) (Yade's rule), ks the same with E·R·(shear ratio),
+    φ = min(φ₁, φ₂); cn = 2ζ√(kn·m) with m the bodies' reduced mass and ζ from e = min(e₁, e₂):
+    ζ = −ln e / √(π² + ln² e) (0 for e = 1).
+    """
+    # feature → (first node, radius) on each side
+    if kind == 0 or kind == 1 or kind == 3:
+        na = vert_node[fa]
+        ra = node_radius[na]
+    elif kind == 2 or kind == 5:
+        na = edge_nodes[fa, 0]
+        ra = edge_radius[fa]
+    else:
+        na = face_nodes[fa, 0]
+        ra = node_radius[na]
+    if kind == 0 or kind == 2 or kind == 4:
+        nb = vert_node[fb]
+        rb = node_radius[nb]
+    elif kind == 1 or kind == 5:
+        nb = edge_nodes[fb, 0]
+        rb = edge_radius[fb]
+    else:
+        nb = face_nodes[fb, 0]
+        rb = node_radius[nb]
+    ma = node_material[na]
+    mb = node_material[nb]
+    ea = mat_young[ma] * ra
+    eb = mat_young[mb] * rb
+    kn = 2.0 * ea * eb / (ea + eb)
+    sa = ea * mat_shear_ratio[ma]
+    sb = eb * mat_shear_ratio[mb]
+    ks = 2.0 * sa * sb / (sa + sb) if sa + sb > 0.0 else 0.0
+    mu = math.tan(min(mat_friction[ma], mat_friction[mb]))
+    e = min(mat_restitution[ma], mat_restitution[mb])
+    cn = 0.0
+    if e < 1.0:
+        m_a, m_b = body_mass[A], body_mass[B]
+        if math.isinf(m_a):
+            m = m_b
+        elif math.isinf(m_b):
+            m = m_a
+        else:
+            m = m_a * m_b / (m_a + m_b)
+        if e <= 0.0:
+            zeta = 1.0
+        else:
+            le = math.log(e)
+            zeta = -le / math.sqrt(math.pi ** 2 + le * le)
+        cn = 2.0 * zeta * math.sqrt(kn * m)
+    return kn, ks, mu, cn
+
+
+@njit(inline="always", **_NJ)
+def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical):
+    vx = 0.0
+    vy = 0.0
+    vz = 0.0
+    for k in range(3):
+        i = nodes[k]
+        if i < 0:
+            continue
+        if aspherical[i]:
+            q = quat[i]
+            # ω = R I⁻¹ Rᵀ L
+            qw, qx, qy, qz = q[0], -q[1], -q[2], -q[3]
+            Lx, Ly, Lz = angmom[i, 0], angmom[i, 1], angmom[i, 2]
+            tx = 2.0 * (qy * Lz - qz * Ly)
+            ty = 2.0 * (qz * Lx - qx * Lz)
+            tz = 2.0 * (qx * Ly - qy * Lx)
+            bx = (Lx + qw * tx + (qy * tz - qz * ty)) / inertia[i, 0]
+            by = (Ly + qw * ty + (qz * tx - qx * tz)) / inertia[i, 1]
+            bz = (Lz + qw * tz + (qx * ty - qy * tx)) / inertia[i, 2]
+            qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+            tx = 2.0 * (qy * bz - qz * by)
+            ty = 2.0 * (qz * bx - qx * bz)
+            tz = 2.0 * (qx * by - qy * bx)
+            wx = bx + qw * tx + (qy * tz - qz * ty)
+            wy = by + qw * ty + (qz * tx - qx * tz)
+            wz = bz + qw * tz + (qx * ty - qy * tx)
+        else:
+            wx = angmom[i, 0] / inertia[i, 0]
+            wy = angmom[i, 1] / inertia[i, 0]
+            wz = angmom[i, 2] / inertia[i, 0]
+        rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
+        vx += w[k] * (vel[i, 0] + wy * rz - wz * ry)
+        vy += w[k] * (vel[i, 1] + wz * rx - wx * rz)
+        vz += w[k] * (vel[i, 2] + wx * ry - wy * rx)
+    return vx, vy, vz
+
+
+@njit(**_NJ)
+def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
+                   vert_node, vert_nbr_ptr, vert_nbr, edge_nodes, edge_radius, edge_faces, edge_third,
+                   face_nodes, face_edges, face_flat_sign,
+                   n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
+                   c_nodes, c_w, c_geo, dt, friction, force, torque, acc):
+    """Add all contact forces and moments for the first ``n_cand`` candidates.
+
+    Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
+    slip) is added to ``acc[1]``. ``c_active``, ``c_shear`` and ``c_point`` carry the history.
+    """
+    # pass 1: geometry of every candidate
+    n_touch = 0
+    for c in range(n_cand):
+        ok, ov, nx, ny, nz, cx, cy, cz = pair_geometry(
+            cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+            edge_nodes, edge_radius, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
+            c_nodes[c, 0:3], c_w[c, 0:3], c_nodes[c, 3:6], c_w[c, 3:6])
+        c_overlap[c] = ov if ok else 0.0
+        if ok:
+            n_touch += 1
+            c_geo[c, 0] = nx
+            c_geo[c, 1] = ny
+            c_geo[c, 2] = nz
+            c_geo[c, 3] = cx
+            c_geo[c, 4] = cy
+            c_geo[c, 5] = cz
+    # pass 2: friction history of contacts that moved to a neighbouring feature pair
+    if friction:
+        for c in range(n_cand):
+            if c_overlap[c] > 0.0 and not c_active[c]:
+                A = cand[c, 3]
+                B = cand[c, 4]
+                best = -1
+                best_d = (2.0 * node_radius[c_nodes[c, 0]]) ** 2
+                lo = c
+                while lo > 0 and cand[lo - 1, 3] == A and cand[lo - 1, 4] == B:
+                    lo -= 1
+                d = lo
+                while d < n_cand and cand[d, 3] == A and cand[d, 4] == B:
+                    if c_active[d] and c_overlap[d] <= 0.0:
+                        dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
+                              + (c_point[d, 2] - c_geo[c, 5]) ** 2)
+                        if dd < best_d:
+                            best_d = dd
+                            best = d
+                    d += 1
+                if best >= 0:
+                    c_shear[c, 0] = c_shear[best, 0]
+                    c_shear[c, 1] = c_shear[best, 1]
+                    c_shear[c, 2] = c_shear[best, 2]
+                    c_active[best] = 0          # its history is taken
+    # pass 3: forces
+    energy = 0.0
+    for c in range(n_cand):
+        ov = c_overlap[c]
+        if ov <= 0.0:
+            c_active[c] = 0
+            c_fn[c] = 0.0
+            c_shear[c, 0] = 0.0
+            c_shear[c, 1] = 0.0
+            c_shear[c, 2] = 0.0
+            continue
+        nx, ny, nz = c_geo[c, 0], c_geo[c, 1], c_geo[c, 2]
+        cx, cy, cz = c_geo[c, 3], c_geo[c, 4], c_geo[c, 5]
+        na = c_nodes[c, 0:3]
+        nb = c_nodes[c, 3:6]
+        wa = c_w[c, 0:3]
+        wb = c_w[c, 3:6]
+        kn = c_kn[c]
+        fn_el = kn * ov
+        fn = fn_el
+        fsx = 0.0
+        fsy = 0.0
+        fsz = 0.0
+        if friction or c_cn[c] > 0.0:
+            vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical)
+            vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical)
+            rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
+            vn = rvx * nx + rvy * ny + rvz * nz
+            if c_cn[c] > 0.0:
+                fn = fn_el - c_cn[c] * vn
+                if fn < 0.0:
+                    fn = 0.0
+                acc[1] -= (fn - fn_el) * vn * dt
+            if friction and c_mu[c] > 0.0:
+                ks = c_ks[c]
+                sx, sy, sz = c_shear[c, 0], c_shear[c, 1], c_shear[c, 2]
+                s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
+                sn = sx * nx + sy * ny + sz * nz
+                sx, sy, sz = sx - sn * nx, sy - sn * ny, sz - sn * nz
+                s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
+                if s1 > 0.0:
+                    sx, sy, sz = sx * (s0 / s1), sy * (s0 / s1), sz * (s0 / s1)
+                vtx, vty, vtz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
+                sx -= ks * vtx * dt
+                sy -= ks * vty * dt
+                sz -= ks * vtz * dt
+                cap = c_mu[c] * fn_el
+                s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
+                if s2 > cap:
+                    if ks > 0.0:
+                        acc[1] += (s2 - cap) * cap / ks
+                    f = cap / s2
+                    sx, sy, sz = sx * f, sy * f, sz * f
+                    s2 = cap
+                c_shear[c, 0], c_shear[c, 1], c_shear[c, 2] = sx, sy, sz
+                fsx, fsy, fsz = sx, sy, sz
+                if ks > 0.0:
+                    energy += 0.5 * s2 * s2 / ks
+        c_active[c] = 1
+        c_point[c, 0], c_point[c, 1], c_point[c, 2] = cx, cy, cz
+        c_fn[c] = fn
+        energy += 0.5 * kn * ov * ov
+        # force on B = fn n + fs; on A the opposite. Normal part at the core points, shear at c.
+        fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
+        for k in range(3):
+            i = nb[k]
+            if i >= 0:
+                w = wb[k]
+                force[i, 0] += w * fx
+                force[i, 1] += w * fy
+                force[i, 2] += w * fz
+                rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
+                torque[i, 0] += w * (ry * fsz - rz * fsy)
+                torque[i, 1] += w * (rz * fsx - rx * fsz)
+                torque[i, 2] += w * (rx * fsy - ry * fsx)
+            i = na[k]
+            if i >= 0:
+                w = wa[k]
+                force[i, 0] -= w * fx
+                force[i, 1] -= w * fy
+                force[i, 2] -= w * fz
+                rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
+                torque[i, 0] -= w * (ry * fsz - rz * fsy)
+                torque[i, 1] -= w * (rz * fsx - rx * fsz)
+                torque[i, 2] -= w * (rx * fsy - ry * fsx)
+    return energy, n_touch

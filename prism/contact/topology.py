@@ -1,0 +1,200 @@
+"""Contact topology: bodies and their surface features, derived once from a Model (set-up code).
+
+A *body* is a connected set of nodes (linked by bonds, connections or pfacets): a PRISM particle, a
+wire mesh, a fixed box. Pairs of features of one body never touch each other. Every body's surface is
+a union of swept spheres and is described by its features:
+
+* **vertices**: surface nodes (spheres of the node radius): nodes of connections and pfacets, and
+  free nodes that belong to nothing else;
+* **edges**: contact connections (cylinders of the connection radius), with their adjacent pfacets;
+* **faces**: pfacets (rounded triangles; radius = that of their first node).
+
+A feature owns the part of space where its closest points lie (its Voronoi region on the body): a
+vertex the directions ``d`` with ``d·(x_nbr − x_v) ≤ 0`` for all its neighbours along connections; an
+edge the points beyond its interior that lie behind both adjacent faces' in-plane inward directions;
+a face the points in front of it whose projection falls strictly inside it. Bodies with pfacets
+must be convex (PRISM particles and fixed boxes are). The regions of a convex body partition the
+space around it, so every touching point belongs to exactly one feature pair.
+
+Edges between coplanar pfacets (a cube face's diagonal) and vertices whose incident edges are all
+such *flat* edges have a degenerate region and are not contact features; across a flat edge the two
+faces share the boundary by a fixed rule (the face with the lower index owns it), computed from one
+shared in-plane vector so that the two tests are exact complements.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import FIX_TRANSLATION, Model
+
+__all__ = ["ContactTopology", "build_contact_topology", "FLAT_COS"]
+
+#: two pfacets sharing an edge are coplanar ("flat" edge) when their normals' cosine exceeds this
+FLAT_COS = 1.0 - 1e-10
+
+
+@dataclass
+class ContactTopology:
+    n_bodies: int
+    node_body: np.ndarray        #: (n,) body of every node (-1: not on any surface)
+    body_fixed: np.ndarray       #: (nbodies,) uint8, 1 if every node of the body is fixed
+    body_mass: np.ndarray        #: (nbodies,) total mass [kg] (inf for fixed bodies)
+    # vertices
+    vert_node: np.ndarray        #: (nv,) node of each vertex feature
+    vert_nbr_ptr: np.ndarray     #: (nv + 1,) CSR offsets into vert_nbr
+    vert_nbr: np.ndarray         #: neighbour nodes along connections
+    # edges (= connections)
+    edge_nodes: np.ndarray       #: (ne, 2), lower node index first
+    edge_radius: np.ndarray      #: (ne,)
+    edge_faces: np.ndarray       #: (ne, 2) adjacent pfacets (-1 none)
+    edge_third: np.ndarray       #: (ne, 2) third node of each adjacent pfacet (-1 none)
+    edge_flat: np.ndarray        #: (ne,) uint8
+    # faces (= pfacets)
+    face_nodes: np.ndarray       #: (nf, 3)
+    face_edges: np.ndarray       #: (nf, 3) edge feature of edge (k, k+1) of the face
+    face_flat_sign: np.ndarray   #: (nf, 3) for flat edges: +1 if this face owns the boundary, -1 else;
+                                 #: 0 for real edges
+    # per body feature lists (CSR)
+    body_vert_ptr: np.ndarray
+    body_vert: np.ndarray
+    body_edge_ptr: np.ndarray
+    body_edge: np.ndarray
+    body_face_ptr: np.ndarray
+    body_face: np.ndarray
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vert_node)
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.edge_nodes)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.face_nodes)
+
+
+def _components(n, links):
+    parent = np.arange(n)
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a, b in links:
+        ra, rb = root(int(a)), root(int(b))
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    return np.array([root(i) for i in range(n)])
+
+
+def _csr(keys, values, n):
+    order = np.argsort(keys, kind="stable")
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(ptr, keys + 1, 1)
+    return np.cumsum(ptr), values[order].astype(np.int64)
+
+
+def build_contact_topology(model: Model, pos: np.ndarray) -> ContactTopology:
+    """Bodies and surface features of ``model`` at the rest positions ``pos`` (flatness is decided
+    there, once)."""
+    n = model.n_nodes
+    conn = np.sort(model.connection_nodes, axis=1).astype(np.int64) if len(model.connection_nodes) \
+        else np.zeros((0, 2), dtype=np.int64)
+    faces = model.facet_nodes.astype(np.int64)
+    links = [model.bond_nodes, conn, faces[:, [0, 1]], faces[:, [1, 2]]]
+    links = np.concatenate([np.asarray(l, dtype=np.int64).reshape(-1, 2) for l in links])
+    comp = _components(n, links)
+    # surface nodes: in a connection or a pfacet, or isolated (free spheres)
+    in_bond = np.zeros(n, bool)
+    in_bond[model.bond_nodes.ravel()] = True
+    surface = np.zeros(n, bool)
+    surface[conn.ravel()] = True
+    surface[faces.ravel()] = True
+    surface |= ~in_bond & ~surface
+    # bodies: components that hold surface nodes, renumbered 0..nb-1
+    roots = np.unique(comp[surface])
+    body_of_root = {r: k for k, r in enumerate(roots)}
+    node_body = np.array([body_of_root.get(c, -1) for c in comp], dtype=np.int64)
+    nbodies = len(roots)
+    fixed = (model.node_fixed & FIX_TRANSLATION) != 0
+    body_fixed = np.ones(nbodies, dtype=np.uint8)
+    body_mass = np.zeros(nbodies)
+    member = node_body >= 0
+    np.add.at(body_mass, node_body[member], model.node_mass[member])
+    free_body = np.zeros(nbodies, bool)
+    np.logical_or.at(free_body, node_body[member & ~fixed], True)
+    body_fixed[free_body] = 0
+    body_mass[body_fixed == 1] = np.inf
+
+    # edges and their adjacent faces
+    ne = len(conn)
+    edge_index = {(int(a), int(b)): k for k, (a, b) in enumerate(conn)}
+    edge_faces = -np.ones((ne, 2), dtype=np.int64)
+    edge_third = -np.ones((ne, 2), dtype=np.int64)
+    nf = len(faces)
+    face_edges = np.zeros((nf, 3), dtype=np.int64)
+    for f, tri in enumerate(faces):
+        for k in range(3):
+            a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
+            key = (min(a, b), max(a, b))
+            if key not in edge_index:
+                raise ValueError(f"pfacet {f} edge {key} has no contact connection: add one "
+                                 f"(SceneBuilder.add_connection) so that its rounded edge can touch")
+            e = edge_index[key]
+            slot = 0 if edge_faces[e, 0] < 0 else 1
+            if edge_faces[e, slot] >= 0:
+                raise ValueError(f"edge {key} is shared by more than two pfacets")
+            edge_faces[e, slot] = f
+            edge_third[e, slot] = c
+            face_edges[f, k] = e
+    # flatness at rest
+    normals = np.zeros((nf, 3))
+    if nf:
+        a, b, c = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
+        nrm = np.cross(b - a, c - a)
+        normals = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    two = edge_faces[:, 1] >= 0
+    edge_flat = np.zeros(ne, dtype=np.uint8)
+    if np.any(two):
+        cosang = np.einsum("ij,ij->i", normals[edge_faces[two, 0]], normals[edge_faces[two, 1]])
+        edge_flat[np.flatnonzero(two)[cosang > FLAT_COS]] = 1
+    face_flat_sign = np.zeros((nf, 3), dtype=np.int64)
+    for f in range(nf):
+        for k in range(3):
+            e = face_edges[f, k]
+            if edge_flat[e]:
+                face_flat_sign[f, k] = 1 if f == edge_faces[e].min() else -1
+    # vertices: surface nodes, minus flat vertices (every incident edge flat)
+    incident = np.zeros(n, dtype=np.int64)
+    flat_incident = np.zeros(n, dtype=np.int64)
+    np.add.at(incident, conn.ravel(), 1)
+    np.add.at(flat_incident, conn[edge_flat == 1].ravel(), 1)
+    is_vert = surface & ~((incident > 0) & (flat_incident == incident))
+    vert_node = np.flatnonzero(is_vert).astype(np.int64)
+    vid = -np.ones(n, dtype=np.int64)
+    vid[vert_node] = np.arange(len(vert_node))
+    if ne:
+        src = np.concatenate([conn[:, 0], conn[:, 1]])
+        dst = np.concatenate([conn[:, 1], conn[:, 0]])
+        keep = vid[src] >= 0
+        vert_nbr_ptr, vert_nbr = _csr(vid[src[keep]], dst[keep], len(vert_node))
+    else:
+        vert_nbr_ptr, vert_nbr = np.zeros(len(vert_node) + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    real_edges = np.flatnonzero(edge_flat == 0)
+    bvp, bv = _csr(node_body[vert_node], np.arange(len(vert_node)), nbodies)
+    bep, be = _csr(node_body[conn[real_edges, 0]] if len(real_edges) else np.zeros(0, np.int64),
+                   real_edges, nbodies)
+    bfp, bf = _csr(node_body[faces[:, 0]] if nf else np.zeros(0, np.int64), np.arange(nf), nbodies)
+    return ContactTopology(
+        n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
+        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr,
+        edge_nodes=conn, edge_radius=np.ascontiguousarray(model.connection_radius, dtype=np.float64),
+        edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
+        face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,
+        body_vert_ptr=bvp, body_vert=bv, body_edge_ptr=bep, body_edge=be, body_face_ptr=bfp, body_face=bf)
