@@ -31,7 +31,7 @@ def _empty_contact_args():
     return (f1, i1, i1, i1, i2, f1, i2, i2, np.zeros((0, 3), np.int64), np.zeros((0, 3), np.int64),
             np.zeros((0, 3), np.int64), np.zeros((0, 5), np.int64), f1, f1, f1, f1, f2,
             np.zeros(0, np.uint8), f2, f1, f1, np.zeros((0, 6), np.int64), np.zeros((0, 6)),
-            np.zeros((0, 6)), f2)
+            np.zeros((0, 6)), f2, f1)
 
 
 _EMPTY_CONTACT_ARGS = _empty_contact_args()
@@ -67,7 +67,7 @@ class Simulation:
         if contacts:
             from .contact.engine import ContactEngine
             engine = ContactEngine(model, state.pos, margin=contact_margin, groups=collision_groups,
-                                   group_mask=group_mask)
+                                   group_mask=group_mask, vel=state.vel)
             if contacts is True or engine.topology.n_bodies >= 2:
                 self.contacts = engine
         extra_t = extra_r = None

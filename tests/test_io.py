@@ -160,6 +160,7 @@ def test_round_trip_model_and_frames(tmp_path, scene, compression):
             load_state(path, bad)
 
     with h5py.File(path, "r") as f:       # storage details of the documented layout
+        assert set(f) == {"model", "frames", "energy"}
         n, nb = model.n_nodes, model.n_bonds
         assert f["frames/pos"].chunks == (1, n, 3) and f["frames/pos"].maxshape == (None, n, 3)
         assert f["frames/quat"].shape == (4, n, 4) and f["frames/bond_broken"].dtype == np.uint8
@@ -472,17 +473,33 @@ def test_xdmf_read_by_meshio(tmp_path):
 
 
 def test_xdmf_regenerated_without_writer(tmp_path):
-    """xdmf=False writes no XDMF; write_xdmf adds it (and the HDF5 helpers) afterwards."""
+    """xdmf=False writes no XDMF; write_xdmf adds it later without touching the trajectory."""
     model, state0 = chain_scene()
     path = write_run(tmp_path / "run.h5", model, state0, 2, xdmf=False)
-    assert not path.with_suffix(".xdmf").exists()
-    with h5py.File(path, "r") as f:
-        assert "xdmf" not in f
+    assert not path.with_suffix(".xdmf").exists() and not (tmp_path / "run.xdmf.h5").exists()
+    before = path.read_bytes()
     (tmp_path / "sub").mkdir()
     out = write_xdmf(path, tmp_path / "sub" / "view.xdmf")
+    assert path.read_bytes() == before
     item = ET.parse(out).getroot().find("Domain/Grid/Grid/Geometry/DataItem")
-    assert item.text == "../run.h5:/xdmf/pos/000000"
-    with h5py.File(path, "r") as f:
-        assert f["xdmf/pos/000001"].is_virtual
-        assert_same_array(f["xdmf/pos/000001"][()], f["frames/pos"][1])
-    assert_frames(read_trajectory(path), state0, range(2))
+    assert item.text == "view.xdmf.h5:/pos/000000"
+    radius = ET.parse(out).getroot().find("Domain/Grid/Grid/Attribute[@Name='radius']/DataItem")
+    assert radius.text == "../run.h5:/model/node_radius"
+    with h5py.File(tmp_path / "sub" / "view.xdmf.h5", "r") as f:
+        assert f["pos/000001"].is_virtual
+        assert_same_array(f["pos/000001"][()], frame_state(state0, 1).pos)
+
+
+def test_xdmf_helper_file_is_disposable(tmp_path):
+    """A damaged helper file (e.g. from a killed run) is rebuilt by write_xdmf."""
+    meshio = pytest.importorskip("meshio")
+    model, state0 = chain_scene()
+    path = write_run(tmp_path / "run.h5", model, state0, 3)
+    helper = tmp_path / "run.xdmf.h5"
+    helper.write_bytes(helper.read_bytes()[:2000])
+    (tmp_path / "run.xdmf").write_text("<Xdmf")
+    write_xdmf(path)
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "run.xdmf") as reader:
+        reader.read_points_cells()
+        assert reader.num_steps == 3
+        assert_same_array(reader.read_data(2)[1]["velocity"], frame_state(state0, 2).vel)

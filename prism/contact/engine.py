@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..model import Model
+from ..model import FIX_TRANSLATION, Model
 from .broadphase import body_boxes, feature_boxes, feature_candidates, sweep_and_prune
 from .law import contact_physics
 from .topology import build_contact_topology
@@ -69,8 +69,8 @@ class ContactEngine:
     """Candidates and history of all contacts of a model (see the module docstring)."""
 
     def __init__(self, model: Model, pos: np.ndarray, margin: float | None = None, groups=None,
-                 group_mask=None):
-        self.topology = t = build_contact_topology(model, pos)
+                 group_mask=None, vel: np.ndarray | None = None):
+        self.topology = t = build_contact_topology(model, pos, vel)
         radii = np.concatenate([model.node_radius[t.vert_node], t.edge_radius])
         r_min = float(radii.min()) if radii.size else 0.0
         self.margin = 0.5 * r_min if margin is None else float(margin)
@@ -84,6 +84,8 @@ class ContactEngine:
         self.friction = bool(np.any(self.mat_friction > 0))
         self.node_radius = model.node_radius
         self.node_material = model.node_material
+        held = (model.node_fixed & FIX_TRANSLATION) != 0
+        self.inv_mass = np.where(held | ~(model.node_mass > 0), 0.0, 1.0 / np.where(held, 1.0, model.node_mass))
         nb = t.n_bodies
         self.group = np.zeros(nb, dtype=np.int64) if groups is None else np.asarray(groups, np.int64)
         self.group_mask = (np.full(int(self.group.max()) + 1 if nb else 1, -1, dtype=np.int64)
@@ -110,7 +112,7 @@ class ContactEngine:
         self.kn = np.zeros(cap)
         self.ks = np.zeros(cap)
         self.mu = np.zeros(cap)
-        self.cn = np.zeros(cap)
+        self.cn = np.zeros(cap)          # damping ratio ζ of each candidate
         self.shear = np.zeros((cap, 3))
         self.active = np.zeros(cap, dtype=np.uint8)
         self.point = np.zeros((cap, 3))
@@ -171,7 +173,7 @@ class ContactEngine:
         return (self.node_radius, t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.edge_nodes, t.edge_radius,
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
-                self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos)
+                self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

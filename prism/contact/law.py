@@ -3,7 +3,10 @@
 Linear normal spring with optional viscous damping, Cundall–Strack tangential spring with a Coulomb
 cap (Numba kernel, called every step for the current candidates):
 
-* ``Fn = kn·δ − cn·v_n`` (clamped at 0: no attraction), ``v_n`` the normal approach velocity;
+* ``Fn = kn·δ − cn·v_n`` (clamped at 0: no attraction), ``v_n`` the normal approach velocity,
+  ``cn = 2ζ√(kn·m)`` with ``m`` the effective mass of the touching nodes (``1/m = Σ w_k²/m_k`` over
+  both sides; fixed nodes count as infinitely heavy) — the nodes the force acts on, not the whole
+  body, so the explicit damper stays stable on light vertex nodes;
 * shear: the stored shear force is first turned into the new tangent plane (projected, length
   kept), then ``Fs −= ks·v_t·dt`` with ``v_t`` the tangential relative velocity of the two contact
   points, then capped at ``|Fs| ≤ tan φ · kn·δ`` (the slip work is counted as dissipated energy).
@@ -36,11 +39,11 @@ _NJ = dict(cache=True, error_model="numpy")
 def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes, node_radius,
                     node_material, mat_young, mat_shear_ratio, mat_friction, mat_restitution,
                     body_mass, A, B):
-    """(kn, ks, tan φ, cn) of a candidate from its two features' materials and radii.
+    """(kn, ks, tan φ, ζ) of a candidate from its two features' materials and radii.
 
     kn = 2·E₁R₁·E₂R₂/(E₁R₁ + E₂R₂) (Yade's rule), ks the same with E·R·(shear ratio),
-    φ = min(φ₁, φ₂); cn = 2ζ√(kn·m) with m the bodies' reduced mass and ζ from e = min(e₁, e₂):
-    ζ = −ln e / √(π² + ln² e) (0 for e = 1).
+    φ = min(φ₁, φ₂); the damping ratio ζ = −ln e / √(π² + ln² e) from e = min(e₁, e₂) (0 for
+    e = 1). The law turns ζ into cn = 2ζ√(kn·m) with m the effective mass of the touching nodes.
     """
     # feature → (first node, radius) on each side
     if kind == 0 or kind == 1 or kind == 3:
@@ -71,22 +74,14 @@ def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes
     ks = 2.0 * sa * sb / (sa + sb) if sa + sb > 0.0 else 0.0
     mu = math.tan(min(mat_friction[ma], mat_friction[mb]))
     e = min(mat_restitution[ma], mat_restitution[mb])
-    cn = 0.0
+    zeta = 0.0
     if e < 1.0:
-        m_a, m_b = body_mass[A], body_mass[B]
-        if math.isinf(m_a):
-            m = m_b
-        elif math.isinf(m_b):
-            m = m_a
-        else:
-            m = m_a * m_b / (m_a + m_b)
         if e <= 0.0:
             zeta = 1.0
         else:
             le = math.log(e)
             zeta = -le / math.sqrt(math.pi ** 2 + le * le)
-        cn = 2.0 * zeta * math.sqrt(kn * m)
-    return kn, ks, mu, cn
+    return kn, ks, mu, zeta
 
 
 @njit(inline="always", **_NJ)
@@ -116,10 +111,14 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
             wx = bx + qw * tx + (qy * tz - qz * ty)
             wy = by + qw * ty + (qz * tx - qx * tz)
             wz = bz + qw * tz + (qx * ty - qy * tx)
-        else:
+        elif inertia[i, 0] > 0.0:
             wx = angmom[i, 0] / inertia[i, 0]
             wy = angmom[i, 1] / inertia[i, 0]
             wz = angmom[i, 2] / inertia[i, 0]
+        else:                    # massless fixed node
+            wx = 0.0
+            wy = 0.0
+            wz = 0.0
         rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
         vx += w[k] * (vel[i, 0] + wy * rz - wz * ry)
         vy += w[k] * (vel[i, 1] + wz * rx - wx * rz)
@@ -132,7 +131,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, edge_nodes, edge_radius, edge_faces, edge_third,
                    face_nodes, face_edges, face_flat_sign,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
-                   c_nodes, c_w, c_geo, dt, friction, force, torque, acc):
+                   c_nodes, c_w, c_geo, inv_mass, dt, friction, force, torque, acc):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -208,7 +207,15 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
             vn = rvx * nx + rvy * ny + rvz * nz
             if c_cn[c] > 0.0:
-                fn = fn_el - c_cn[c] * vn
+                # effective mass of the contact point: 1/m = Σ_sides Σ_k w_k² / m_k
+                im = 0.0
+                for k in range(3):
+                    if na[k] >= 0:
+                        im += wa[k] * wa[k] * inv_mass[na[k]]
+                    if nb[k] >= 0:
+                        im += wb[k] * wb[k] * inv_mass[nb[k]]
+                cn = 2.0 * c_cn[c] * math.sqrt(kn / im) if im > 0.0 else 0.0
+                fn = fn_el - cn * vn
                 if fn < 0.0:
                     fn = 0.0
                 acc[1] -= (fn - fn_el) * vn * dt

@@ -88,6 +88,19 @@ def edge_region(pos, edge_nodes, edge_faces, edge_third, face_flat_sign, face_ed
     return edge_wedge(pos, edge_nodes, edge_faces, edge_third, e, px, py, pz)
 
 
+@njit(inline="always", **_NJ)
+def _end_leads_inward(pos, end, other, s0, s1):
+    """For the end node ``end`` of an edge (other end ``other``) and a second segment s0–s1: True if
+    the closest point Q of s0–s1 to ``end`` satisfies (Q − x_end)·(x_other − x_end) > 0, i.e. the
+    closest points of the two edges are not at this end (the same expression as the vertex cone
+    test of that end: exact complements, no gap and no double contact)."""
+    t, qx, qy, qz, d2 = _pt_seg(pos[end, 0], pos[end, 1], pos[end, 2], pos[s0, 0], pos[s0, 1], pos[s0, 2],
+                                pos[s1, 0], pos[s1, 1], pos[s1, 2])
+    x0, x1, x2 = pos[end, 0], pos[end, 1], pos[end, 2]
+    return (qx - x0) * (pos[other, 0] - x0) + (qy - x1) * (pos[other, 1] - x1) \
+        + (qz - x2) * (pos[other, 2] - x2) > 0.0
+
+
 @njit(**_NJ)
 def face_region(pos, face_nodes, face_edges, face_flat_sign, edge_nodes, edge_faces, edge_third, f,
                 px, py, pz):
@@ -236,9 +249,12 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         s, t, pax, pay, paz, pbx, pby, pbz, d2, par = _seg_seg(
             pos[a0, 0], pos[a0, 1], pos[a0, 2], pos[a1, 0], pos[a1, 1], pos[a1, 2],
             pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1], pos[b1, 2])
-        # crossing edges only: both closest points interior, not parallel (parallel overlapping
-        # edges touch through the vertex–edge contacts at the ends of their overlap)
-        if par or not (0.0 < s < 1.0 and 0.0 < t < 1.0):
+        # crossing edges only: the closest points lie at neither end of either edge (tested with
+        # the expressions of the end vertices' cone tests) and the edges are not parallel
+        # (parallel overlapping edges touch through the vertex–edge contacts at the overlap's ends)
+        if par or not (_end_leads_inward(pos, a0, a1, b0, b1) and _end_leads_inward(pos, a1, a0, b0, b1)
+                       and _end_leads_inward(pos, b0, b1, a0, a1)
+                       and _end_leads_inward(pos, b1, b0, a0, a1)):
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         if not edge_wedge(pos, edge_nodes, edge_faces, edge_third, fa, pbx, pby, pbz):
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0

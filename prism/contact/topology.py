@@ -39,7 +39,7 @@ FLAT_COS = 1.0 - 1e-10
 class ContactTopology:
     n_bodies: int
     node_body: np.ndarray        #: (n,) body of every node (-1: not on any surface)
-    body_fixed: np.ndarray       #: (nbodies,) uint8, 1 if every node of the body is fixed
+    body_fixed: np.ndarray       #: (nbodies,) uint8, 1 if every node of the body is held at rest
     body_mass: np.ndarray        #: (nbodies,) total mass [kg] (inf for fixed bodies)
     # vertices
     vert_node: np.ndarray        #: (nv,) node of each vertex feature
@@ -100,9 +100,10 @@ def _csr(keys, values, n):
     return np.cumsum(ptr), values[order].astype(np.int64)
 
 
-def build_contact_topology(model: Model, pos: np.ndarray) -> ContactTopology:
+def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None = None) -> ContactTopology:
     """Bodies and surface features of ``model`` at the rest positions ``pos`` (flatness is decided
-    there, once)."""
+    there, once). A body is *fixed* (never paired with another fixed body) when all its nodes are
+    held (FIX_TRANSLATION) at zero velocity (``vel``; imposed-velocity bodies move)."""
     n = model.n_nodes
     conn = np.sort(model.connection_nodes, axis=1).astype(np.int64) if len(model.connection_nodes) \
         else np.zeros((0, 2), dtype=np.int64)
@@ -123,6 +124,8 @@ def build_contact_topology(model: Model, pos: np.ndarray) -> ContactTopology:
     node_body = np.array([body_of_root.get(c, -1) for c in comp], dtype=np.int64)
     nbodies = len(roots)
     fixed = (model.node_fixed & FIX_TRANSLATION) != 0
+    if vel is not None:
+        fixed &= np.all(vel == 0.0, axis=1)
     body_fixed = np.ones(nbodies, dtype=np.uint8)
     body_mass = np.zeros(nbodies)
     member = node_body >= 0

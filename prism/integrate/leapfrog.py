@@ -71,7 +71,8 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[3], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
                                cargs[10], n_cand, cargs[11], cargs[12], cargs[13], cargs[14],
                                cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
-                               cargs[21], cargs[22], cargs[23], dt, friction, force, torque, acc)
+                               cargs[21], cargs[22], cargs[23], cargs[25], dt, friction, force, torque,
+                               acc)
         energy[4] = e
         energy[5] = nt
     return nb
@@ -243,6 +244,8 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
         else:
             # exact rotation by the space-frame angle dt·ω: q ← exp(½dt ω) ⊗ q
             Ii = inertia[i, 0]
+            if Ii <= 0.0:        # a massless fixed node (ground): it does not turn
+                continue
             wx, wy, wz = angmom[i, 0] / Ii, angmom[i, 1] / Ii, angmom[i, 2] / Ii
             ang = dt * math.sqrt(wx * wx + wy * wy + wz * wz)
             if ang == 0.0:

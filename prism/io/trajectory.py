@@ -57,12 +57,8 @@ the frames [J] (keys fixed by the first frame, e.g. ``kinetic_translational``, `
 ``bond_elastic``, ``gravity_potential``, ``work_external``, ``dissipated``, ``balance``). Attribute
 ``keys``: JSON list of the keys in the caller's order. Empty when frames carry no energy.
 
-Group ``/xdmf`` (only with an XDMF companion, see :mod:`prism.io.xdmf`)
------------------------------------------------------------------------
-``topology`` (int64, XDMF connectivity of bonds as lines and pfacets as triangles) and, for the
-default ``"views"`` XDMF layout, ``pos/<k>`` and ``vel/<k>`` (``k`` zero-padded to 6 digits):
-HDF5 *virtual* datasets of shape (n, 3), each a view of row k of ``/frames/pos`` or ``/frames/vel``
-(no data copied).
+The XDMF companion for ParaView (``run.xdmf`` and ``run.xdmf.h5``, see :mod:`prism.io.xdmf`) lives
+in separate files; the trajectory holds only the groups above.
 
 Crash safety
 ------------
@@ -258,9 +254,9 @@ class TrajectoryWriter:
     ``dt`` is the time step [s] and ``frame_every`` the number of steps between frames (metadata);
     ``scene`` and ``parameters`` (a JSON-serialisable dict) describe the run. ``compression`` is
     ``None`` or ``"gzip"`` for the per-node and per-bond ``/frames`` datasets. ``xdmf``: ``True``
-    (or ``"views"``) keeps an XDMF file beside the HDF5 one (same stem, ``.xdmf``) up to date after
-    every frame; ``"hyperslab"`` selects the hyperslab-only XDMF layout (see :mod:`prism.io.xdmf`);
-    ``False`` writes none.
+    (or ``"views"``) keeps an XDMF file beside the HDF5 one (same stem, ``.xdmf``, plus its helper
+    ``.xdmf.h5``) up to date after every frame; ``"hyperslab"`` selects the hyperslab-only XDMF
+    layout (see :mod:`prism.io.xdmf`); ``False`` writes none.
 
     ``mode="w"`` creates (or truncates) the file. ``mode="a"`` reopens an existing trajectory of the
     same model (same numbers of nodes, bonds and pfacets, same ``dt`` and ``frame_every``) and appends
@@ -317,9 +313,10 @@ class TrajectoryWriter:
                 from .xdmf import XdmfSeries
                 self._xdmf = XdmfSeries(self._file, self.path, layout=layout)
                 self._xdmf.prepare()
-                self._file.flush()
                 self._xdmf.rewrite()
         except BaseException:
+            if self._xdmf is not None:
+                self._xdmf.close()
             self._file.close()
             self._file = None
             raise
@@ -397,8 +394,6 @@ class TrajectoryWriter:
             _put(g["time"], k, values["time"])
             for key, v in energy_values.items():
                 _put(g[key], k, v)
-        if self._xdmf is not None:
-            self._xdmf.add_frame(k)
         # Two flushes: the frame's data and metadata reach the file before the frame is declared
         # complete; HDF5 orders nothing within one flush.
         self._file.flush()
@@ -406,7 +401,7 @@ class TrajectoryWriter:
         self._file.flush()
         self._n_frames = k + 1
         if self._xdmf is not None:
-            self._xdmf.append(k, values["time"])
+            self._xdmf.add_frame(k, values["time"])
         return k
 
     def _fix_energy_keys(self, keys: list) -> None:
@@ -433,13 +428,15 @@ class TrajectoryWriter:
 
     # ------------------------------------------------------------------ closing
     def close(self) -> None:
-        """Regenerate the XDMF file (if any) and close the HDF5 file. Safe to call twice."""
+        """Regenerate the XDMF files (if any) and close the HDF5 file. Safe to call twice."""
         if self._file is None:
             return
         try:
             if self._xdmf is not None:
                 self._xdmf.rewrite()
         finally:
+            if self._xdmf is not None:
+                self._xdmf.close()
             self._file.close()
             self._file = None
 

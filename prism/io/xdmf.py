@@ -1,44 +1,50 @@
 """XDMF 3 companion of a PRISM trajectory, so ParaView (and VisIt, meshio) open it directly.
 
-``write_xdmf("run.h5")`` writes ``run.xdmf`` beside the HDF5 file. It holds no data: every array is a
-reference ``run.h5:/path`` (file name relative to the XDMF file), so open the ``.xdmf`` in ParaView
-(reader "Xdmf3 Reader") with the ``.h5`` next to it.
+``write_xdmf("run.h5")`` writes ``run.xdmf`` and a small helper HDF5 file ``run.xdmf.h5`` beside the
+trajectory. Neither copies node data: every array is a reference ``file.h5:/path`` with file names
+relative to the XDMF file, so keep the three files together and open ``run.xdmf`` in ParaView (reader
+"Xdmf3 Reader"). The trajectory file itself is only read.
 
 Structure
 ---------
 One temporal collection (``GridType="Collection" CollectionType="Temporal"``) with one uniform grid
-per complete frame k, each with
+per complete frame k (``n_frames``), each with
 
 * ``<Time Value=...>``: ``/frames/time[k]`` [s];
-* ``<Topology TopologyType="Mixed">`` from ``/xdmf/topology``: every bond (``/model/bond_nodes``) as a
-  2-node polyline (XDMF ids ``2 2 i j``) then every pfacet (``/model/facet_nodes``) as a triangle
-  (``4 i j k``). A model without bonds and pfacets gets a ``Polyvertex`` topology of all nodes;
+* ``<Topology TopologyType="Mixed">`` from ``run.xdmf.h5:/topology``: every bond
+  (``/model/bond_nodes``) as a 2-node polyline (XDMF ids ``2 2 i j``), then every pfacet
+  (``/model/facet_nodes``) as a triangle (``4 i j k``). A model without bonds and pfacets gets a
+  ``Polyvertex`` topology of all nodes instead;
 * ``<Geometry GeometryType="XYZ">``: the node positions of frame k [m];
-* node attributes ``velocity`` (Vector, frame k, m/s) and ``radius`` (Scalar, ``/model/node_radius``,
-  m; e.g. for ParaView's Glyph filter, spheres scaled by radius, which shows every node as a ball).
+* node attributes ``velocity`` (Vector, frame k [m/s]) and ``radius`` (Scalar,
+  ``run.h5:/model/node_radius`` [m]; for ParaView's Glyph filter: spheres scaled by radius show
+  every node as a ball).
 
-Nodes are drawn through the cells that use them (bonds, pfacets). They are deliberately not added as
-``Polyvertex`` cells to the mixed topology: ParaView's XDMF 3 reader expects ``1 <count> i`` for them
-and meshio 5.3 expects ``1 i``, so no encoding is read correctly by both.
+Nodes are drawn through the cells that use them (bonds, pfacets). They are not added as
+``Polyvertex`` cells to the mixed topology: ParaView's XDMF 3 reader expects ``1 <count> i`` for
+those and meshio 5.3 expects ``1 i``, so no encoding is read correctly by both.
 
 Layouts of frame k's positions and velocities
 ---------------------------------------------
 ``layout="views"`` (default)
-    Plain ``Format="HDF"`` references to ``/xdmf/pos/<k>`` and ``/xdmf/vel/<k>``, HDF5 *virtual*
-    datasets mapping row k of ``/frames/pos`` and ``/frames/vel`` (nothing is copied). Every XDMF
-    reader built on HDF5 ≥ 1.10 handles them, including meshio's ``TimeSeriesReader``, and loads one
-    frame at a time. Creating the views needs write access to the HDF5 file (once; they are kept).
-    (meshio's ``read_points_cells()`` reads the geometry of the first grid only; for frame k set
-    ``reader.mesh_grid = reader.collection[k]`` first, or use :func:`~prism.io.read_trajectory`.)
+    Plain ``Format="HDF"`` references to ``run.xdmf.h5:/pos/<k>`` and ``/vel/<k>`` (k zero-padded to
+    6 digits): HDF5 *virtual* datasets mapping row k of ``run.h5:/frames/pos`` and ``/frames/vel``
+    (nothing copied; HDF5 ≥ 1.10). Every XDMF reader handles these, including meshio's
+    ``TimeSeriesReader``, and loads one frame at a time. (meshio's ``read_points_cells()`` reads the
+    geometry of the first grid only; for frame k set ``reader.mesh_grid = reader.collection[k]``
+    first, or use :func:`~prism.io.read_trajectory`.)
 ``layout="hyperslab"``
     ``DataItem ItemType="HyperSlab"`` selecting row k of ``run.h5:/frames/pos`` (start ``k 0 0``,
-    stride ``1 1 1``, count ``1 n 3``); the source is declared with k + 1 rows. Pure XDMF, nothing
-    added to the HDF5 file but ``/xdmf/topology``. meshio 5.3 cannot read hyperslabs, and ParaView's
-    XDMF 3 library reads the whole source array (k + 1 frames) to extract one row, so this is slower
-    for long runs.
+    stride ``1 1 1``, count ``1 n 3``; the source declared with k + 1 rows). Pure XDMF, but meshio
+    5.3 cannot read hyperslabs, and ParaView's XDMF 3 library reads the whole source array
+    (k + 1 frames) to extract one row, which is slow for long runs.
 
-The :class:`~prism.io.trajectory.TrajectoryWriter` keeps the file current after every frame (appending
-one grid, O(1)) and rewrites it on close; after a killed run, call :func:`write_xdmf` again.
+Helper file ``run.xdmf.h5``: dataset ``topology`` (int64; attributes ``topology_type`` and
+``number_of_elements``) and, for ``"views"``, groups ``pos`` and ``vel`` of virtual datasets. It is
+disposable: :func:`write_xdmf` recreates it from scratch together with the XDMF file.
+
+The :class:`~prism.io.trajectory.TrajectoryWriter` keeps both current after every frame (one grid
+appended, O(1)) and rewrites them on close; after a killed run, call :func:`write_xdmf` again.
 """
 from __future__ import annotations
 
@@ -54,7 +60,6 @@ from .trajectory import _group, _n_frames, _rows, open_trajectory
 __all__ = ["write_xdmf", "xdmf_topology", "XdmfSeries", "XDMF_LAYOUTS"]
 
 XDMF_LAYOUTS = ("views", "hyperslab")
-TOPOLOGY = "/xdmf/topology"
 XDMF_POLYLINE, XDMF_TRIANGLE = 2, 4      # XDMF mixed-topology cell type ids
 _TAIL = "    </Grid>\n  </Domain>\n</Xdmf>\n"
 _INDENT = "      "
@@ -81,8 +86,16 @@ def xdmf_topology(bond_nodes: np.ndarray, facet_nodes: np.ndarray, n_nodes: int)
     return "Mixed", np.concatenate([lines.ravel(), tris.ravel()]), nb + nf
 
 
+def _relative(target: Path, start_dir: Path) -> str:
+    """``target`` relative to ``start_dir`` as a POSIX path (absolute across Windows drives)."""
+    try:
+        return Path(os.path.relpath(target.resolve(), start_dir.resolve())).as_posix()
+    except ValueError:
+        return target.resolve().as_posix()
+
+
 def _view_name(quantity: str, k: int) -> str:
-    return f"/xdmf/{quantity}/{k:06d}"
+    return f"/{quantity}/{k:06d}"
 
 
 def _data_item(ref: str, h5path: str, shape, dtype) -> str:
@@ -93,9 +106,11 @@ def _data_item(ref: str, h5path: str, shape, dtype) -> str:
 
 
 class XdmfSeries:
-    """The XDMF file of an open trajectory (h5py file), rewritten in full or extended by one frame.
+    """The XDMF file and helper HDF5 file of an open trajectory (h5py file, only read).
 
-    Used by :class:`~prism.io.trajectory.TrajectoryWriter`; :func:`write_xdmf` is the one-call form.
+    :meth:`prepare` (re)creates the helper file, :meth:`rewrite` writes the whole XDMF file,
+    :meth:`add_frame` extends both by one frame; :meth:`close` closes the helper file. Used by
+    :class:`~prism.io.trajectory.TrajectoryWriter`; :func:`write_xdmf` is the one-call form.
     """
 
     def __init__(self, h5file: h5py.File, h5_path, xdmf_path=None, layout: str = "views"):
@@ -104,54 +119,48 @@ class XdmfSeries:
         self.file = h5file
         self.h5_path = Path(h5_path)
         self.xdmf_path = Path(xdmf_path) if xdmf_path is not None else self.h5_path.with_suffix(".xdmf")
+        self.helper_path = self.xdmf_path.with_name(self.xdmf_path.name + ".h5")
         self.layout = layout
-        try:
-            ref = os.path.relpath(self.h5_path.resolve(), self.xdmf_path.resolve().parent)
-        except ValueError:                    # different drives: fall back to an absolute path
-            ref = str(self.h5_path.resolve())
-        self.ref = Path(ref).as_posix()
+        self.ref = _relative(self.h5_path, self.xdmf_path.parent)          # trajectory, from the XDMF
+        self.helper_ref = self.helper_path.name                              # helper, beside the XDMF
         self.n_nodes = int(_group(h5file, "model", self.h5_path)["node_mass"].shape[0])
         if self.n_nodes == 0:
             raise ValueError(f"{self.h5_path}: the model has no nodes, there is nothing to show")
+        self.helper = None
         self._n_written = None               # grids in the XDMF file, when known
         self._topology_xml = None
 
-    # ------------------------------------------------------------------ HDF5 side
-    def missing(self) -> bool:
-        """Whether the HDF5 file lacks the topology or views the XDMF file needs."""
-        if TOPOLOGY not in self.file:
-            return True
-        if self.layout == "views":
-            n = _n_frames(self.file, self.h5_path)
-            return any(_view_name(q, k) not in self.file for k in range(n) for q in ("pos", "vel"))
-        return False
-
+    # ------------------------------------------------------------------ helper HDF5 file
     def prepare(self) -> None:
-        """Create ``/xdmf/topology`` and the views of all complete frames if missing (needs r+)."""
-        f = self.file
-        if TOPOLOGY not in f:
-            kind, conn, n_elements = xdmf_topology(f["model/bond_nodes"][()], f["model/facet_nodes"][()],
-                                                   self.n_nodes)
-            ds = f.create_dataset(TOPOLOGY, data=conn)
-            ds.attrs["topology_type"] = kind
-            ds.attrs["number_of_elements"] = np.int64(n_elements)
-        for k in range(_n_frames(f, self.h5_path)):
-            self.add_frame(k)
+        """Create the helper file from scratch: topology, and views of every complete frame."""
+        self.close()
+        self.helper = h5py.File(self.helper_path, "w")
+        self.helper.attrs["trajectory"] = self.ref
+        g = self.file["model"]
+        kind, conn, n_elements = xdmf_topology(g["bond_nodes"][()], g["facet_nodes"][()], self.n_nodes)
+        ds = self.helper.create_dataset("topology", data=conn)
+        ds.attrs["topology_type"] = kind
+        ds.attrs["number_of_elements"] = np.int64(n_elements)
+        self._topology_xml = None
+        for k in range(_n_frames(self.file, self.h5_path)):
+            self._add_views(k)
+        self.helper.flush()
 
-    def add_frame(self, k: int) -> None:
-        """Create the views of frame k (``views`` layout; nothing for ``hyperslab``)."""
+    def _add_views(self, k: int) -> None:
         if self.layout != "views":
             return
         for quantity in ("pos", "vel"):
-            name = _view_name(quantity, k)
-            if name in self.file:
-                continue
             layout = h5py.VirtualLayout(shape=(self.n_nodes, 3), dtype=np.float64)
-            # "." = this file, so the views survive renaming or moving the file
-            source = h5py.VirtualSource(".", f"/frames/{quantity}", shape=(k + 1, self.n_nodes, 3),
+            # a relative source name is resolved from the helper file's directory
+            source = h5py.VirtualSource(self.ref, f"/frames/{quantity}", shape=(k + 1, self.n_nodes, 3),
                                         dtype=np.float64)
             layout[:] = source[k]
-            self.file.create_virtual_dataset(name, layout)
+            self.helper.create_virtual_dataset(_view_name(quantity, k), layout)
+
+    def close(self) -> None:
+        if self.helper is not None:
+            self.helper.close()
+            self.helper = None
 
     # ------------------------------------------------------------------ XML text
     def _head(self) -> str:
@@ -161,30 +170,30 @@ class XdmfSeries:
                 '  <Domain>\n'
                 '    <Grid Name="trajectory" GridType="Collection" CollectionType="Temporal">\n')
 
-    def _frame_item(self, quantity: str, k: int) -> str:
-        n = self.n_nodes
-        if self.layout == "views":
-            return _data_item(self.ref, _view_name(quantity, k), (n, 3), np.float64)
-        pad = _INDENT + "      "
-        return (f'<DataItem ItemType="HyperSlab" Type="HyperSlab" Dimensions="{n} 3">\n'
-                f'{pad}<DataItem Dimensions="3 3" DataType="Int" Format="XML">'
-                f'{k} 0 0 1 1 1 1 {n} 3</DataItem>\n'
-                f'{pad}{_data_item(self.ref, f"/frames/{quantity}", (k + 1, n, 3), np.float64)}\n'
-                f'{_INDENT}    </DataItem>')
-
     def _topology(self) -> str:
-        """The ``<Topology>`` element (the same in every grid), read once from ``/xdmf/topology``."""
+        """The ``<Topology>`` element (the same in every grid)."""
         if self._topology_xml is None:
-            topo = self.file[TOPOLOGY]
+            topo = self.helper["topology"]
             kind = str(topo.attrs["topology_type"])
             per = ' NodesPerElement="1"' if kind == "Polyvertex" else ""
             i = _INDENT
             self._topology_xml = (
                 f'{i}  <Topology TopologyType="{kind}" '
                 f'NumberOfElements="{int(topo.attrs["number_of_elements"])}"{per}>\n'
-                f'{i}    {_data_item(self.ref, TOPOLOGY, topo.shape, topo.dtype)}\n'
+                f'{i}    {_data_item(self.helper_ref, "/topology", topo.shape, topo.dtype)}\n'
                 f'{i}  </Topology>\n')
         return self._topology_xml
+
+    def _frame_item(self, quantity: str, k: int) -> str:
+        n = self.n_nodes
+        if self.layout == "views":
+            return _data_item(self.helper_ref, _view_name(quantity, k), (n, 3), np.float64)
+        pad = _INDENT + "      "
+        return (f'<DataItem ItemType="HyperSlab" Type="HyperSlab" Dimensions="{n} 3">\n'
+                f'{pad}<DataItem Dimensions="3 3" DataType="Int" Format="XML">'
+                f'{k} 0 0 1 1 1 1 {n} 3</DataItem>\n'
+                f'{pad}{_data_item(self.ref, f"/frames/{quantity}", (k + 1, n, 3), np.float64)}\n'
+                f'{_INDENT}    </DataItem>')
 
     def _grid(self, k: int, time: float) -> str:
         i = _INDENT
@@ -205,6 +214,8 @@ class XdmfSeries:
     # ------------------------------------------------------------------ XDMF file
     def rewrite(self) -> Path:
         """Write the whole XDMF file for the complete frames (atomically: temp file + rename)."""
+        if self.helper is None:
+            self.prepare()
         n = _n_frames(self.file, self.h5_path)
         times = _rows(self.file["frames"], "time", n, self.h5_path)
         text = self._head() + "".join(self._grid(k, t) for k, t in enumerate(times)) + _TAIL
@@ -214,37 +225,39 @@ class XdmfSeries:
         self._n_written = n
         return self.xdmf_path
 
-    def append(self, k: int, time: float) -> None:
-        """Add the grid of frame k (the next one) before the closing tags, in a single write."""
-        tail = _TAIL.encode()
-        if self._n_written != k or not self.xdmf_path.is_file():
+    def add_frame(self, k: int, time: float) -> None:
+        """Add complete frame k (the next one): its views, then its grid before the closing tags."""
+        if self.helper is None or self._n_written != k or not self.xdmf_path.is_file():
+            self.prepare()                    # out of step: rebuild both files
             self.rewrite()
             return
+        self._add_views(k)
+        self.helper.flush()
+        tail = _TAIL.encode()
         with open(self.xdmf_path, "r+b", buffering=0) as fh:
             end = fh.seek(0, os.SEEK_END)
             if end >= len(tail):
                 fh.seek(end - len(tail))
                 if fh.read(len(tail)) == tail:
                     fh.seek(end - len(tail))
-                    fh.write(self._grid(k, time).encode() + tail)
+                    fh.write(self._grid(k, time).encode() + tail)      # one write call
                     self._n_written = k + 1
                     return
         self.rewrite()
 
 
 def write_xdmf(h5_path, xdmf_path=None, *, layout: str = "views") -> Path:
-    """Write the XDMF 3 file of trajectory ``h5_path`` (default: same stem, ``.xdmf``); return its path.
+    """Write the XDMF 3 file of trajectory ``h5_path`` and its helper file; return the XDMF path.
 
-    Lists the complete frames (``n_frames``), so it also regenerates the file of a killed run. The
-    HDF5 file is opened read-only unless ``/xdmf/topology`` or frame views are missing.
+    Default ``xdmf_path``: same stem, ``.xdmf``; the helper file is ``xdmf_path`` + ``.h5``. Lists
+    the complete frames (``n_frames``), so it also regenerates the files of a killed run. The
+    trajectory is opened read-only.
     """
     h5_path = Path(h5_path)
     with open_trajectory(h5_path, "r") as f:
         series = XdmfSeries(f, h5_path, xdmf_path, layout)
-        if not series.missing():
+        try:
+            series.prepare()
             return series.rewrite()
-    with open_trajectory(h5_path, "r+") as f:
-        series = XdmfSeries(f, h5_path, xdmf_path, layout)
-        series.prepare()
-        f.flush()
-        return series.rewrite()
+        finally:
+            series.close()

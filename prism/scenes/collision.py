@@ -1,0 +1,180 @@
+"""Collision test (paper section 2.3.2): two deformable PRISM cubes, offset by L/4, collide.
+
+Cube a (1000 kg, 1 m, E = 1e12 Pa, r = 0.08 m) moves at 10 m/s along x; cube b is at rest with its
+centre offset by L/4 in y and its surface ``gap`` ahead of a's. No friction, gravity or damping.
+The run stops once the cubes have separated (no contact for a while after the collision).
+
+Reported: u_a, u_b (centre-of-mass velocities along x), ω_a, ω_b (each cube's L about its centre of
+mass through its inertia tensor), the linear momentum error, the angular momentum about the fixed
+point O (a's initial centre; paper Eq. 12; zero initially), the kinetic energy before and after and
+where the difference went (internal vibration of the deformable cubes, elastic energy still stored),
+the paper's figures beside them, and the wall time.
+
+Symmetry: in the centre-of-mass frame the set-up is symmetric under a half turn about the z-axis
+through the contact centre, and PRISM treats both cubes alike (the contact manifold does not depend
+on how the square faces are split into triangles: face diagonals are not contact features), so both
+cubes leave with the same spin. The paper's split (nearly all spin in cube b) is an asymmetry of its
+Yade contact handling, not physics.
+
+Run ``python -m prism.scenes.collision --help``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from ..geometry import build_particle, cube_points
+from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
+from ..model import Material
+from ..scene import SceneBuilder
+from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
+from ._cli import emit, scene_parser
+
+__all__ = ["build_collision_scene", "run_collision", "main", "PAPER"]
+
+PAPER = {"u_a": 1.5426, "u_b": 8.4573, "angular_momentum_residual": 0.00086, "I_omega_b": 2084.972,
+         "kinetic_energy_after": 49995.0, "dt": 1e-10}
+
+
+def build_collision_scene(mass=1000.0, side=1.0, young=1e12, radius=0.08, speed=10.0, offset=0.25,
+                          gap=1e-3, vertex_mass_fraction=DEFAULT_VERTEX_MASS_FRACTION, poisson=0.3,
+                          rigid=False):
+    """Model and state of the collision test; returns ``(model, state, info)``."""
+    if rigid:
+        raise NotImplementedError("rigid PRISM particles are not implemented yet (issue 7)")
+    density = mass / side ** 3
+    sb = SceneBuilder()
+    mat = sb.add_material(Material("cube", young=young, poisson=poisson, density=density))
+    part = build_particle(cube_points(side), density, radius, vertex_mass_fraction)
+    sb.add_particle(part, mat, position=(0.0, 0.0, 0.0), velocity=(speed, 0.0, 0.0))
+    sb.add_particle(part, mat, position=(side + 2 * radius + gap, offset * side, 0.0))
+    model, state = sb.build()
+    info = {"origin": np.zeros(3), "inertia": mass * side ** 2 / 6.0, "mass": mass, "speed": speed}
+    return model, state, info
+
+
+def _rigid_kinetic(sim, nodes):
+    m = sim.model.node_mass[nodes]
+    M = m.sum()
+    u = (m[:, None] * sim.state.vel[nodes]).sum(axis=0) / M
+    w = sim.body_angular_velocity(nodes)
+    I = sim.inertia_tensor(nodes=nodes)
+    return 0.5 * M * u @ u + 0.5 * w @ I @ w, u, w
+
+
+def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progress=False,
+                  max_time=0.05, chunk=200, **scene):
+    """Run the collision test; returns a dict of results (SI units)."""
+    model, state, info = build_collision_scene(**scene)
+    sim = Simulation(model, state, dt=dt, force_dt=force_dt)
+    a = model.particle_node_indices(0)
+    b = model.particle_node_indices(1)
+    P0 = sim.linear_momentum()
+    O = info["origin"]
+    L0 = sim.angular_momentum(O)
+    ke0 = sim.energies()["kinetic_translational"] + sim.energies()["kinetic_rotational"]
+    writer = None
+    if output:
+        from ..io import TrajectoryWriter
+        writer = TrajectoryWriter(output, model, dt=sim.dt, frame_every=frame_every, scene="collision",
+                                  parameters={"dt": sim.dt, **scene})
+    started = False
+    quiet_chunks = 0
+    t_contact = [None, None]
+    max_contacts = 0
+    t0 = time.perf_counter()
+    try:
+        while sim.state.time < max_time:
+            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, progress=progress)
+            touching = int(sim.bond_energy[5])
+            max_contacts = max(max_contacts, touching)
+            if touching:
+                if not started:
+                    t_contact[0] = sim.state.time
+                started = True
+                quiet_chunks = 0
+                t_contact[1] = sim.state.time
+            elif started:
+                quiet_chunks += 1
+                if quiet_chunks >= 10:
+                    break
+    finally:
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - t0
+    e = sim.energies()
+    ke_a, ua, wa = _rigid_kinetic(sim, a)
+    ke_b, ub, wb = _rigid_kinetic(sim, b)
+    ke_total = e["kinetic_translational"] + e["kinetic_rotational"]
+    P = sim.linear_momentum()
+    L = sim.angular_momentum(O)
+    I = info["inertia"]
+    return {
+        "scene": "collision", "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit,
+        "steps": sim.state.step, "time": sim.state.time, "wall_time_s": wall,
+        "steps_per_second": sim.state.step / wall, "separated": bool(started and quiet_chunks >= 10),
+        "contact_start_s": t_contact[0], "contact_end_s": t_contact[1], "max_contacts": max_contacts,
+        "u_a": float(ua[0]), "u_b": float(ub[0]), "omega_a": float(wa[2]), "omega_b": float(wb[2]),
+        "I_omega_b": float(I * wb[2]),
+        "linear_momentum_error_relative": float(np.linalg.norm(P - P0) / np.linalg.norm(P0)),
+        "sum_u_error_relative": float(abs(ua[0] + ub[0] - info["speed"]) / info["speed"]),
+        "angular_momentum_about_O": float(L[2]),
+        "angular_momentum_residual": float(abs(L[2] - L0[2])),
+        "angular_momentum_residual_over_I_omega_b": float(abs(L[2] - L0[2]) / max(abs(I * wb[2]), 1e-300)),
+        "kinetic_energy_before": ke0, "kinetic_energy_after": ke_total,
+        "rigid_body_kinetic_energy_after": ke_a + ke_b,
+        "internal_vibration_kinetic_energy": ke_total - ke_a - ke_b,
+        "elastic_energy_stored": e["bond_elastic"] + e["contact_elastic"],
+        "energy_balance_error": e["balance"],
+        "refreshes": sim.contacts.refreshes if sim.contacts else 0,
+        "paper": PAPER, "output": output,
+    }
+
+
+def main(argv=None) -> int:
+    ap = scene_parser("python -m prism.scenes.collision",
+                      "Collision of two deformable PRISM cubes (paper section 2.3.2).")
+    ap.add_argument("--speed", type=float, default=10.0, help="initial speed of cube a [m/s]")
+    ap.add_argument("--offset", type=float, default=0.25, help="y offset of cube b [side lengths]")
+    ap.add_argument("--gap", type=float, default=1e-3, help="initial surface gap [m]")
+    ap.add_argument("--young", type=float, default=1e12, help="Young's modulus [Pa]")
+    ap.add_argument("--radius", type=float, default=0.08, help="node/connection radius [m]")
+    ap.add_argument("--vertex-mass-fraction", type=float, default=DEFAULT_VERTEX_MASS_FRACTION)
+    ap.add_argument("--max-time", type=float, default=0.05, help="stop after this time at the latest [s]")
+    ap.add_argument("--rigid", action="store_true", help="rigid PRISM cubes (issue 7; not yet available)")
+    a = ap.parse_args(argv)
+    try:
+        r = run_collision(dt=a.dt, force_dt=a.force_dt, output=a.output, frame_every=a.frame_every,
+                          progress=not a.quiet and not a.json, max_time=a.max_time, speed=a.speed,
+                          offset=a.offset, gap=a.gap, young=a.young, radius=a.radius,
+                          vertex_mass_fraction=a.vertex_mass_fraction, rigid=a.rigid)
+    except (TimeStepTooLarge, SimulationUnstable, ValueError, NotImplementedError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    p = PAPER
+    lines = [
+        "PRISM collision test (paper 2.3.2)",
+        f"  dt = {r['dt']:.4g} s (critical estimate {r['dt_critical_estimate']:.4g} s), {r['steps']} steps, "
+        f"t = {r['time']:.4g} s, contact {r['contact_start_s']:.4g}-{r['contact_end_s']:.4g} s, "
+        f"up to {r['max_contacts']} contacts",
+        f"  u_a = {r['u_a']:.5f} m/s   u_b = {r['u_b']:.5f} m/s   (paper: {p['u_a']}, {p['u_b']})",
+        f"  u_a + u_b relative error {r['sum_u_error_relative']:.2e}; |P - P0|/|P0| = "
+        f"{r['linear_momentum_error_relative']:.2e}",
+        f"  omega_a = {r['omega_a']:.5f} 1/s   omega_b = {r['omega_b']:.5f} 1/s   I omega_b = "
+        f"{r['I_omega_b']:.3f} kg m^2/s (paper: {p['I_omega_b']})",
+        f"  angular momentum about O: residual {r['angular_momentum_residual']:.3e} kg m^2/s = "
+        f"{r['angular_momentum_residual_over_I_omega_b']:.2e} of |I omega_b| (paper: {p['angular_momentum_residual']})",
+        f"  kinetic energy {r['kinetic_energy_before']:.1f} J before, {r['kinetic_energy_after']:.1f} J after "
+        f"(paper: {p['kinetic_energy_after']}): rigid-body {r['rigid_body_kinetic_energy_after']:.1f} J, "
+        f"internal vibration {r['internal_vibration_kinetic_energy']:.1f} J, elastic still stored "
+        f"{r['elastic_energy_stored']:.2f} J, energy balance error {r['energy_balance_error']:.3g} J",
+        f"  wall time {r['wall_time_s']:.2f} s, {r['steps_per_second']:,.0f} steps/s",
+    ]
+    emit(r, a.json, lines)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,287 @@
+"""Contacts: broadphase vs brute force, one contact per touching point, continuity, conservation."""
+import itertools
+
+import numpy as np
+import pytest
+
+from prism.contact.narrowphase import PAIR_NAMES
+from prism.geometry import build_particle, cube_points, random_rock_points
+from prism.geometry.rotation import quat_from_axis_angle
+from prism.model import Material
+from prism.scene import SceneBuilder
+from prism.scenes.collision import run_collision
+from prism.simulation import Simulation
+
+ROCK = Material("rock", young=1e9, poisson=0.3, density=2500.0)
+
+
+def touching(sim):
+    c = sim.contacts
+    return [(PAIR_NAMES[c.cand[k, 0]], int(c.cand[k, 1]), int(c.cand[k, 2])) for k in c.touching()]
+
+
+# ----------------------------------------------------------------------------- broadphase
+def random_rock_scene(n=24, seed=0, friction=0.0, spacing=0.4, speed=4.0):
+    """n random rocks (sieve 0.2 m) on a grid, thrown towards the grid's centre."""
+    rng = np.random.default_rng(seed)
+    sb = SceneBuilder()
+    mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=friction))
+    side = int(np.ceil(n ** (1 / 3)))
+    centre = 0.5 * (side - 1) * spacing
+    for k in range(n):
+        i, j, l = k % side, (k // side) % side, k // side ** 2
+        pts = random_rock_points(int(rng.integers(1 << 30)), n_points=12, sieve=0.2)
+        part = build_particle(pts, 2500.0, 0.02, vertex_mass_fraction=0.1)
+        x = np.array([i, j, l]) * spacing + rng.normal(scale=0.005, size=3)
+        sb.add_particle(part, mat, position=x, velocity=speed * (centre - x) + rng.normal(scale=0.2, size=3),
+                        angular_velocity=rng.normal(scale=3, size=3))
+    return sb.build()
+
+
+def test_feature_candidates_match_brute_force():
+    model, state = random_rock_scene(n=20, seed=3, spacing=0.22)
+    sim = Simulation(model, state, dt="auto")
+    c, t = sim.contacts, sim.contacts.topology
+    hm = c.half_margin
+    got = {tuple(row) for row in c.cand[:c.n_cand, :3]}
+    # brute force: every feature pair of different bodies whose enlarged boxes overlap
+    x, r = state.pos, model.node_radius
+
+    def box(kind, f):
+        if kind == "v":
+            p = x[[t.vert_node[f]]]
+            rad = r[t.vert_node[f]]
+        elif kind == "e":
+            p = x[t.edge_nodes[f]]
+            rad = t.edge_radius[f]
+        else:
+            p = x[t.face_nodes[f]]
+            rad = r[t.face_nodes[f, 0]]
+        return p.min(axis=0) - rad - hm, p.max(axis=0) + rad + hm
+
+    feats = {"v": [v for v in range(t.n_vertices)],
+             "e": [e for e in range(t.n_edges) if not t.edge_flat[e]], "f": list(range(t.n_faces))}
+    body = {"v": lambda f: t.node_body[t.vert_node[f]], "e": lambda f: t.node_body[t.edge_nodes[f, 0]],
+            "f": lambda f: t.node_body[t.face_nodes[f, 0]]}
+    boxes = {k: [box(k, f) for f in v] for k, v in feats.items()}
+    expect = set()
+    for kind, (ka, kb) in enumerate([("v", "v"), ("v", "e"), ("e", "v"), ("v", "f"), ("f", "v"), ("e", "e")]):
+        for ia, fa in enumerate(feats[ka]):
+            lo_a, hi_a = boxes[ka][ia]
+            for ib, fb in enumerate(feats[kb]):
+                A, B = body[ka](fa), body[kb](fb)
+                if A >= B:
+                    continue
+                lo_b, hi_b = boxes[kb][ib]
+                if np.all(lo_a <= hi_b) and np.all(lo_b <= hi_a):
+                    expect.add((kind, fa, fb))
+    assert len(expect) > 50
+    assert got == expect
+
+
+# ----------------------------------------------------------------------------- one contact per touching point
+def sphere_and_box(sphere_pos, friction=0.0):
+    sb = SceneBuilder()
+    m = sb.add_material(Material("s", young=1e9, density=2000.0, friction_angle=friction))
+    sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, 0.05)
+    s = sb.add_node(sphere_pos, 0.05, m)
+    model, state = sb.build()
+    return Simulation(model, state, dt="auto"), s
+
+
+def test_sphere_on_face_edge_vertex_and_diagonal_is_one_contact():
+    delta = 1e-4
+    d = 0.1 - delta                       # core distance at penetration delta
+    cases = {
+        "face": (0.2, 0.1, 0.5 + d),
+        "face diagonal": (0.1, 0.1, 0.5 + d),            # exactly on the top face's diagonal
+        "edge": (0.2, 0.5 + d / np.sqrt(2), 0.5 + d / np.sqrt(2)),
+        "vertex": tuple(0.5 + d / np.sqrt(3) * np.ones(3)),
+        "shared node of a flat region": (0.5, 0.5, 0.5 + d),   # above a corner: vertex wins
+    }
+    for name, p in cases.items():
+        sim, s = sphere_and_box(p)
+        t = touching(sim)
+        assert len(t) == 1, (name, t)
+        assert np.linalg.norm(sim.force[s]) == pytest.approx(sim.contacts.kn[sim.contacts.touching()[0]] * delta,
+                                                              rel=1e-6), name
+
+
+def test_normal_force_constant_across_edge_and_vertex():
+    """Sweep a sphere around the rounded edge and over the rounded corner at constant penetration."""
+    delta = 1e-4
+    R = 0.1 - delta
+    forces = []
+    # from the top face, around the edge y = z = 0.5, down the side face
+    for th in np.linspace(-0.3, np.pi / 2 + 0.3, 241):
+        ang = np.clip(th, 0, np.pi / 2)
+        base = np.array([0.1, 0.5, 0.5])
+        off = np.array([0.0, np.sin(ang), np.cos(ang)]) * R
+        shift = np.array([0, 0, 0.0])
+        if th < 0:
+            shift = np.array([0, th * 0.2, 0])          # on the top face before the edge
+        elif th > np.pi / 2:
+            shift = np.array([0, 0, -(th - np.pi / 2) * 0.2])  # on the side face after it
+        sim, s = sphere_and_box(base + off + shift)
+        assert len(touching(sim)) == 1
+        forces.append(np.linalg.norm(sim.force[s]))
+    # over the corner: directions in the corner's normal cone
+    for a, b in itertools.product(np.linspace(0.05, 1.5, 12), np.linspace(0.05, 1.5, 12)):
+        n = np.array([np.cos(a) * np.sin(b), np.sin(a) * np.sin(b), np.cos(b)])
+        if np.all(n > 0):
+            sim, s = sphere_and_box(0.5 + R * n)
+            assert len(touching(sim)) == 1
+            forces.append(np.linalg.norm(sim.force[s]))
+    forces = np.array(forces)
+    assert np.ptp(forces) <= 1e-9 * forces.mean()
+
+
+def test_rock_vertex_sliding_over_edge_keeps_force_constant():
+    # a small tetrahedron rock whose lowest vertex is carried around the box's rounded edge
+    tet = np.array([[0, 0, 0], [0.1, 0, 0.15], [-0.05, 0.09, 0.15], [-0.05, -0.09, 0.15]])
+    forces = []
+    for th in np.linspace(0.0, np.pi / 2, 91):
+        sb = SceneBuilder()
+        m = sb.add_material(ROCK)
+        sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, 0.02)
+        part = build_particle(tet, 2500.0, 0.02, vertex_mass_fraction=0.1)
+        lowest = int(np.argmin(part.node_positions[:-1, 2]))
+        R = 0.04 - 1e-5
+        target = np.array([0.0, 0.5, 0.5]) + R * np.array([0, np.sin(th), np.cos(th)])
+        q = quat_from_axis_angle([1, 0, 0], -th)     # the rock's axis along the normal n(th)
+        first = sb.add_particle(part, m, quaternion=q, position=target)
+        model, state = sb.build()
+        shift = target - state.pos[8 + lowest]
+        state.pos[8:] += shift
+        sim = Simulation(model, state, dt="auto")
+        assert len(touching(sim)) == 1
+        forces.append(np.linalg.norm(sim.force[8:].sum(axis=0)))
+    forces = np.array(forces)
+    assert np.ptp(forces) <= 1e-9 * forces.mean()
+
+
+def test_friction_history_carried_across_a_flat_diagonal():
+    """A sphere dragged at constant depth across the top face's diagonal: one contact throughout,
+    the shear force grows smoothly to the Coulomb limit and stays there (no reset at the diagonal)."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("s", young=1e9, density=2000.0, friction_angle=np.radians(30)))
+    sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, 0.05)
+    s = sb.add_node((-0.3, 0.1, 0.5 + 0.1 - 1e-4), 0.05, m, fixed=True, velocity=(0.5, 0, 0))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=1e-4)       # both bodies kinematic: dt only sets the resolution
+    ft = []
+    for _ in range(400):
+        sim.run(n_steps=40)
+        assert len(touching(sim)) == 1
+        ft.append(abs(sim.force[s, 0]))
+    ft = np.array(ft)
+    fn = abs(sim.force[s, 2])
+    assert ft[-1] == pytest.approx(np.tan(np.radians(30)) * fn, rel=1e-9)
+    assert sim.state.pos[s, 0] > 0.4                # it crossed x = y (the diagonal at y = 0.1)
+    assert np.all(np.diff(ft) >= -1e-9 * ft.max())  # never drops: history carried over
+
+
+def test_connection_crossing_a_chain_at_its_shared_node_is_one_contact():
+    sb = SceneBuilder()
+    m = sb.add_material(Material("steel", young=2e11, density=7900.0))
+    r = 0.005
+    chain = [sb.add_node((x, 0, 0), r, m, fixed=True) for x in (-0.1, 0.0, 0.1)]
+    sb.add_connection(chain[0], chain[1])
+    sb.add_connection(chain[1], chain[2])
+    delta = 1e-5
+    a = sb.add_node((0, -0.1, 2 * r - delta), r, m)
+    b = sb.add_node((0, 0.1, 2 * r - delta), r, m)
+    sb.add_bond(a, b)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    assert len(touching(sim)) == 1
+    kn = sim.contacts.kn[sim.contacts.touching()[0]]
+    np.testing.assert_allclose(sim.force[[a, b]].sum(axis=0), [0, 0, kn * delta], rtol=1e-9, atol=1e-9)
+
+
+def test_connection_rotating_about_one_node_finds_the_sphere():
+    """Yade checks an element's motion at its first node only and misses this contact."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("steel", young=2e11, density=7900.0))
+    r = 0.01
+    pivot = sb.add_node((0, 0, 0), r, m, fixed=True)
+    tip = sb.add_node((1.0, 0, 0), r, m, fixed=True, velocity=(0, 2.0, 0))   # sweeps about the pivot
+    sb.add_connection(pivot, tip)
+    ball = sb.add_node((0.95, 0.4, 0), 0.02, m, mass=1.0)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=2e-6, force_dt=True)
+    found = False
+    for _ in range(2000):
+        sim.run(n_steps=50)
+        x0, x1, p = sim.state.pos[pivot], sim.state.pos[tip], sim.state.pos[ball]
+        t = np.clip((p - x0) @ (x1 - x0) / ((x1 - x0) @ (x1 - x0)), 0, 1)
+        overlap = r + 0.02 - np.linalg.norm(p - (x0 + t * (x1 - x0)))
+        if overlap > 1e-6:
+            assert sim.bond_energy[5] >= 1
+            found = True
+            break
+    assert found and sim.contacts.refreshes > 1
+
+
+# ----------------------------------------------------------------------------- conservation
+@pytest.mark.parametrize("friction", [0.0, np.radians(30)])
+def test_random_rocks_conserve_momentum(friction):
+    model, state = random_rock_scene(n=24, seed=1, friction=friction)
+    sim = Simulation(model, state, dt="auto")
+    P0, L0 = sim.linear_momentum(), sim.angular_momentum()
+    touches = 0
+    for _ in range(50):
+        sim.run(n_steps=200)
+        touches += int(sim.bond_energy[5])
+    assert sim.contacts.refreshes > 1 and touches >= 10
+    scale_p = (model.node_mass[:, None] * np.abs(state.vel)).sum()
+    assert np.abs(sim.linear_momentum() - P0).max() <= 1e-10 * scale_p
+    scale_l = np.abs(np.cross(state.pos, model.node_mass[:, None] * state.vel)).sum() + np.abs(state.angmom).sum()
+    assert np.abs(sim.angular_momentum() - L0).max() <= 1e-10 * scale_l
+    if friction:
+        assert sim.energies()["dissipated"] > 0
+
+
+def test_cube_resting_on_ground_does_not_drift_or_jitter():
+    """A deformable cube dropped 2 mm onto a pfacet ground box, friction 30°, restitution 0.3 and
+    Cundall local damping 0.2 (the bonds themselves are undamped): after 1 s it rests in place."""
+    sb = SceneBuilder(gravity=(0, 0, -9.81), local_damping=0.2)
+    m = sb.add_material(Material("rock", young=1e8, density=2500.0, friction_angle=np.radians(30),
+                                 restitution=0.3))
+    sb.add_fixed_box((0, 0, -0.05), (2.0, 2.0, 0.1), m, 0.01)
+    part = build_particle(cube_points(0.2), 2500.0, 0.01, vertex_mass_fraction=0.1)
+    sb.add_particle(part, m, position=(0.1, -0.05, 0.1 + 0.02 + 0.002))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    nodes = model.particle_node_indices(0)
+    ke = []
+    for _ in range(100):
+        sim.run(duration=0.01)
+        e = sim.energies()
+        ke.append(e["kinetic_translational"] + e["kinetic_rotational"])
+    com = sim.centre_of_mass(nodes)
+    assert abs(com[0] - 0.1) < 1e-5 and abs(com[1] + 0.05) < 1e-5
+    assert np.abs(sim.state.vel[nodes]).max() < 1e-3
+    assert max(ke[-20:]) <= max(ke[60:80]) + 1e-12          # no jitter growth
+    assert max(ke[-20:]) < 1e-6 * (2500 * 0.008 * 9.81 * 0.2)
+    assert abs(sim.energies()["balance"]) < 1e-2 * sim.energies()["dissipated"]
+
+
+# ----------------------------------------------------------------------------- collision scene
+def test_collision_conserves_momentum_and_is_symmetric():
+    r = run_collision(dt="auto")
+    assert r["separated"]
+    assert r["sum_u_error_relative"] < 1e-12
+    assert r["angular_momentum_residual_over_I_omega_b"] < 1e-9
+    assert r["omega_a"] == pytest.approx(r["omega_b"], rel=0.01)     # the symmetric outcome
+    assert 0 < r["u_a"] < r["u_b"] < 10
+    assert abs(r["energy_balance_error"]) < 1e-3 * r["kinetic_energy_before"]
+
+
+def test_collision_converges_with_dt():
+    res = [run_collision(dt=dt) for dt in (1.6e-6, 0.8e-6, 0.4e-6)]
+    ub = np.array([r["u_b"] for r in res])
+    d = np.abs(np.diff(ub))
+    assert d[1] < d[0]
+    order = np.log2(d[0] / d[1])
+    assert order > 0.8
