@@ -80,7 +80,7 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
         from ..io import TrajectoryWriter
         writer = TrajectoryWriter(output, model, dt=sim.dt, frame_every=frame_every, scene="collision",
                                   parameters={"dt": sim.dt, **scene})
-    started = False
+    started = separated = False
     quiet_chunks = 0
     t_contact = [None, None]
     max_contacts = 0
@@ -98,7 +98,10 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
                 t_contact[1] = sim.state.time
             elif started:
                 quiet_chunks += 1
-                if quiet_chunks >= 10:
+                # separated: no contact for 1 ms and for as long as the contact lasted
+                quiet = sim.state.time - t_contact[1]
+                if quiet >= max(1e-3, t_contact[1] - t_contact[0]):
+                    separated = True
                     break
     finally:
         if writer is not None:
@@ -114,7 +117,7 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
     return {
         "scene": "collision", "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit,
         "steps": sim.state.step, "time": sim.state.time, "wall_time_s": wall,
-        "steps_per_second": sim.state.step / wall, "separated": bool(started and quiet_chunks >= 10),
+        "steps_per_second": sim.state.step / wall, "separated": separated,
         "contact_start_s": t_contact[0], "contact_end_s": t_contact[1], "max_contacts": max_contacts,
         "u_a": float(ua[0]), "u_b": float(ub[0]), "omega_a": float(wa[2]), "omega_b": float(wb[2]),
         "I_omega_b": float(I * wb[2]),
