@@ -76,7 +76,34 @@ def test_feature_candidates_match_brute_force():
                 if np.all(lo_a <= hi_b) and np.all(lo_b <= hi_a):
                     expect.add((kind, fa, fb))
     assert len(expect) > 50
-    assert got == expect
+    # the candidates are box-overlapping pairs ...
+    assert got <= expect
+    # ... and include every one whose exact gap (independent closest-point kernels) is below the margin
+    from prism.contact.distance import closest_point_segment, closest_point_triangle, closest_segment_segment
+
+    def gap(kind, fa, fb):
+        ka, kb = [("v", "v"), ("v", "e"), ("e", "v"), ("v", "f"), ("f", "v"), ("e", "e")][kind]
+        if kind in (2, 4):                       # swap so that the vertex comes first
+            return gap(kind - 1, fb, fa)
+        p = x[t.vert_node[fa]] if ka == "v" else None
+        ra = r[t.vert_node[fa]] if ka == "v" else t.edge_radius[fa]
+        if kb == "v":
+            q = x[t.vert_node[fb]]
+            return np.linalg.norm(q - p) - ra - r[t.vert_node[fb]]
+        if kb == "e" and ka == "v":
+            d2 = closest_point_segment(p, x[t.edge_nodes[fb, 0]], x[t.edge_nodes[fb, 1]])[-1]
+            return np.sqrt(d2) - ra - t.edge_radius[fb]
+        if kb == "f":
+            tri = x[t.face_nodes[fb]]
+            d2 = closest_point_triangle(p, tri[0], tri[1], tri[2])[6]
+            return np.sqrt(d2) - ra - r[t.face_nodes[fb, 0]]
+        d2 = closest_segment_segment(x[t.edge_nodes[fa, 0]], x[t.edge_nodes[fa, 1]],
+                                     x[t.edge_nodes[fb, 0]], x[t.edge_nodes[fb, 1]])[-1]
+        return np.sqrt(d2) - ra - t.edge_radius[fb]
+
+    near = {p for p in expect if gap(*p) < c.margin}
+    assert len(near) > 20
+    assert near <= got
 
 
 # ----------------------------------------------------------------------------- one contact per touching point

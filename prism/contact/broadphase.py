@@ -8,7 +8,8 @@ are skipped (ground–ground).
 
 Level 2: for a body pair, only the features of A whose box (also enlarged by half the margin)
 overlaps B's box, and those of B overlapping A's box, are paired, and only when their own boxes
-overlap: so candidates stay close to the real contacts.
+overlap and a cheap lower bound of their gap is below the margin: so candidates stay close to the
+real contacts.
 
 The caller refreshes the candidates as soon as *any* node has moved more than half the margin since
 the last refresh (Yade checks only an element's first node and misses contacts of elements rotating
@@ -20,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .narrowphase import EE, EV, FV, VE, VF, VV
+from .narrowphase import EE, EV, FV, VE, VF, VV, core_gap
 
 __all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "max_displacement2"]
 
@@ -149,8 +150,12 @@ def _select(ptr, lst, fbox, bdy, other_box, other, out):
 
 @njit(**_NJ)
 def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
-                       body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand):
+                       body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand,
+                       pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes, margin):
     """Candidate feature pairs of the body pairs: rows (kind, feature of A, feature of B, A, B).
+
+    A pair is kept when the features' enlarged boxes overlap and the lower bound of their gap
+    (:func:`prism.contact.narrowphase.core_gap`) is below the margin.
 
     ``scratch`` is an int64 work array at least as long as the largest body's feature count × 6.
     Returns the number of candidates written, or −(needed) if ``cand`` is too short.
@@ -190,7 +195,8 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
                 x = la[i]
                 for j in range(nb):
                     y = lb[j]
-                    if _overlap(boxa, x, boxb, y):
+                    if _overlap(boxa, x, boxb, y) and core_gap(kind, x, y, pos, node_radius, vert_node,
+                                                              edge_nodes, edge_radius, face_nodes) < margin:
                         if m < cap:
                             cand[m, 0] = kind
                             cand[m, 1] = x

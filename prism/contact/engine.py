@@ -146,7 +146,8 @@ class ContactEngine:
         while True:
             n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
                                    t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
-                                   self.fbox, self.scratch, new_cand)
+                                   self.fbox, self.scratch, new_cand, pos, self.node_radius, t.vert_node,
+                                   t.edge_nodes, t.edge_radius, t.face_nodes, self.margin)
             if n >= 0:
                 break
             cap = 2 * -n

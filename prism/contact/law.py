@@ -28,7 +28,7 @@ import math
 
 from numba import njit
 
-from .narrowphase import pair_geometry
+from .narrowphase import core_gap, pair_geometry
 
 __all__ = ["contact_forces", "contact_physics"]
 
@@ -140,10 +140,15 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     # pass 1: geometry of every candidate
     n_touch = 0
     for c in range(n_cand):
+        # cheap inlined lower bound of the gap first: most candidates do not touch
+        if core_gap(cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, edge_nodes,
+                    edge_radius, face_nodes) >= 0.0:
+            c_overlap[c] = 0.0
+            continue
         ok, ov, nx, ny, nz, cx, cy, cz = pair_geometry(
             cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
             edge_nodes, edge_radius, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
-            c_nodes[c, 0:3], c_w[c, 0:3], c_nodes[c, 3:6], c_w[c, 3:6])
+            c_nodes, c_w, c)
         c_overlap[c] = ov if ok else 0.0
         if ok:
             n_touch += 1

@@ -25,7 +25,7 @@ from numba import njit
 
 from .distance import _pt_seg, _seg_seg
 
-__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry",
+__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap",
            "vertex_region", "edge_region", "face_region"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
@@ -152,35 +152,77 @@ def face_region(pos, face_nodes, face_edges, face_flat_sign, edge_nodes, edge_fa
     return True, u, v, 1.0 - u - v
 
 
+@njit(inline="always", **_NJ)
+def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes):
+    """Cheap lower bound of the gap ``|p_B − p_A| − r_A − r_B`` of a feature pair (exact for
+    vertex–vertex, vertex–edge and edge–edge; the distance to the face's plane for faces)."""
+    if kind == VV or kind == VE or kind == VF:
+        ia = vert_node[fa]
+        px, py, pz = pos[ia, 0], pos[ia, 1], pos[ia, 2]
+        ra = node_radius[ia]
+        other = fb
+        other_kind = 0 if kind == VV else (1 if kind == VE else 2)
+    elif kind == EV or kind == FV:
+        ib = vert_node[fb]
+        px, py, pz = pos[ib, 0], pos[ib, 1], pos[ib, 2]
+        ra = node_radius[ib]
+        other = fa
+        other_kind = 1 if kind == EV else 2
+    else:
+        a0, a1, b0, b1 = edge_nodes[fa, 0], edge_nodes[fa, 1], edge_nodes[fb, 0], edge_nodes[fb, 1]
+        r = _seg_seg(pos[a0, 0], pos[a0, 1], pos[a0, 2], pos[a1, 0], pos[a1, 1], pos[a1, 2],
+                     pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1], pos[b1, 2])
+        return math.sqrt(r[8]) - edge_radius[fa] - edge_radius[fb]
+    if other_kind == 0:
+        j = vert_node[other]
+        d = math.sqrt((px - pos[j, 0]) ** 2 + (py - pos[j, 1]) ** 2 + (pz - pos[j, 2]) ** 2)
+        return d - ra - node_radius[j]
+    if other_kind == 1:
+        b0, b1 = edge_nodes[other, 0], edge_nodes[other, 1]
+        t, qx, qy, qz, d2 = _pt_seg(px, py, pz, pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1],
+                                    pos[b1, 2])
+        return math.sqrt(d2) - ra - edge_radius[other]
+    a, b, c = face_nodes[other, 0], face_nodes[other, 1], face_nodes[other, 2]
+    abx, aby, abz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+    acx, acy, acz = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
+    nx = aby * acz - abz * acy
+    ny = abz * acx - abx * acz
+    nz = abx * acy - aby * acx
+    h = abs((px - pos[a, 0]) * nx + (py - pos[a, 1]) * ny + (pz - pos[a, 2]) * nz) \
+        / math.sqrt(nx * nx + ny * ny + nz * nz)
+    return h - ra - node_radius[a]
+
+
 @njit(**_NJ)
 def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, edge_nodes,
                   edge_radius, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
-                  nodes_a, w_a, nodes_b, w_b):
+                  c_nodes, c_w, row):
     """Geometry of candidate pair ``(kind, fa, fb)``.
 
-    Fills ``nodes_a/w_a`` and ``nodes_b/w_b`` (length 3; unused slots get node -1, weight 0) and
+    Fills row ``row`` of ``c_nodes``/``c_w`` (slots 0–2: side A, 3–5: side B; unused slots get
+    node -1, weight 0) and
     returns ``(touching, overlap, nx, ny, nz, cx, cy, cz)``; ``touching`` is False when a closest
     point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0.
     """
-    for k in range(3):
-        nodes_a[k] = -1
-        nodes_b[k] = -1
-        w_a[k] = 0.0
-        w_b[k] = 0.0
+    if core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes) >= 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0      # cheap early exit: not touching
+    for k in range(6):
+        c_nodes[row, k] = -1
+        c_w[row, k] = 0.0
     ra = 0.0
     rb = 0.0
     if kind == VV or kind == VE or kind == VF:
         ia = vert_node[fa]
         pax, pay, paz = pos[ia, 0], pos[ia, 1], pos[ia, 2]
         ra = node_radius[ia]
-        nodes_a[0] = ia
-        w_a[0] = 1.0
+        c_nodes[row, 0] = ia
+        c_w[row, 0] = 1.0
         if kind == VV:
             ib = vert_node[fb]
             pbx, pby, pbz = pos[ib, 0], pos[ib, 1], pos[ib, 2]
             rb = node_radius[ib]
-            nodes_b[0] = ib
-            w_b[0] = 1.0
+            c_nodes[row, 3] = ib
+            c_w[row, 3] = 1.0
             if not vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, fb, pax, pay, paz):
                 return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         elif kind == VE:
@@ -192,10 +234,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             t, pbx, pby, pbz, d2 = _pt_seg(pax, pay, paz, pos[b0, 0], pos[b0, 1], pos[b0, 2],
                                            pos[b1, 0], pos[b1, 1], pos[b1, 2])
             rb = edge_radius[fb]
-            nodes_b[0] = b0
-            nodes_b[1] = b1
-            w_b[0] = 1.0 - t
-            w_b[1] = t
+            c_nodes[row, 3] = b0
+            c_nodes[row, 4] = b1
+            c_w[row, 3] = 1.0 - t
+            c_w[row, 4] = t
         else:  # VF
             inside, u, v, w = face_region(pos, face_nodes, face_edges, face_flat_sign, edge_nodes,
                                           edge_faces, edge_third, fb, pax, pay, paz)
@@ -206,16 +248,16 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             pby = u * pos[f0, 1] + v * pos[f1, 1] + w * pos[f2, 1]
             pbz = u * pos[f0, 2] + v * pos[f1, 2] + w * pos[f2, 2]
             rb = node_radius[f0]
-            nodes_b[0], nodes_b[1], nodes_b[2] = f0, f1, f2
-            w_b[0], w_b[1], w_b[2] = u, v, w
+            c_nodes[row, 3], c_nodes[row, 4], c_nodes[row, 5] = f0, f1, f2
+            c_w[row, 3], c_w[row, 4], c_w[row, 5] = u, v, w
         if kind == VV and not vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, fa, pbx, pby, pbz):
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     elif kind == EV or kind == FV:
         ib = vert_node[fb]
         pbx, pby, pbz = pos[ib, 0], pos[ib, 1], pos[ib, 2]
         rb = node_radius[ib]
-        nodes_b[0] = ib
-        w_b[0] = 1.0
+        c_nodes[row, 3] = ib
+        c_w[row, 3] = 1.0
         if kind == EV:
             a0 = edge_nodes[fa, 0]
             a1 = edge_nodes[fa, 1]
@@ -225,10 +267,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             t, pax, pay, paz, d2 = _pt_seg(pbx, pby, pbz, pos[a0, 0], pos[a0, 1], pos[a0, 2],
                                            pos[a1, 0], pos[a1, 1], pos[a1, 2])
             ra = edge_radius[fa]
-            nodes_a[0] = a0
-            nodes_a[1] = a1
-            w_a[0] = 1.0 - t
-            w_a[1] = t
+            c_nodes[row, 0] = a0
+            c_nodes[row, 1] = a1
+            c_w[row, 0] = 1.0 - t
+            c_w[row, 1] = t
         else:  # FV
             inside, u, v, w = face_region(pos, face_nodes, face_edges, face_flat_sign, edge_nodes,
                                           edge_faces, edge_third, fa, pbx, pby, pbz)
@@ -239,8 +281,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             pay = u * pos[f0, 1] + v * pos[f1, 1] + w * pos[f2, 1]
             paz = u * pos[f0, 2] + v * pos[f1, 2] + w * pos[f2, 2]
             ra = node_radius[f0]
-            nodes_a[0], nodes_a[1], nodes_a[2] = f0, f1, f2
-            w_a[0], w_a[1], w_a[2] = u, v, w
+            c_nodes[row, 0], c_nodes[row, 1], c_nodes[row, 2] = f0, f1, f2
+            c_w[row, 0], c_w[row, 1], c_w[row, 2] = u, v, w
     else:  # EE
         a0 = edge_nodes[fa, 0]
         a1 = edge_nodes[fa, 1]
@@ -262,10 +304,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         ra = edge_radius[fa]
         rb = edge_radius[fb]
-        nodes_a[0], nodes_a[1] = a0, a1
-        w_a[0], w_a[1] = 1.0 - s, s
-        nodes_b[0], nodes_b[1] = b0, b1
-        w_b[0], w_b[1] = 1.0 - t, t
+        c_nodes[row, 0], c_nodes[row, 1] = a0, a1
+        c_w[row, 0], c_w[row, 1] = 1.0 - s, s
+        c_nodes[row, 3], c_nodes[row, 4] = b0, b1
+        c_w[row, 3], c_w[row, 4] = 1.0 - t, t
     dx, dy, dz = pbx - pax, pby - pay, pbz - paz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     overlap = ra + rb - d

@@ -1,0 +1,117 @@
+"""Contact speed: the collision scene, and n deformable PRISM cubes settling into a pfacet box.
+
+    python benchmarks/contact_speed.py [--quick] [--sizes 8 64 512 4096] [--json FILE]
+
+Settling: n cubes (side 0.1 m, 2500 kg/m^3, E = 1e9 Pa, r = 5 mm, friction 30 deg, restitution 0.5,
+local damping 0.2) stacked in columns 0.5 mm apart inside a box of five fixed pfacet walls fall under
+gravity; after a warm-up that brings the stack into contact, a fixed number of steps is timed (best
+of 2). Reported: body-steps/s, touching contacts, contact-steps/s, candidate pairs per touching
+contact, bytes per body (model + state + contact arrays) and the cost growth exponent in n.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import nbytes, table, write  # noqa: E402
+
+from prism.geometry import build_particle, cube_points  # noqa: E402
+from prism.model import Material  # noqa: E402
+from prism.scene import SceneBuilder  # noqa: E402
+from prism.scenes.collision import run_collision  # noqa: E402
+from prism.simulation import Simulation  # noqa: E402
+
+
+def settling_scene(n: int, side=0.1, gap=5e-4):
+    cols = int(np.ceil(np.sqrt(n / 4)))           # about 4 cubes per column
+    layers = int(np.ceil(n / cols ** 2))
+    pitch = side + 2 * 0.005 + gap
+    width = cols * pitch
+    sb = SceneBuilder(gravity=(0, 0, -9.81), local_damping=0.2)
+    mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30),
+                                   restitution=0.5))
+    t = 0.05                                       # wall thickness
+    h = layers * pitch + 0.1
+    sb.add_fixed_box((width / 2, width / 2, -t / 2), (width + 2 * t, width + 2 * t, t), mat, 0.005)
+    for x, y, sx, sy in ((-t / 2, width / 2, t, width), (width + t / 2, width / 2, t, width),
+                         (width / 2, -t / 2, width, t), (width / 2, width + t / 2, width, t)):
+        sb.add_fixed_box((x, y, h / 2), (sx, sy, h), mat, 0.005)
+    part = build_particle(cube_points(side), 2500.0, 0.005, vertex_mass_fraction=0.1)
+    rng = np.random.default_rng(0)
+    k = 0
+    for l in range(layers):
+        for i in range(cols):
+            for j in range(cols):
+                if k == n:
+                    break
+                c = (np.array([i, j, l]) + 0.5) * pitch + [0, 0, 0.005 + gap]
+                sb.add_particle(part, mat, position=c + rng.uniform(-1e-4, 1e-4, 3))
+                k += 1
+    return sb.build()
+
+
+def bench_settling(n, steps, warm):
+    t0 = time.perf_counter()
+    model, state = settling_scene(n)
+    sim = Simulation(model, state, dt="auto")
+    setup = time.perf_counter() - t0
+    sim.run(n_steps=warm, chunk=warm)
+    best = np.inf
+    for _ in range(2):
+        refreshes = sim.contacts.refreshes
+        t = time.perf_counter()
+        sim.run(n_steps=steps, chunk=steps)
+        best = min(best, time.perf_counter() - t)
+    c = sim.contacts
+    touching = int(sim.bond_energy[5])
+    contact_bytes = sum(a.nbytes for a in c.kernel_args() if isinstance(a, np.ndarray)) + c.pairs.nbytes
+    return {"n_cubes": n, "n_nodes": model.n_nodes, "n_bonds": model.n_bonds, "dt": sim.dt,
+            "steps": steps, "wall_s": best, "setup_s": setup, "body_steps_per_s": n * steps / best,
+            "ns_per_body_step": 1e9 * best / (n * steps), "touching_contacts": touching,
+            "contact_steps_per_s": touching * steps / best, "candidates": c.n_cand,
+            "candidates_per_contact": c.n_cand / max(touching, 1),
+            "refreshes_in_timed_run": c.refreshes - refreshes,
+            "bytes_per_body": (nbytes(model, state) + contact_bytes) / n}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sizes", type=int, nargs="*", default=None)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    sizes = a.sizes or ([8, 64, 512] if a.quick else [8, 64, 512, 4096])
+    # collision scene
+    r = run_collision(dt="auto")
+    coll = {"dt": r["dt"], "steps": r["steps"], "wall_s": r["wall_time_s"],
+            "steps_per_s": r["steps_per_second"], "u_a": r["u_a"], "u_b": r["u_b"]}
+    print(f"collision scene: {r['steps']} steps in {r['wall_time_s']:.3f} s = {r['steps_per_second']:,.0f} "
+          f"steps/s (dt {r['dt']:.3g} s)")
+    rows = []
+    for n in sizes:
+        steps = max(20, int((2000 if a.quick else 4000) * 8 / max(n, 8) ** 0.5))
+        row = bench_settling(n, steps, warm=max(200, steps))
+        rows.append(row)
+        print(f"  n = {n}: {row['body_steps_per_s']:,.0f} body-steps/s, {row['touching_contacts']} contacts",
+              flush=True)
+    ns = np.array([r["n_cubes"] for r in rows], float)
+    cost = np.array([r["ns_per_body_step"] for r in rows])
+    growth = float(np.polyfit(np.log(ns), np.log(cost * ns), 1)[0]) if len(rows) > 1 else None
+    print(table(rows, [("n_cubes", "cubes", "d"), ("n_nodes", "nodes", "d"), ("touching_contacts", "contacts", "d"),
+                       ("candidates_per_contact", "cand/contact", ".2f"),
+                       ("body_steps_per_s", "body-steps/s", ",.0f"), ("contact_steps_per_s", "contact-steps/s", ",.0f"),
+                       ("ns_per_body_step", "ns/body-step", ".0f"), ("bytes_per_body", "bytes/body", ".0f")]))
+    print(f"cost per step grows as n^{growth:.3f}" if growth is not None else "")
+    out = write("contact_speed", {"collision": coll, "settling": rows, "cost_growth_exponent": growth,
+                                  "targets": {"body_steps_per_s_at_512": 250_000,
+                                              "cost_per_body_step_4096_over_64": 1.5}}, a.json)
+    print(f"written {out}")
+
+
+if __name__ == "__main__":
+    main()
