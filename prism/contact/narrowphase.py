@@ -23,7 +23,7 @@ import math
 
 from numba import njit
 
-from .distance import _pt_seg, _seg_seg
+from .distance import _pt_seg, _pt_tri, _seg_seg
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap",
            "vertex_region", "edge_region", "face_region"]
@@ -154,8 +154,8 @@ def face_region(pos, face_nodes, face_edges, face_flat_sign, edge_nodes, edge_fa
 
 @njit(inline="always", **_NJ)
 def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes):
-    """Cheap lower bound of the gap ``|p_B − p_A| − r_A − r_B`` of a feature pair (exact for
-    vertex–vertex, vertex–edge and edge–edge; the distance to the face's plane for faces)."""
+    """Gap ``|p_B − p_A| − r_A − r_B`` of the closest points of a feature pair's cores, regions not
+    considered (a lower bound of the gap of the contact the pair can make)."""
     if kind == VV or kind == VE or kind == VF:
         ia = vert_node[fa]
         px, py, pz = pos[ia, 0], pos[ia, 1], pos[ia, 2]
@@ -183,14 +183,9 @@ def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius,
                                     pos[b1, 2])
         return math.sqrt(d2) - ra - edge_radius[other]
     a, b, c = face_nodes[other, 0], face_nodes[other, 1], face_nodes[other, 2]
-    abx, aby, abz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
-    acx, acy, acz = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
-    nx = aby * acz - abz * acy
-    ny = abz * acx - abx * acz
-    nz = abx * acy - aby * acx
-    h = abs((px - pos[a, 0]) * nx + (py - pos[a, 1]) * ny + (pz - pos[a, 2]) * nz) \
-        / math.sqrt(nx * nx + ny * ny + nz * nz)
-    return h - ra - node_radius[a]
+    r = _pt_tri(px, py, pz, pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
+                pos[c, 0], pos[c, 1], pos[c, 2])
+    return math.sqrt(r[6]) - ra - node_radius[a]
 
 
 @njit(**_NJ)

@@ -65,7 +65,7 @@ def _rigid_kinetic(sim, nodes):
 
 
 def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progress=False,
-                  max_time=0.05, chunk=200, **scene):
+                  max_time=0.05, sample_time=2e-5, **scene):
     """Run the collision test; returns a dict of results (SI units)."""
     model, state, info = build_collision_scene(**scene)
     sim = Simulation(model, state, dt=dt, force_dt=force_dt)
@@ -84,6 +84,7 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
     quiet_chunks = 0
     t_contact = [None, None]
     max_contacts = 0
+    chunk = max(1, int(round(sample_time / sim.dt)))    # contacts sampled every ~20 µs
     t0 = time.perf_counter()
     try:
         while sim.state.time < max_time:
