@@ -45,7 +45,7 @@ def _inward(pos, lo, hi, third):
     return tx * inv, ty * inv, tz * inv
 
 
-@njit(**_NJ)
+@njit(inline="always", **_NJ)
 def vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, v, px, py, pz):
     """P in vertex v's region: (P − x_v)·(x_nbr − x_v) ≤ 0 for every neighbour along connections."""
     i = vert_node[v]
@@ -58,7 +58,7 @@ def vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, v, px, py, pz):
     return True
 
 
-@njit(**_NJ)
+@njit(inline="always", **_NJ)
 def edge_wedge(pos, edge_nodes, edge_faces, edge_third, e, px, py, pz):
     """P behind both adjacent faces' in-plane inward normals of edge e (always true for a wire)."""
     a = edge_nodes[e, 0]
@@ -73,7 +73,7 @@ def edge_wedge(pos, edge_nodes, edge_faces, edge_third, e, px, py, pz):
     return True
 
 
-@njit(**_NJ)
+@njit(inline="always", **_NJ)
 def edge_region(pos, edge_nodes, edge_faces, edge_third, face_flat_sign, face_edges, e, px, py, pz):
     """P in edge e's region: beyond neither end (the exact complement of the end vertices' cone
     tests), and behind both adjacent faces' inward normals."""
@@ -101,7 +101,7 @@ def _end_leads_inward(pos, end, other, s0, s1):
         + (qz - x2) * (pos[other, 2] - x2) > 0.0
 
 
-@njit(**_NJ)
+@njit(inline="always", **_NJ)
 def face_region(pos, face_nodes, face_edges, face_flat_sign, edge_nodes, edge_faces, edge_third, f,
                 px, py, pz):
     """P in face f's region: in front of it, and strictly inside each real edge (flat edges: the
@@ -188,7 +188,7 @@ def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius,
     return math.sqrt(r[6]) - ra - node_radius[a]
 
 
-@njit(**_NJ)
+@njit(inline="always", **_NJ)
 def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, edge_nodes,
                   edge_radius, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
                   c_nodes, c_w, row):
