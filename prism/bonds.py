@@ -35,6 +35,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .geometry.rotation import rotate_xyz
+
 __all__ = ["default_bond_stiffness", "bond_forces", "BOND_ENERGY_TERMS"]
 
 #: order of the energy terms returned in ``bond_forces``' energy array
@@ -55,16 +57,6 @@ def default_bond_stiffness(young, poisson, radius, length):
     shear_mod = young / (2.0 * (1.0 + poisson))
     return (young * area / L, 12.0 * young * second_moment / L ** 3, young * second_moment / L,
             shear_mod * polar / L)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rotate(qw, qx, qy, qz, vx, vy, vz):
-    tx = 2.0 * (qy * vz - qz * vy)
-    ty = 2.0 * (qz * vx - qx * vz)
-    tz = 2.0 * (qx * vy - qy * vx)
-    return (vx + qw * tx + (qy * tz - qz * ty),
-            vy + qw * ty + (qz * tx - qx * tz),
-            vz + qw * tz + (qx * ty - qy * tx))
 
 
 @njit(cache=True, error_model="numpy")
@@ -94,8 +86,8 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
         # material points at the rest midpoint, carried by each node
         qiw, qix, qiy, qiz = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
         qjw, qjx, qjy, qjz = quat[j, 0], quat[j, 1], quat[j, 2], quat[j, 3]
-        aix, aiy, aiz = _rotate(qiw, qix, qiy, qiz, attach[b, 0, 0], attach[b, 0, 1], attach[b, 0, 2])
-        ajx, ajy, ajz = _rotate(qjw, qjx, qjy, qjz, attach[b, 1, 0], attach[b, 1, 1], attach[b, 1, 2])
+        aix, aiy, aiz = rotate_xyz(qiw, qix, qiy, qiz, attach[b, 0, 0], attach[b, 0, 1], attach[b, 0, 2])
+        ajx, ajy, ajz = rotate_xyz(qjw, qjx, qjy, qjz, attach[b, 1, 0], attach[b, 1, 1], attach[b, 1, 2])
         gx = dx + ajx - aix
         gy = dy + ajy - aiy
         gz = dz + ajz - aiz
@@ -123,7 +115,7 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
             scale = 2.0 / dw * (1.0 - x2 * (1.0 / 3.0 - x2 * (0.2 - x2 * (1.0 / 7.0 - x2 / 9.0))))
         else:
             scale = 2.0 * math.atan2(vn, dw) / vn
-        tbx, tby, tbz = _rotate(qiw, qix, qiy, qiz, scale * dxq, scale * dyq, scale * dzq)
+        tbx, tby, tbz = rotate_xyz(qiw, qix, qiy, qiz, scale * dxq, scale * dyq, scale * dzq)
         tt = tbx * ex + tby * ey + tbz * ez
         ttx, tty, ttz = tt * ex, tt * ey, tt * ez                  # twist part
         tbx, tby, tbz = tbx - ttx, tby - tty, tbz - ttz            # bending part

@@ -28,6 +28,7 @@ import math
 
 from numba import njit
 
+from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
 from .narrowphase import core_gap, pair_geometry
 
 __all__ = ["contact_forces", "contact_physics"]
@@ -95,22 +96,9 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
             continue
         if aspherical[i]:
             q = quat[i]
-            # ω = R I⁻¹ Rᵀ L
-            qw, qx, qy, qz = q[0], -q[1], -q[2], -q[3]
-            Lx, Ly, Lz = angmom[i, 0], angmom[i, 1], angmom[i, 2]
-            tx = 2.0 * (qy * Lz - qz * Ly)
-            ty = 2.0 * (qz * Lx - qx * Lz)
-            tz = 2.0 * (qx * Ly - qy * Lx)
-            bx = (Lx + qw * tx + (qy * tz - qz * ty)) / inertia[i, 0]
-            by = (Ly + qw * ty + (qz * tx - qx * tz)) / inertia[i, 1]
-            bz = (Lz + qw * tz + (qx * ty - qy * tx)) / inertia[i, 2]
-            qw, qx, qy, qz = q[0], q[1], q[2], q[3]
-            tx = 2.0 * (qy * bz - qz * by)
-            ty = 2.0 * (qz * bx - qx * bz)
-            tz = 2.0 * (qx * by - qy * bx)
-            wx = bx + qw * tx + (qy * tz - qz * ty)
-            wy = by + qw * ty + (qz * tx - qx * tz)
-            wz = bz + qw * tz + (qx * ty - qy * tx)
+            bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
+            wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[i, 0], by / inertia[i, 1],
+                                    bz / inertia[i, 2])
         elif inertia[i, 0] > 0.0:
             wx = angmom[i, 0] / inertia[i, 0]
             wy = angmom[i, 1] / inertia[i, 0]

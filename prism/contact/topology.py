@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.polyhedron import union_find_roots
 from ..model import FIX_TRANSLATION, Model
 
 __all__ = ["ContactTopology", "build_contact_topology", "FLAT_COS"]
@@ -77,22 +78,6 @@ class ContactTopology:
         return len(self.face_nodes)
 
 
-def _components(n, links):
-    parent = np.arange(n)
-
-    def root(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a, b in links:
-        ra, rb = root(int(a)), root(int(b))
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
-    return np.array([root(i) for i in range(n)])
-
-
 def _csr(keys, values, n):
     order = np.argsort(keys, kind="stable")
     ptr = np.zeros(n + 1, dtype=np.int64)
@@ -110,7 +95,7 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     faces = model.facet_nodes.astype(np.int64)
     links = [model.bond_nodes, conn, faces[:, [0, 1]], faces[:, [1, 2]]]
     links = np.concatenate([np.asarray(l, dtype=np.int64).reshape(-1, 2) for l in links])
-    comp = _components(n, links)
+    comp = union_find_roots(n, links)
     # surface nodes: in a connection or a pfacet, or isolated (free spheres)
     in_bond = np.zeros(n, bool)
     in_bond[model.bond_nodes.ravel()] = True

@@ -75,6 +75,24 @@ class MassProperties:
     report: PointCloudReport = field(repr=False)
 
 
+# ------------------------------------------------------------------------------ helpers
+def union_find_roots(n: int, pairs) -> np.ndarray:
+    """Root (the lowest index) of every element's connected component under the given links."""
+    parent = np.arange(n)
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a, b in pairs:
+        ra, rb = root(int(a)), root(int(b))
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    return np.array([root(i) for i in range(n)], dtype=np.int64)
+
+
 # ------------------------------------------------------------------------------ input checks
 def _check_positive(name: str, value) -> float:
     v = float(value)
@@ -109,20 +127,7 @@ def clean_point_cloud(points, merge_rtol: float = MERGE_RTOL):
     keep = np.ones(n_input, dtype=bool)
     pairs = cKDTree(pts).query_pairs(tol, output_type="ndarray")
     if len(pairs):
-        parent = np.arange(n_input)
-
-        def root(i):
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        for i, j in pairs:
-            ri, rj = root(i), root(j)
-            if ri != rj:
-                parent[max(ri, rj)] = min(ri, rj)
-        roots = np.array([root(i) for i in range(n_input)])
-        keep = roots == np.arange(n_input)
+        keep = union_find_roots(n_input, pairs) == np.arange(n_input)
     uniq_idx = np.flatnonzero(keep)
     n_merged = n_input - len(uniq_idx)
     uniq = pts[uniq_idx]

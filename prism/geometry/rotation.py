@@ -21,7 +21,8 @@ __all__ = [
     "quat_mul", "quat_conj", "quat_normalize", "quat_to_matrix", "quat_from_matrix",
     "quat_rotate", "quat_from_axis_angle", "euler_zyx_to_matrix", "matrix_to_euler_zyx",
     "euler_zyx_to_quat", "quat_to_euler_zyx",
-    "quat_mul_nb", "quat_to_matrix_nb", "quat_rotate_nb", "quat_rotate_inv_nb",
+    "quat_mul_nb", "quat_to_matrix_nb", "quat_rotate_nb", "quat_rotate_inv_nb", "rotate_xyz",
+    "rotate_inv_xyz",
 ]
 
 
@@ -175,6 +176,23 @@ def quat_to_matrix_nb(q, R):
     R[2, 0] = 2.0 * (x * z - w * y)
     R[2, 1] = 2.0 * (y * z + w * x)
     R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rotate_xyz(qw, qx, qy, qz, vx, vy, vz):
+    """R(q)·v for a unit quaternion given by components (scalar kernel, returns a 3-tuple)."""
+    tx = 2.0 * (qy * vz - qz * vy)
+    ty = 2.0 * (qz * vx - qx * vz)
+    tz = 2.0 * (qx * vy - qy * vx)
+    return (vx + qw * tx + (qy * tz - qz * ty),
+            vy + qw * ty + (qz * tx - qx * tz),
+            vz + qw * tz + (qx * ty - qy * tx))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rotate_inv_xyz(qw, qx, qy, qz, vx, vy, vz):
+    """R(q)ᵀ·v for a unit quaternion given by components."""
+    return rotate_xyz(qw, -qx, -qy, -qz, vx, vy, vz)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from ..bonds import bond_forces
+from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
 from ..contact.law import contact_forces
 
 __all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential",
@@ -124,8 +125,8 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
         if damping > 0.0:
             # damping follows the sign of the space-frame angular velocity component
             if aspherical[i]:
-                bx, by, bz = _rot_inv(quat[i], angmom[i, 0], angmom[i, 1], angmom[i, 2])
-                wx, wy, wz = _rot(quat[i], bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2])
+                bx, by, bz = rotate_inv_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
+                wx, wy, wz = rotate_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2])
             else:
                 wx, wy, wz = (angmom[i, 0] / inertia[i, 0], angmom[i, 1] / inertia[i, 0],
                               angmom[i, 2] / inertia[i, 0])
@@ -147,7 +148,7 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
         fx, fy, fz = load_force[l, 0], load_force[l, 1], load_force[l, 2]
         fr = load_frame_node[l]
         if fr >= 0:
-            fx, fy, fz = _rot(quat[fr], fx, fy, fz)
+            fx, fy, fz = rotate_xyz(quat[fr][0], quat[fr][1], quat[fr][2], quat[fr][3], fx, fy, fz)
         if fixed[i] & FIX_T:
             continue
         im = overlap / mass[i]
@@ -157,28 +158,6 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
         vel[i, 2] += im * fz
         acc[0] += overlap * (fx * 0.5 * (vx0 + vel[i, 0]) + fy * 0.5 * (vy0 + vel[i, 1])
                              + fz * 0.5 * (vz0 + vel[i, 2]))
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rot(q, vx, vy, vz):
-    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
-    tx = 2.0 * (qy * vz - qz * vy)
-    ty = 2.0 * (qz * vx - qx * vz)
-    tz = 2.0 * (qx * vy - qy * vx)
-    return (vx + qw * tx + (qy * tz - qz * ty),
-            vy + qw * ty + (qz * tx - qx * tz),
-            vz + qw * tz + (qx * ty - qy * tx))
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rot_inv(q, vx, vy, vz):
-    qw, qx, qy, qz = q[0], -q[1], -q[2], -q[3]
-    tx = 2.0 * (qy * vz - qz * vy)
-    ty = 2.0 * (qz * vx - qx * vz)
-    tz = 2.0 * (qx * vy - qy * vx)
-    return (vx + qw * tx + (qy * tz - qz * ty),
-            vy + qw * ty + (qz * tx - qx * tz),
-            vz + qw * tz + (qx * ty - qy * tx))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -198,7 +177,7 @@ def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
         if not aspherical[i]:
             continue
         q = quat[i]
-        bx, by, bz = _rot_inv(q, angmom[i, 0], angmom[i, 1], angmom[i, 2])
+        bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
         w, x, y, z = _qdot_step(q[0], q[1], q[2], q[3], 0.5 * dt,
                                 bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2])
         nrm = math.sqrt(w * w + x * x + y * y + z * z)
@@ -220,7 +199,7 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
             hh = 0.5 * dt
             hw, hx, hy, hz = qhalf[i, 0], qhalf[i, 1], qhalf[i, 2], qhalf[i, 3]
             Lx, Ly, Lz = angmom[i, 0], angmom[i, 1], angmom[i, 2]
-            bx, by, bz = _rot_inv4(hw, hx, hy, hz, Lx, Ly, Lz)
+            bx, by, bz = rotate_inv_xyz(hw, hx, hy, hz, Lx, Ly, Lz)
             wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
             w = q[0] + hh * (-hx * wx - hy * wy - hz * wz)
             x = q[1] + hh * (hw * wx + hy * wz - hz * wy)
@@ -231,7 +210,7 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
             for it in range(MAX_MIDPOINT_ITERATIONS):
                 hw, hx, hy, hz = 0.5 * (q[0] + w), 0.5 * (q[1] + x), 0.5 * (q[2] + y), 0.5 * (q[3] + z)
                 inv = 1.0 / math.sqrt(hw * hw + hx * hx + hy * hy + hz * hz)
-                bx, by, bz = _rot_inv4(hw * inv, hx * inv, hy * inv, hz * inv, Lx, Ly, Lz)
+                bx, by, bz = rotate_inv_xyz(hw * inv, hx * inv, hy * inv, hz * inv, Lx, Ly, Lz)
                 wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
                 w1 = q[0] + hh * (-hx * wx - hy * wy - hz * wz)
                 x1 = q[1] + hh * (hw * wx + hy * wz - hz * wy)
@@ -277,7 +256,7 @@ def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
     for i in range(mass.shape[0]):
         et += 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
         if aspherical[i]:
-            bx, by, bz = _rot_inv(quat[i], angmom[i, 0], angmom[i, 1], angmom[i, 2])
+            bx, by, bz = rotate_inv_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
             er += 0.5 * (bx * bx / inertia[i, 0] + by * by / inertia[i, 1] + bz * bz / inertia[i, 2])
         elif inertia[i, 0] > 0.0:
             er += 0.5 * (angmom[i, 0] ** 2 + angmom[i, 1] ** 2 + angmom[i, 2] ** 2) / inertia[i, 0]
@@ -290,17 +269,6 @@ def gravity_potential(mass, pos, gravity):
     for i in range(mass.shape[0]):
         u -= mass[i] * (gravity[0] * pos[i, 0] + gravity[1] * pos[i, 1] + gravity[2] * pos[i, 2])
     return u
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _rot_inv4(qw, qx, qy, qz, vx, vy, vz):
-    qx, qy, qz = -qx, -qy, -qz
-    tx = 2.0 * (qy * vz - qz * vy)
-    ty = 2.0 * (qz * vx - qx * vz)
-    tz = 2.0 * (qx * vy - qy * vx)
-    return (vx + qw * tx + (qy * tz - qz * ty),
-            vy + qw * ty + (qz * tx - qx * tz),
-            vz + qw * tz + (qx * ty - qy * tx))
 
 
 @njit(cache=True, error_model="numpy")
