@@ -86,7 +86,8 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     sizes = a.sizes or ([8, 64, 512] if a.quick else [8, 64, 512, 4096])
-    # collision scene
+    # collision scene (a first run compiles the kernels; the second is timed)
+    run_collision(dt="auto")
     r = run_collision(dt="auto")
     coll = {"dt": r["dt"], "steps": r["steps"], "wall_s": r["wall_time_s"],
             "steps_per_s": r["steps_per_second"], "u_a": r["u_a"], "u_b": r["u_b"]}

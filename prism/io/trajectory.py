@@ -27,8 +27,8 @@ Group ``/model`` (written once, never rewritten)
   uint8) and exact shape, including empty ones such as ``load_force`` of shape ``(0, 3)``.
 * Attributes: ``gravity`` (float64 (3,), m/s², same values as the dataset), ``local_damping``
   (float64), ``materials`` (JSON list, one object per :class:`~prism.model.Material` with keys
-  ``name``, ``young`` [Pa], ``poisson``, ``density`` [kg/m³], ``friction_angle`` [rad], in
-  ``node_material`` index order) and ``node_names`` (JSON object label → node index).
+  ``name``, ``young`` [Pa], ``poisson``, ``density`` [kg/m³], ``friction_angle`` [rad],
+  ``shear_ratio``, ``restitution``, in ``node_material`` index order) and ``node_names`` (JSON object label → node index).
 
 Group ``/frames`` (first axis = frame, extendable along it)
 -----------------------------------------------------------
