@@ -29,7 +29,7 @@ import math
 from numba import njit
 
 from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
-from .narrowphase import core_gap, pair_geometry
+from .narrowphase import EE, core_gap, pair_geometry
 
 __all__ = ["contact_forces", "contact_physics"]
 
@@ -129,8 +129,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     n_touch = 0
     for c in range(n_cand):
         # cheap inlined lower bound of the gap first: most candidates do not touch
-        if core_gap(cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, edge_nodes,
-                    edge_radius, face_nodes) >= 0.0:
+        if cand[c, 0] != EE and core_gap(cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node,
+                                         edge_nodes, edge_radius, face_nodes) >= 0.0:
             c_overlap[c] = 0.0
             continue
         ok, ov, nx, ny, nz, cx, cy, cz = pair_geometry(

@@ -192,15 +192,14 @@ def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius,
 def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, edge_nodes,
                   edge_radius, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
                   c_nodes, c_w, row):
-    """Geometry of candidate pair ``(kind, fa, fb)``.
+    """Geometry of candidate pair ``(kind, fa, fb)`` (callers first reject pairs whose
+    :func:`core_gap` is ≥ 0, except edge–edge pairs, which this function checks itself).
 
     Fills row ``row`` of ``c_nodes``/``c_w`` (slots 0–2: side A, 3–5: side B; unused slots get
     node -1, weight 0) and
     returns ``(touching, overlap, nx, ny, nz, cx, cy, cz)``; ``touching`` is False when a closest
     point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0.
     """
-    if core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes) >= 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0      # cheap early exit: not touching
     for k in range(6):
         c_nodes[row, k] = -1
         c_w[row, k] = 0.0
@@ -286,6 +285,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         s, t, pax, pay, paz, pbx, pby, pbz, d2, par = _seg_seg(
             pos[a0, 0], pos[a0, 1], pos[a0, 2], pos[a1, 0], pos[a1, 1], pos[a1, 2],
             pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1], pos[b1, 2])
+        ra = edge_radius[fa]
+        rb = edge_radius[fb]
+        if d2 >= (ra + rb) * (ra + rb):        # not touching: skip the region tests
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         # crossing edges only: the closest points lie at neither end of either edge (tested with
         # the expressions of the end vertices' cone tests) and the edges are not parallel
         # (parallel overlapping edges touch through the vertex–edge contacts at the overlap's ends)
@@ -297,8 +300,6 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         if not edge_wedge(pos, edge_nodes, edge_faces, edge_third, fb, pax, pay, paz):
             return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        ra = edge_radius[fa]
-        rb = edge_radius[fb]
         c_nodes[row, 0], c_nodes[row, 1] = a0, a1
         c_w[row, 0], c_w[row, 1] = 1.0 - s, s
         c_nodes[row, 3], c_nodes[row, 4] = b0, b1
