@@ -193,18 +193,20 @@ def test_friction_history_carried_across_a_flat_diagonal():
     sb = SceneBuilder()
     m = sb.add_material(Material("s", young=1e9, density=2000.0, friction_angle=np.radians(30)))
     sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, 0.05)
-    s = sb.add_node((-0.3, 0.1, 0.5 + 0.1 - 1e-4), 0.05, m, fixed=True, velocity=(0.5, 0, 0))
+    s = sb.add_node((-0.2, 0.1, 0.5 + 0.1 - 1e-4), 0.05, m, fixed=True, velocity=(0.5, 0, 0))
     model, state = sb.build()
     sim = Simulation(model, state, dt=1e-4)       # both bodies kinematic: dt only sets the resolution
-    ft = []
-    for _ in range(400):
-        sim.run(n_steps=40)
-        assert len(touching(sim)) == 1
+    faces, ft = set(), []
+    for _ in range(2600):                          # every step: a reset would show as a dip
+        sim.run(n_steps=1)
+        t = touching(sim)
+        assert len(t) == 1
+        faces.add(t[0][1])
         ft.append(abs(sim.force[s, 0]))
     ft = np.array(ft)
     fn = abs(sim.force[s, 2])
+    assert len(faces) == 2                        # it crossed from one triangle to the other
     assert ft[-1] == pytest.approx(np.tan(np.radians(30)) * fn, rel=1e-9)
-    assert sim.state.pos[s, 0] > 0.4                # it crossed x = y (the diagonal at y = 0.1)
     assert np.all(np.diff(ft) >= -1e-9 * ft.max())  # never drops: history carried over
 
 
@@ -314,3 +316,52 @@ def test_collision_converges_with_dt():
     assert all(r["separated"] for r in res)
     assert np.ptp(ub) < 3e-4 * ub.mean()
     assert all(r["sum_u_error_relative"] < 1e-12 for r in res)
+
+
+def test_friction_force_continuous_from_face_over_the_edge():
+    """A sphere carried at constant penetration along the top face, around the rounded edge and
+    down the side face (kinematically, its velocity along the path): one contact all the way, the
+    normal force constant, the friction force at the Coulomb limit on both faces and free of jumps
+    at the face → edge → face hand-overs (the shear history is carried over)."""
+    sb = SceneBuilder()
+    mu = np.tan(np.radians(20))
+    m = sb.add_material(Material("s", young=1e9, density=2000.0, friction_angle=np.radians(20)))
+    sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, 0.05)
+    R = 0.1 - 1e-4
+    speed = 0.2
+    s = sb.add_node((0.0, 0.3, 0.5 + R), 0.05, m, fixed=True, velocity=(0, speed, 0))
+    model, state = sb.build()
+    dt = 2e-5
+    sim = Simulation(model, state, dt=dt)
+
+    def path(u):              # arc length u from the start → position and unit tangent
+        if u < 0.2:
+            return np.array([0, 0.3 + u, 0.5 + R]), np.array([0, 1.0, 0])
+        th = (u - 0.2) / R
+        if th < np.pi / 2:
+            return (np.array([0, 0.5 + R * np.sin(th), 0.5 + R * np.cos(th)]),
+                    np.array([0, np.cos(th), -np.sin(th)]))
+        d = u - 0.2 - R * np.pi / 2
+        return np.array([0, 0.5 + R, 0.5 - d]), np.array([0, 0, -1.0])
+
+    fn, ft = [], []
+    n_steps = int((0.2 + R * np.pi / 2 + 0.15) / (speed * dt))
+    for k in range(1, n_steps):
+        x, tan = path(k * speed * dt)
+        sim.state.pos[s] = x
+        sim.state.vel[s] = speed * tan
+        sim.run(n_steps=1)
+        assert len(touching(sim)) == 1
+        f = sim.force[s]
+        normal = f - (f @ tan) * tan
+        fn.append(np.linalg.norm(normal))
+        ft.append(-(f @ tan))
+    fn, ft = np.array(fn), np.array(ft)
+    kn = fn.mean() / 1e-4
+    assert np.ptp(fn) < 1e-3 * fn.mean()
+    sliding = ft > 0.999 * mu * fn
+    assert sliding[len(ft) // 10:].all()          # at the Coulomb limit after the first build-up
+    # continuity once sliding: no step-to-step jump (a lost history would drop the force to 0 and
+    # rebuild it by ks·v·dt = 50 N per step)
+    steady = ft[len(ft) // 10:]
+    assert np.abs(np.diff(steady)).max() < 1e-3 * mu * fn.mean()
