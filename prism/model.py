@@ -11,7 +11,10 @@ Node conventions
   frame to space. Spherical nodes (``node_aspherical == 0``) have three equal moments.
 * ``node_fixed`` is a bit mask: ``FIX_TRANSLATION`` (1) keeps the node's velocity at its initial value
   (zero for a fixed node, a constant for an imposed-velocity node); ``FIX_ROTATION`` (2) does the same
-  for its angular momentum.
+  for its angular momentum; ``RIGID_SLAVE`` (4) marks a surface node of a rigid PRISM particle: it
+  has no mass of its own, follows its master node (the particle's centroid node, which carries the
+  solid's mass and principal inertia) at ``node_body_offset`` in the master's body frame, and the
+  forces and moments on it are reduced to the master.
 
 Bond conventions
 ----------------
@@ -31,10 +34,11 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-__all__ = ["Material", "Model", "FIX_TRANSLATION", "FIX_ROTATION", "NO_PARTICLE"]
+__all__ = ["Material", "Model", "FIX_TRANSLATION", "FIX_ROTATION", "RIGID_SLAVE", "NO_PARTICLE"]
 
 FIX_TRANSLATION = 1
 FIX_ROTATION = 2
+RIGID_SLAVE = 4      #: node carried by a rigid body's master node (not integrated itself)
 NO_PARTICLE = -1
 
 
@@ -83,7 +87,10 @@ class Model:
     node_radius: np.ndarray        #: (n,) [m]
     node_material: np.ndarray      #: (n,) int64 index into ``materials``
     node_particle: np.ndarray      #: (n,) int64 particle index, NO_PARTICLE for free nodes
-    node_fixed: np.ndarray         #: (n,) uint8 bit mask FIX_TRANSLATION | FIX_ROTATION
+    node_fixed: np.ndarray         #: (n,) uint8 bit mask FIX_TRANSLATION | FIX_ROTATION | RIGID_SLAVE
+    node_master: np.ndarray        #: (n,) int64 master node of a rigid body's surface node, else -1
+    node_body_offset: np.ndarray   #: (n, 3) a slave's position in its master's body frame [m]
+    node_body_qrel: np.ndarray     #: (n, 4) a slave's orientation relative to its master
     # --- bonds (grid connections carrying a 6-DOF elastic bond)
     bond_nodes: np.ndarray         #: (nb, 2) int64
     bond_kn: np.ndarray            #: (nb,) axial stiffness [N/m]
@@ -147,7 +154,8 @@ class Model:
             "node_particle": (n,), "node_fixed": (n,), "bond_kn": (nb,), "bond_ks": (nb,),
             "bond_kr": (nb,), "bond_ktw": (nb,), "bond_length0": (nb,), "bond_radius": (nb,),
             "bond_attach": (nb, 2, 3), "bond_rot0": (nb, 4), "bond_strength": (nb, 3),
-            "gravity": (3,), "connection_radius": (len(self.connection_nodes),),
+            "gravity": (3,), "connection_radius": (len(self.connection_nodes),), "node_master": (n,),
+            "node_body_offset": (n, 3), "node_body_qrel": (n, 4),
         }
         for name, shape in expect.items():
             a = getattr(self, name)
@@ -159,11 +167,11 @@ class Model:
             raise ValueError("model.bond_nodes refers to nodes that do not exist")
         if np.any(self.bond_nodes[:, 0] == self.bond_nodes[:, 1]):
             raise ValueError("a bond joins a node to itself")
-        free = (self.node_fixed & FIX_TRANSLATION) == 0
+        free = (self.node_fixed & (FIX_TRANSLATION | RIGID_SLAVE)) == 0
         if np.any(~(self.node_mass[free] > 0)):
             raise ValueError(f"free nodes need positive mass: nodes "
                              f"{np.flatnonzero(free & ~(self.node_mass > 0))[:10].tolist()}")
-        freer = (self.node_fixed & FIX_ROTATION) == 0
+        freer = (self.node_fixed & (FIX_ROTATION | RIGID_SLAVE)) == 0
         if np.any(~(self.node_inertia[freer] > 0)):
             raise ValueError("nodes free to rotate need positive principal inertia")
         for name in ("bond_kn", "bond_ks", "bond_kr", "bond_ktw"):

@@ -17,7 +17,7 @@ import numpy as np
 from .bonds import default_bond_stiffness
 from .geometry.particle import PrismParticle
 from .geometry.rotation import quat_conj, quat_mul, quat_normalize, quat_to_matrix
-from .model import FIX_ROTATION, FIX_TRANSLATION, NO_PARTICLE, Material, Model
+from .model import FIX_ROTATION, FIX_TRANSLATION, NO_PARTICLE, RIGID_SLAVE, Material, Model
 from .state import State
 
 __all__ = ["SceneBuilder"]
@@ -85,7 +85,7 @@ class SceneBuilder:
         self._nodes.append(dict(pos=pos, vel=np.asarray(velocity, float), omega=np.asarray(angular_velocity, float),
                                 quat=quat_normalize(quaternion), mass=float(mass), inertia=moments,
                                 aspherical=aspherical, radius=float(radius), material=material,
-                                particle=particle, fixed=fix))
+                                particle=particle, fixed=fix, master=-1))
         idx = len(self._nodes) - 1
         if name is not None:
             self._names[name] = idx
@@ -128,7 +128,7 @@ class SceneBuilder:
 
     def add_particle(self, particle: PrismParticle, material: int, position=None, quaternion=None,
                      velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0),
-                     bond_stiffness: str = "material") -> int:
+                     bond_stiffness: str = "material", rigid: bool = False) -> int:
         """Add a PRISM particle: its nodes, a bond on every connection, its pfacets.
 
         ``position`` puts the centroid there (default: where the particle was built); ``quaternion``
@@ -137,9 +137,15 @@ class SceneBuilder:
         :func:`prism.bonds.default_bond_stiffness`; ``"mass_scaled"`` multiplies each bond's
         stiffnesses by μ_b / max μ, where μ_b is the reduced mass of its two nodes, so that every bond's
         frequency √(k/μ) is that of the heaviest one at most — the paper's lever for a larger stable dt.
+        ``rigid=True`` makes the particle one rigid body: its centroid node carries the solid's mass
+        and principal inertia (integrated with the rotational leapfrog), its vertex nodes, hull edges
+        and pfacets keep their shape and follow it, and no bonds are built.
         Returns the particle index.
         """
         self._check_material(material)
+        if rigid:
+            return self._add_rigid_particle(particle, material, position, quaternion, velocity,
+                                            angular_velocity)
         if bond_stiffness not in BOND_STIFFNESS_MODES:
             raise ValueError(f"bond_stiffness must be one of {BOND_STIFFNESS_MODES}, got {bond_stiffness!r}")
         pid = len(self._particles)
@@ -199,6 +205,35 @@ class SceneBuilder:
             self.add_facet(*(first + int(v) for v in f))
         return list(range(first, first + 8))
 
+    def _add_rigid_particle(self, particle, material, position, quaternion, velocity, angular_velocity):
+        pid = len(self._particles)
+        mp = particle.mass_properties
+        c0 = particle.node_positions[-1]
+        c = c0 if position is None else np.asarray(position, dtype=np.float64)
+        q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
+        R = quat_to_matrix(q)
+        v0 = np.asarray(velocity, float)
+        w0 = np.asarray(angular_velocity, float)
+        first = len(self._nodes)
+        nv = particle.n_vertices
+        q_master = quat_mul(q, mp.quaternion)
+        for k in range(nv):
+            xk = c + R @ (particle.node_positions[k] - c0)
+            self.add_node(xk, particle.radius, material, mass=0.0, velocity=v0 + np.cross(w0, xk - c),
+                          particle=pid)
+            d = self._nodes[-1]
+            d["inertia"] = np.zeros(3)
+            d["fixed"] = RIGID_SLAVE
+            d["master"] = first + nv
+        self.add_node(c, particle.radius, material, mass=mp.mass, velocity=v0, angular_velocity=w0,
+                      inertia=mp.principal_moments, quaternion=q_master, particle=pid)
+        for i, j in particle.edges:
+            self.add_connection(first + int(i), first + int(j), particle.radius)
+        for f in particle.facets:
+            self.add_facet(*(int(v) + first for v in f), particle=pid)
+        self._particles.append(dict(nodes=np.arange(first, len(self._nodes)), centroid=first + nv))
+        return pid
+
     def add_load(self, node: int, force, t_start: float, t_end: float, frame_node: int = -1) -> int:
         """A force [N] on ``node`` during ``[t_start, t_end)`` s.
 
@@ -254,6 +289,15 @@ class SceneBuilder:
         offsets = np.zeros(len(self._particles) + 1, dtype=np.int64)
         for p, d in enumerate(self._particles):
             offsets[p + 1] = offsets[p] + len(d["nodes"])
+        master = np.array([d["master"] for d in N], dtype=np.int64)
+        offset = np.zeros((len(N), 3))
+        qrel = np.zeros((len(N), 4))
+        qrel[:, 0] = 1.0
+        slaves = np.flatnonzero(master >= 0)
+        if len(slaves):
+            Rm = quat_to_matrix(quat[master[slaves]])
+            offset[slaves] = np.einsum("sji,sj->si", Rm, pos[slaves] - pos[master[slaves]])
+            qrel[slaves] = quat_mul(quat_conj(quat[master[slaves]]), quat[slaves])
         nl = len(self._loads)
         load_force = np.array([d["force"] for d in self._loads], dtype=np.float64).reshape(nl, 3)
         for l, d in enumerate(self._loads):   # following loads are stored in their node's body frame
@@ -266,6 +310,7 @@ class SceneBuilder:
             node_material=np.array([d["material"] for d in N], dtype=np.int64),
             node_particle=np.array([d["particle"] for d in N], dtype=np.int64),
             node_fixed=np.array([d["fixed"] for d in N], dtype=np.uint8),
+            node_master=master, node_body_offset=offset, node_body_qrel=qrel,
             bond_nodes=bond_nodes, bond_kn=np.ascontiguousarray(k[:, 0]),
             bond_ks=np.ascontiguousarray(k[:, 1]), bond_kr=np.ascontiguousarray(k[:, 2]),
             bond_ktw=np.ascontiguousarray(k[:, 3]), bond_length0=L0, bond_radius=radius,

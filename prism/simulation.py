@@ -77,6 +77,14 @@ class Simulation:
             k = CONTACTS_PER_NODE * self.contacts.max_stiffness_per_node(model.n_nodes)
             extra_t = 2.0 * k
             extra_r = 2.0 * k * model.node_radius ** 2
+            # rigid particles: their surface nodes' contacts load the master, at the lever arm
+            slaves = np.flatnonzero(model.node_master >= 0)
+            if len(slaves):
+                arm = np.linalg.norm(model.node_body_offset[slaves], axis=1) + model.node_radius[slaves]
+                np.add.at(extra_t, model.node_master[slaves], 2.0 * k[slaves])
+                np.add.at(extra_r, model.node_master[slaves], 2.0 * k[slaves] * arm ** 2)
+                extra_t[slaves] = 0.0
+                extra_r[slaves] = 0.0
         self.critical = critical_time_step(model, extra_t, extra_r)
         if isinstance(dt, str):
             if dt != "auto":
@@ -123,7 +131,8 @@ class Simulation:
         compute_forces(s.pos, s.vel, s.quat, s.angmom, m.node_inertia, m.node_aspherical, m.bond_nodes,
                        m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
                        m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
-                       self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc)
+                       self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc,
+                       m.node_master)
 
     def _contact_args(self):
         c = self.contacts
@@ -191,7 +200,8 @@ class Simulation:
                        m.load_node, m.load_force, m.load_window, m.load_frame_node,
                        s.pos, s.vel, s.quat, s.angmom, s.bond_broken, self.break_log,
                        self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
-                       self._energy_ref, self.check_every, self._status, *self._contact_args())
+                       self._energy_ref, self.check_every, self._status, *self._contact_args(),
+                       m.node_master, m.node_body_offset, m.node_body_qrel)
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
             writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:

@@ -85,7 +85,9 @@ class ContactEngine:
         self.node_radius = model.node_radius
         self.node_material = model.node_material
         held = (model.node_fixed & FIX_TRANSLATION) != 0
-        self.inv_mass = np.where(held | ~(model.node_mass > 0), 0.0, 1.0 / np.where(held, 1.0, model.node_mass))
+        mass = np.where(model.node_master >= 0, model.node_mass[np.maximum(model.node_master, 0)],
+                        model.node_mass)     # a rigid particle's surface node moves with its body
+        self.inv_mass = np.where(held | ~(mass > 0), 0.0, 1.0 / np.where(held | ~(mass > 0), 1.0, mass))
         nb = t.n_bodies
         self.group = np.zeros(nb, dtype=np.int64) if groups is None else np.asarray(groups, np.int64)
         self.group_mask = (np.full(int(self.group.max()) + 1 if nb else 1, -1, dtype=np.int64)

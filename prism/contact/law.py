@@ -86,7 +86,7 @@ def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes
 
 
 @njit(inline="always", **_NJ)
-def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical):
+def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical, node_master):
     vx = 0.0
     vy = 0.0
     vz = 0.0
@@ -94,7 +94,13 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
         i = nodes[k]
         if i < 0:
             continue
-        if aspherical[i]:
+        j = node_master[i]
+        if j >= 0:          # surface node of a rigid particle: it turns with its master
+            q = quat[j]
+            bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2])
+            wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[j, 0], by / inertia[j, 1],
+                                    bz / inertia[j, 2])
+        elif aspherical[i]:
             q = quat[i]
             bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
             wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[i, 0], by / inertia[i, 1],
@@ -119,7 +125,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, edge_nodes, edge_radius, edge_faces, edge_third,
                    face_nodes, face_edges, face_flat_sign,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
-                   c_nodes, c_w, c_geo, inv_mass, dt, friction, force, torque, acc):
+                   c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction, force, torque, acc):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -195,8 +201,10 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         fsy = 0.0
         fsz = 0.0
         if friction or c_cn[c] > 0.0:
-            vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical)
-            vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical)
+            vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
+                                            node_master)
+            vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
+                                            node_master)
             rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
             vn = rvx * nx + rvy * ny + rvz * nz
             if c_cn[c] > 0.0:

@@ -93,12 +93,15 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     conn = np.sort(model.connection_nodes, axis=1).astype(np.int64) if len(model.connection_nodes) \
         else np.zeros((0, 2), dtype=np.int64)
     faces = model.facet_nodes.astype(np.int64)
-    links = [model.bond_nodes, conn, faces[:, [0, 1]], faces[:, [1, 2]]]
+    slaves = np.flatnonzero(model.node_master >= 0)
+    rigid_links = np.column_stack([slaves, model.node_master[slaves]])
+    links = [model.bond_nodes, conn, faces[:, [0, 1]], faces[:, [1, 2]], rigid_links]
     links = np.concatenate([np.asarray(l, dtype=np.int64).reshape(-1, 2) for l in links])
     comp = union_find_roots(n, links)
     # surface nodes: in a connection or a pfacet, or isolated (free spheres)
     in_bond = np.zeros(n, bool)
     in_bond[model.bond_nodes.ravel()] = True
+    in_bond[model.node_master[slaves]] = True      # a rigid particle's master node is interior
     surface = np.zeros(n, bool)
     surface[conn.ravel()] = True
     surface[faces.ravel()] = True

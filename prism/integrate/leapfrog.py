@@ -49,13 +49,14 @@ QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy")
 
 FIX_T = 1
 FIX_R = 2
+SLAVE = 4
 MAX_MIDPOINT_ITERATIONS = 50
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
-                   n_cand, cargs, dt, friction, acc):
+                   n_cand, cargs, dt, friction, acc, node_master):
     """Zero and accumulate all internal forces/torques at the current configuration.
 
     ``energy`` (6,) receives [bond axial, shear, bending, twisting, contact elastic, touching
@@ -72,11 +73,51 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[3], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
                                cargs[10], n_cand, cargs[11], cargs[12], cargs[13], cargs[14],
                                cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
-                               cargs[21], cargs[22], cargs[23], cargs[25], dt, friction, force, torque,
-                               acc)
+                               cargs[21], cargs[22], cargs[23], cargs[25], node_master, dt, friction,
+                               force, torque, acc)
         energy[4] = e
         energy[5] = nt
+    # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
+    for i in range(node_master.shape[0]):
+        m = node_master[i]
+        if m < 0:
+            continue
+        rx, ry, rz = pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1], pos[i, 2] - pos[m, 2]
+        fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
+        force[m, 0] += fx
+        force[m, 1] += fy
+        force[m, 2] += fz
+        torque[m, 0] += ry * fz - rz * fy + torque[i, 0]
+        torque[m, 1] += rz * fx - rx * fz + torque[i, 1]
+        torque[m, 2] += rx * fy - ry * fx + torque[i, 2]
+        force[i, 0] = force[i, 1] = force[i, 2] = 0.0
+        torque[i, 0] = torque[i, 1] = torque[i, 2] = 0.0
     return nb
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel):
+    """Surface nodes of rigid particles follow their master: position, orientation, velocity."""
+    for i in range(node_master.shape[0]):
+        m = node_master[i]
+        if m < 0:
+            continue
+        q = quat[m]
+        ox, oy, oz = rotate_xyz(q[0], q[1], q[2], q[3], offset[i, 0], offset[i, 1], offset[i, 2])
+        pos[i, 0] = pos[m, 0] + ox
+        pos[i, 1] = pos[m, 1] + oy
+        pos[i, 2] = pos[m, 2] + oz
+        r = qrel[i]
+        quat[i, 0] = q[0] * r[0] - q[1] * r[1] - q[2] * r[2] - q[3] * r[3]
+        quat[i, 1] = q[0] * r[1] + q[1] * r[0] + q[2] * r[3] - q[3] * r[2]
+        quat[i, 2] = q[0] * r[2] - q[1] * r[3] + q[2] * r[0] + q[3] * r[1]
+        quat[i, 3] = q[0] * r[3] + q[1] * r[2] - q[2] * r[1] + q[3] * r[0]
+        bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[m, 0], angmom[m, 1], angmom[m, 2])
+        wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[m, 0], by / inertia[m, 1],
+                                bz / inertia[m, 2])
+        vel[i, 0] = vel[m, 0] + wy * oz - wz * oy
+        vel[i, 1] = vel[m, 1] + wz * ox - wx * oz
+        vel[i, 2] = vel[m, 2] + wx * oy - wy * ox
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -98,11 +139,13 @@ def _sign(x):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-          force, torque, load_node, load_force, load_window, load_frame_node, acc):
+          force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
     n = mass.shape[0]
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     for i in range(n):
+        if fixed[i] & SLAVE:
+            continue
         if fixed[i] & FIX_T:
             # imposed velocity: the reaction −(F + m g) does work on the moving node
             fx = force[i, 0] + mass[i] * gx
@@ -151,6 +194,21 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
             fx, fy, fz = rotate_xyz(quat[fr][0], quat[fr][1], quat[fr][2], quat[fr][3], fx, fy, fz)
         if fixed[i] & FIX_T:
             continue
+        m = node_master[i]
+        if m >= 0:
+            # on a rigid particle's surface node: the impulse and its moment go to the master; the
+            # work is the master's exact kinetic energy change
+            e0 = _rigid_kinetic(mass[m], inertia[m], vel[m], quat[m], angmom[m])
+            jx, jy, jz = overlap * fx, overlap * fy, overlap * fz
+            rx, ry, rz = pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1], pos[i, 2] - pos[m, 2]
+            vel[m, 0] += jx / mass[m]
+            vel[m, 1] += jy / mass[m]
+            vel[m, 2] += jz / mass[m]
+            angmom[m, 0] += ry * jz - rz * jy
+            angmom[m, 1] += rz * jx - rx * jz
+            angmom[m, 2] += rx * jy - ry * jx
+            acc[0] += _rigid_kinetic(mass[m], inertia[m], vel[m], quat[m], angmom[m]) - e0
+            continue
         im = overlap / mass[i]
         vx0, vy0, vz0 = vel[i, 0], vel[i, 1], vel[i, 2]
         vel[i, 0] += im * fx
@@ -158,6 +216,13 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
         vel[i, 2] += im * fz
         acc[0] += overlap * (fx * 0.5 * (vx0 + vel[i, 0]) + fy * 0.5 * (vy0 + vel[i, 1])
                              + fz * 0.5 * (vz0 + vel[i, 2]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _rigid_kinetic(m, I, v, q, L):
+    bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], L[0], L[1], L[2])
+    return 0.5 * m * (v[0] ** 2 + v[1] ** 2 + v[2] ** 2) + 0.5 * (bx * bx / I[0] + by * by / I[1]
+                                                                 + bz * bz / I[2])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -188,8 +253,10 @@ def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf):
+def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
     for i in range(pos.shape[0]):
+        if fixed[i] & SLAVE:
+            continue
         pos[i, 0] += dt * vel[i, 0]
         pos[i, 1] += dt * vel[i, 1]
         pos[i, 2] += dt * vel[i, 2]
@@ -302,7 +369,7 @@ def advance(n_steps, dt, t0, step0,
             load_node, load_force, load_window, load_frame_node,
             pos, vel, quat, angmom, broken, break_log,
             force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
-            n_cand, cargs, friction, half_margin):
+            n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
@@ -323,14 +390,16 @@ def advance(n_steps, dt, t0, step0,
     for s in range(n_steps):
         _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf)
         _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-              force, torque, load_node, load_force, load_window, load_frame_node, acc)
-        _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf)
+              force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
+        _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
+        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel)
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
-                       n_cand, cargs, dt, friction, acc)
+                       n_cand, cargs, dt, friction, acc, node_master)
         _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-              force, torque, load_node, load_force, load_window, load_frame_node, acc)
+              force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
+        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel)
         # cheap per-step finiteness check on one accumulated scalar
         chk = 0.0
         for i in range(pos.shape[0]):

@@ -42,14 +42,12 @@ def build_collision_scene(mass=1000.0, side=1.0, young=1e12, radius=0.08, speed=
                           gap=1e-3, vertex_mass_fraction=DEFAULT_VERTEX_MASS_FRACTION, poisson=0.3,
                           rigid=False):
     """Model and state of the collision test; returns ``(model, state, info)``."""
-    if rigid:
-        raise NotImplementedError("rigid PRISM particles are not implemented yet (issue 7)")
     density = mass / side ** 3
     sb = SceneBuilder()
     mat = sb.add_material(Material("cube", young=young, poisson=poisson, density=density))
     part = build_particle(cube_points(side), density, radius, vertex_mass_fraction)
-    sb.add_particle(part, mat, position=(0.0, 0.0, 0.0), velocity=(speed, 0.0, 0.0))
-    sb.add_particle(part, mat, position=(side + 2 * radius + gap, offset * side, 0.0))
+    sb.add_particle(part, mat, position=(0.0, 0.0, 0.0), velocity=(speed, 0.0, 0.0), rigid=rigid)
+    sb.add_particle(part, mat, position=(side + 2 * radius + gap, offset * side, 0.0), rigid=rigid)
     model, state = sb.build()
     info = {"origin": np.zeros(3), "inertia": mass * side ** 2 / 6.0, "mass": mass, "speed": speed}
     return model, state, info
@@ -132,7 +130,7 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
         "internal_vibration_kinetic_energy": ke_total - ke_a - ke_b,
         "elastic_energy_stored": e["bond_elastic"] + e["contact_elastic"],
         "energy_balance_error": e["balance"],
-        "refreshes": sim.contacts.refreshes if sim.contacts else 0,
+        "refreshes": sim.contacts.refreshes if sim.contacts else 0, "rigid": bool(scene.get("rigid")),
         "paper": PAPER, "output": output,
     }
 
@@ -147,7 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--radius", type=float, default=0.08, help="node/connection radius [m]")
     ap.add_argument("--vertex-mass-fraction", type=float, default=DEFAULT_VERTEX_MASS_FRACTION)
     ap.add_argument("--max-time", type=float, default=0.05, help="stop after this time at the latest [s]")
-    ap.add_argument("--rigid", action="store_true", help="rigid PRISM cubes (issue 7; not yet available)")
+    ap.add_argument("--rigid", action="store_true", help="rigid PRISM cubes")
     a = ap.parse_args(argv)
     try:
         r = run_collision(dt=a.dt, force_dt=a.force_dt, output=a.output, frame_every=a.frame_every,

@@ -47,13 +47,11 @@ def build_torque_scene(mass=1000.0, side=1.0, young=1e12, radius=0.08, force=1e6
                        follow=False, vertex_mass_fraction=DEFAULT_VERTEX_MASS_FRACTION, poisson=0.3,
                        bond_stiffness="material", rigid=False):
     """Model and state of the torque test. Returns ``(model, state, info)``."""
-    if rigid:
-        raise NotImplementedError("rigid PRISM particles are not implemented yet (issue 7)")
     density = mass / side ** 3
     sb = SceneBuilder()
     mat = sb.add_material(Material("cube", young=young, poisson=poisson, density=density))
     particle = build_particle(cube_points(side), density, radius, vertex_mass_fraction)
-    sb.add_particle(particle, mat, bond_stiffness=bond_stiffness)
+    sb.add_particle(particle, mat, bond_stiffness=bond_stiffness, rigid=rigid)
     x = particle.node_positions
     centroid = particle.centroid_node
     corners = []
@@ -80,6 +78,8 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
                sample_steps=3000, **scene):
     """Run the torque test and return a dict of results (SI units)."""
     model, state, info = build_torque_scene(**scene)
+    if scene.get("rigid") and dt == "auto":
+        dt = scene.get("load_time", 1e-4) / 100   # nothing stiff in a lone rigid body: 100 steps per couple
     sim = Simulation(model, state, dt=dt, force_dt=force_dt)
     writer = None
     if output:
@@ -131,6 +131,7 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
         "off_axis_omega_body": [float(omega_body[0]), float(omega_body[1])],
         "linear_momentum_kgms": P.tolist(),
         "couple": "follows the centroid node" if scene.get("follow") else "fixed in space",
+        "rigid": bool(scene.get("rigid")),
         "energy": sim.energies(), "n_nodes": info["n_nodes"], "n_bonds": info["n_bonds"],
         "paper": PAPER, "output": output,
     }
@@ -150,13 +151,15 @@ def main(argv=None) -> int:
     ap.add_argument("--vertex-mass-fraction", type=float, default=DEFAULT_VERTEX_MASS_FRACTION)
     ap.add_argument("--mass-scaled-bonds", action="store_true",
                     help="scale bond stiffness with the nodes' reduced mass (larger stable dt)")
+    ap.add_argument("--rigid", action="store_true",
+                    help="one rigid PRISM cube (dt auto: load time / 100)")
     a = ap.parse_args(argv)
     try:
         r = run_torque(dt=a.dt, duration=a.duration, force_dt=a.force_dt, output=a.output,
                        frame_every=a.frame_every, progress=not a.quiet and not a.json,
                        mass=a.mass, side=a.side, young=a.young, radius=a.radius, force=a.force,
                        load_time=a.load_time, follow=a.follow, vertex_mass_fraction=a.vertex_mass_fraction,
-                       bond_stiffness="mass_scaled" if a.mass_scaled_bonds else "material")
+                       bond_stiffness="mass_scaled" if a.mass_scaled_bonds else "material", rigid=a.rigid)
     except (TimeStepTooLarge, SimulationUnstable, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,109 @@
+"""Rigid PRISM particles: one body per rock, same contacts as deformable ones."""
+import numpy as np
+import pytest
+
+from prism.geometry import build_particle, cube_points, random_rock_points
+from prism.geometry.rotation import quat_from_axis_angle
+from prism.model import Material
+from prism.scene import SceneBuilder
+from prism.scenes.collision import run_collision
+from prism.scenes.torque import run_torque, theory_omega
+from prism.simulation import Simulation
+
+
+def test_rigid_torque_test_matches_theory():
+    r = run_torque(dt="auto", duration=1e-3, sample_steps=50, rigid=True)
+    assert r["omega_body_relative_error"] < 1e-9
+    assert r["omega_centroid_node"] == pytest.approx(theory_omega(), rel=1e-9)
+    assert r["n_bonds"] == 0
+
+
+def test_rigid_particle_reduces_to_one_body():
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e9, density=2500.0))
+    part = build_particle(random_rock_points(4, sieve=0.2, elongation=0.6, flatness=0.5), 2500.0, 0.02)
+    sb.add_particle(part, m, rigid=True, angular_velocity=(3.0, -1.0, 8.0), velocity=(1, 0, 0))
+    model, state = sb.build()
+    mp = part.mass_properties
+    assert model.n_bonds == 0 and model.node_mass.sum() == pytest.approx(mp.mass, rel=1e-14)
+    sim = Simulation(model, state, dt=1e-5)
+    np.testing.assert_allclose(sim.inertia_tensor(), mp.inertia, rtol=0, atol=1e-12 * np.abs(mp.inertia).max())
+    L0, P0 = sim.angular_momentum(), sim.linear_momentum()
+    x0 = state.pos[:-1].copy()
+    sim.run(n_steps=100000)
+    np.testing.assert_allclose(sim.angular_momentum(), L0, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(sim.linear_momentum(), P0, rtol=1e-14)
+    # the surface keeps its shape: pairwise distances of the vertex nodes unchanged
+    d0 = np.linalg.norm(x0[:, None] - x0[None], axis=2)
+    x = sim.state.pos[:-1]
+    np.testing.assert_allclose(np.linalg.norm(x[:, None] - x[None], axis=2), d0, atol=1e-12)
+
+
+@pytest.mark.parametrize("turn", [0.0, np.pi / 2])
+def test_elastic_rigid_cube_dropped_flat_rebounds_with_restitution_one(turn):
+    """No damping or friction: the cube's four corners land together on the ground's face, whichever
+    diagonal splits the cube's and the ground's squares (turn swaps them): e = 1, no spin."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e7, density=2500.0))
+    sb.add_fixed_box((0, 0, -0.05), (1.0, 1.0, 0.1), m, 0.01)
+    part = build_particle(cube_points(0.2), 2500.0, 0.01)
+    sb.add_particle(part, m, rigid=True, position=(0.03, -0.02, 0.1 + 0.02 + 1e-4),
+                    quaternion=quat_from_axis_angle([0, 0, 1], turn), velocity=(0, 0, -1.0))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=2e-6)
+    c = model.particle_centroid_node[0]
+    for _ in range(100):
+        sim.run(duration=1e-3)
+        if sim.state.vel[c, 2] > 0 and int(sim.bond_energy[5]) == 0:
+            break
+    assert sim.state.vel[c, 2] == pytest.approx(1.0, rel=1e-6)
+    assert np.abs(sim.state.vel[c, :2]).max() < 1e-9
+    assert np.abs(sim.body_angular_velocity(model.particle_node_indices(0))).max() < 1e-9
+
+
+def test_rigid_cube_rests_on_ground_without_drift():
+    sb = SceneBuilder(gravity=(0, 0, -9.81), local_damping=0.2)
+    m = sb.add_material(Material("rock", young=1e8, density=2500.0, friction_angle=np.radians(30),
+                                 restitution=0.3))
+    sb.add_fixed_box((0, 0, -0.05), (2.0, 2.0, 0.1), m, 0.01)
+    part = build_particle(cube_points(0.2), 2500.0, 0.01)
+    sb.add_particle(part, m, rigid=True, position=(0.1, -0.05, 0.1 + 0.02 + 0.002))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    nodes = model.particle_node_indices(0)
+    sim.run(duration=1.0)
+    com = sim.centre_of_mass(nodes)
+    assert abs(com[0] - 0.1) < 1e-6 and abs(com[1] + 0.05) < 1e-6
+    assert np.abs(sim.state.vel[nodes]).max() < 1e-5
+    # it rests on the ground at the static overlap of four corner contacts: kn·δ = m g / 4
+    kn = sim.contacts.kn[sim.contacts.touching()[0]]
+    delta = 20.0 * 9.81 / 4 / kn
+    assert com[2] == pytest.approx(0.1 + 0.02 - delta, abs=1e-7)
+
+
+def test_rigid_collision_conserves_momentum_and_energy():
+    r = run_collision(dt=1.25e-7, rigid=True)
+    assert r["separated"]
+    assert r["sum_u_error_relative"] < 1e-12
+    assert r["angular_momentum_residual_over_I_omega_b"] < 1e-9
+    assert abs(r["kinetic_energy_after"] - r["kinetic_energy_before"]) < 1e-6 * r["kinetic_energy_before"]
+    assert r["omega_a"] == pytest.approx(r["omega_b"], rel=1e-9)    # the symmetric outcome, exactly
+
+
+def test_rigid_and_deformable_rocks_collide_with_exact_momentum():
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30)))
+    a = build_particle(random_rock_points(1, sieve=0.2), 2500.0, 0.02, vertex_mass_fraction=0.1)
+    b = build_particle(random_rock_points(2, sieve=0.2), 2500.0, 0.02)
+    sb.add_particle(a, m, position=(0, 0, 0), velocity=(2.0, 0.1, 0), angular_velocity=(0, 0, 5))
+    sb.add_particle(b, m, rigid=True, position=(0.3, 0.02, 0.01), velocity=(-1.0, 0, 0))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    P0, L0 = sim.linear_momentum(), sim.angular_momentum()
+    touched = 0
+    for _ in range(100):
+        sim.run(n_steps=100)
+        touched += int(sim.bond_energy[5])
+    assert touched > 0
+    np.testing.assert_allclose(sim.linear_momentum(), P0, rtol=0, atol=1e-11 * np.abs(P0).max())
+    np.testing.assert_allclose(sim.angular_momentum(), L0, rtol=0, atol=1e-11 * np.abs(L0).max() + 1e-12)
