@@ -2,7 +2,7 @@
 
     python benchmarks/contact_speed.py [--quick] [--sizes 8 64 512 4096] [--json FILE]
 
-Settling: n cubes (side 0.1 m, 2500 kg/m^3, E = 1e9 Pa, r = 5 mm, friction 30 deg, restitution 0.5,
+Settling (``--rigid``: rigid cubes): n cubes (side 0.1 m, 2500 kg/m^3, E = 1e9 Pa, r = 5 mm, friction 30 deg, restitution 0.5,
 local damping 0.2) stacked in columns 0.5 mm apart inside a box of five fixed pfacet walls fall under
 gravity; after a warm-up that brings the stack into contact, a fixed number of steps is timed (best
 of 2). Reported: body-steps/s, touching contacts, contact-steps/s, candidate pairs per touching
@@ -27,7 +27,7 @@ from prism.scenes.collision import run_collision  # noqa: E402
 from prism.simulation import Simulation  # noqa: E402
 
 
-def settling_scene(n: int, side=0.1, gap=5e-4):
+def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False):
     cols = int(np.ceil(np.sqrt(n / 4)))           # about 4 cubes per column
     layers = int(np.ceil(n / cols ** 2))
     pitch = side + 2 * 0.005 + gap
@@ -50,14 +50,14 @@ def settling_scene(n: int, side=0.1, gap=5e-4):
                 if k == n:
                     break
                 c = (np.array([i, j, l]) + 0.5) * pitch + [0, 0, 0.005 + gap]
-                sb.add_particle(part, mat, position=c + rng.uniform(-1e-4, 1e-4, 3))
+                sb.add_particle(part, mat, position=c + rng.uniform(-1e-4, 1e-4, 3), rigid=rigid)
                 k += 1
     return sb.build()
 
 
-def bench_settling(n, steps, warm):
+def bench_settling(n, steps, warm, rigid=False):
     t0 = time.perf_counter()
-    model, state = settling_scene(n)
+    model, state = settling_scene(n, rigid=rigid)
     sim = Simulation(model, state, dt="auto")
     setup = time.perf_counter() - t0
     sim.run(n_steps=warm, chunk=warm)
@@ -84,6 +84,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sizes", type=int, nargs="*", default=None)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--rigid", action="store_true", help="rigid cubes in the settling runs")
     a = ap.parse_args(argv)
     sizes = a.sizes or ([8, 64, 512] if a.quick else [8, 64, 512, 4096])
     # collision scene (a first run compiles the kernels; the second is timed)
@@ -96,7 +97,7 @@ def main(argv=None):
     rows = []
     for n in sizes:
         steps = max(20, int((2000 if a.quick else 4000) * 8 / max(n, 8) ** 0.5))
-        row = bench_settling(n, steps, warm=max(200, steps))
+        row = bench_settling(n, steps, warm=max(200, steps), rigid=a.rigid)
         rows.append(row)
         print(f"  n = {n}: {row['body_steps_per_s']:,.0f} body-steps/s, {row['touching_contacts']} contacts",
               flush=True)
@@ -108,7 +109,8 @@ def main(argv=None):
                        ("body_steps_per_s", "body-steps/s", ",.0f"), ("contact_steps_per_s", "contact-steps/s", ",.0f"),
                        ("ns_per_body_step", "ns/body-step", ".0f"), ("bytes_per_body", "bytes/body", ".0f")]))
     print(f"cost per step grows as n^{growth:.3f}" if growth is not None else "")
-    out = write("contact_speed", {"collision": coll, "settling": rows, "cost_growth_exponent": growth,
+    out = write("contact_speed_rigid" if a.rigid else "contact_speed",
+                {"collision": coll, "settling": rows, "cost_growth_exponent": growth, "rigid": a.rigid,
                                   "targets": {"body_steps_per_s_at_512": 250_000,
                                               "cost_per_body_step_4096_over_64": 1.5}}, a.json)
     print(f"written {out}")
