@@ -233,7 +233,6 @@ class Simulation:
             ran = self._advance(k)
             if self._status[0] == STATUS_REFRESH:
                 self.contacts.refresh(self.state.pos)
-                self.update_forces()   # same forces (history kept); fills the new candidates' geometry
             elif self._status[0] != STATUS_OK:
                 code, step, node, qty = (int(v) for v in self._status)
                 self.state = backup

@@ -196,5 +196,6 @@ class ContactEngine:
         return out
 
     def touching(self) -> np.ndarray:
-        """Indices of the candidates that touch (after the last force evaluation)."""
-        return np.flatnonzero(self.overlap[:self.n_cand] > 0)
+        """Indices of the candidates that touched at the last force evaluation (kept across a
+        refresh: the flag is part of the history)."""
+        return np.flatnonzero(self.active[:self.n_cand])
