@@ -20,10 +20,13 @@ from .integrate.timestep import DEFAULT_SAFETY, critical_time_step
 from .model import Model
 from .state import State
 
-__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "CONTACTS_PER_NODE"]
+__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "CONTACTS_PER_NODE",
+           "RIGID_CONTACTS_PER_VERTEX"]
 
 #: number of simultaneous contacts per surface node assumed by the critical time step estimate
 CONTACTS_PER_NODE = 2
+#: the same for each vertex of a rigid particle (its edges and faces load the same master)
+RIGID_CONTACTS_PER_VERTEX = 8
 
 
 def _empty_contact_args():
@@ -77,12 +80,16 @@ class Simulation:
             k = CONTACTS_PER_NODE * self.contacts.max_stiffness_per_node(model.n_nodes)
             extra_t = 2.0 * k
             extra_r = 2.0 * k * model.node_radius ** 2
-            # rigid particles: their surface nodes' contacts load the master, at the lever arm
+            # rigid particles: their surface nodes' contacts load the master, at the lever arm; the
+            # edges and faces of a rigid body carry contacts too, all on the one master, so each
+            # vertex counts for RIGID_CONTACTS_PER_VERTEX contacts (8: the settling benchmark's
+            # rigid cubes went unstable at 2)
             slaves = np.flatnonzero(model.node_master >= 0)
             if len(slaves):
                 arm = np.linalg.norm(model.node_body_offset[slaves], axis=1) + model.node_radius[slaves]
-                np.add.at(extra_t, model.node_master[slaves], 2.0 * k[slaves])
-                np.add.at(extra_r, model.node_master[slaves], 2.0 * k[slaves] * arm ** 2)
+                kr = k[slaves] * (RIGID_CONTACTS_PER_VERTEX / CONTACTS_PER_NODE)
+                np.add.at(extra_t, model.node_master[slaves], 2.0 * kr)
+                np.add.at(extra_r, model.node_master[slaves], 2.0 * kr * arm ** 2)
                 extra_t[slaves] = 0.0
                 extra_r[slaves] = 0.0
         self.critical = critical_time_step(model, extra_t, extra_r)
