@@ -25,6 +25,14 @@ __all__ = ["SceneBuilder"]
 BOND_STIFFNESS_MODES = ("material", "mass_scaled")
 
 
+def _placement(particle, position, quaternion, velocity, angular_velocity):
+    """(built centroid, target centroid, quaternion, its matrix, velocity, angular velocity)."""
+    c0 = particle.node_positions[-1]
+    c = c0 if position is None else np.asarray(position, dtype=np.float64)
+    q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
+    return c0, c, q, quat_to_matrix(q), np.asarray(velocity, float), np.asarray(angular_velocity, float)
+
+
 class SceneBuilder:
     """Collects scene parts; :meth:`build` returns ``(Model, State)``."""
 
@@ -149,12 +157,7 @@ class SceneBuilder:
         if bond_stiffness not in BOND_STIFFNESS_MODES:
             raise ValueError(f"bond_stiffness must be one of {BOND_STIFFNESS_MODES}, got {bond_stiffness!r}")
         pid = len(self._particles)
-        c0 = particle.node_positions[-1]
-        c = c0 if position is None else np.asarray(position, dtype=np.float64)
-        q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
-        R = quat_to_matrix(q)
-        v0 = np.asarray(velocity, float)
-        w0 = np.asarray(angular_velocity, float)
+        c0, c, q, R, v0, w0 = _placement(particle, position, quaternion, velocity, angular_velocity)
         first = len(self._nodes)
         for k, x in enumerate(particle.node_positions):
             xk = c + R @ (x - c0)
@@ -208,12 +211,7 @@ class SceneBuilder:
     def _add_rigid_particle(self, particle, material, position, quaternion, velocity, angular_velocity):
         pid = len(self._particles)
         mp = particle.mass_properties
-        c0 = particle.node_positions[-1]
-        c = c0 if position is None else np.asarray(position, dtype=np.float64)
-        q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
-        R = quat_to_matrix(q)
-        v0 = np.asarray(velocity, float)
-        w0 = np.asarray(angular_velocity, float)
+        c0, c, q, R, v0, w0 = _placement(particle, position, quaternion, velocity, angular_velocity)
         first = len(self._nodes)
         nv = particle.n_vertices
         q_master = quat_mul(q, mp.quaternion)
