@@ -64,7 +64,8 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
                 force, torque, energy, time, break_log):
     """Add every intact bond's forces and torques to ``force``/``torque`` (n, 3).
 
-    ``energy`` (4,) receives the elastic energy (axial, shear, bending, twisting) [J].
+    ``energy`` is zeroed, then ``energy[0:4]`` receives the elastic energy (axial, shear, bending,
+    twisting) [J].
     Bonds that exceed a strength limit are marked in ``broken`` and logged in ``break_log`` (a
     (nb, 2) float array: time of failure, mode 1 = tension, 2 = shear, 3 = bending); they carry no
     force from that evaluation on. Returns the number of bonds that broke in this call.

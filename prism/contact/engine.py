@@ -184,10 +184,8 @@ class ContactEngine:
         out = np.zeros(n_nodes)
         if not len(self.mat_young):
             return out
-        er_max = 0.0
-        for r in np.concatenate([self.node_radius[t.vert_node], t.edge_radius]):
-            er_max = max(er_max, r)
-        er_max *= self.mat_young.max()
+        er_max = np.concatenate([self.node_radius[t.vert_node], t.edge_radius]).max(initial=0.0) \
+            * self.mat_young.max()
         nodes = np.concatenate([t.vert_node, t.edge_nodes.ravel(), t.face_nodes.ravel()])
         er = self.mat_young[self.node_material[nodes]] * self.node_radius[nodes]
         kn = 2 * er * er_max / (er + er_max)

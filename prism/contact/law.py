@@ -36,6 +36,23 @@ __all__ = ["contact_forces", "contact_physics"]
 _NJ = dict(cache=True, error_model="numpy")
 
 
+#: feature type (0 vertex, 1 edge, 2 face) of side A and side B for the pair kinds VV, VE, EV, VF, FV, EE
+_SIDE_A = (0, 0, 1, 0, 2, 1)
+_SIDE_B = (0, 1, 0, 2, 0, 1)
+
+
+@njit(inline="always", **_NJ)
+def _feature_node_radius(ftype, f, vert_node, edge_nodes, edge_radius, face_nodes, node_radius):
+    """The node whose material a feature uses (its first node) and the feature's radius."""
+    if ftype == 0:
+        i = vert_node[f]
+        return i, node_radius[i]
+    if ftype == 1:
+        return edge_nodes[f, 0], edge_radius[f]
+    i = face_nodes[f, 0]
+    return i, node_radius[i]
+
+
 @njit(**_NJ)
 def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes, node_radius,
                     node_material, mat_young, mat_shear_ratio, mat_friction, mat_restitution,
@@ -46,25 +63,10 @@ def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes
     φ = min(φ₁, φ₂); the damping ratio ζ = −ln e / √(π² + ln² e) from e = min(e₁, e₂) (0 for
     e = 1). The law turns ζ into cn = 2ζ√(kn·m) with m the effective mass of the touching nodes.
     """
-    # feature → (first node, radius) on each side
-    if kind == 0 or kind == 1 or kind == 3:
-        na = vert_node[fa]
-        ra = node_radius[na]
-    elif kind == 2 or kind == 5:
-        na = edge_nodes[fa, 0]
-        ra = edge_radius[fa]
-    else:
-        na = face_nodes[fa, 0]
-        ra = node_radius[na]
-    if kind == 0 or kind == 2 or kind == 4:
-        nb = vert_node[fb]
-        rb = node_radius[nb]
-    elif kind == 1 or kind == 5:
-        nb = edge_nodes[fb, 0]
-        rb = edge_radius[fb]
-    else:
-        nb = face_nodes[fb, 0]
-        rb = node_radius[nb]
+    na, ra = _feature_node_radius(_SIDE_A[kind], fa, vert_node, edge_nodes, edge_radius, face_nodes,
+                                  node_radius)
+    nb, rb = _feature_node_radius(_SIDE_B[kind], fb, vert_node, edge_nodes, edge_radius, face_nodes,
+                                  node_radius)
     ma = node_material[na]
     mb = node_material[nb]
     ea = mat_young[ma] * ra

@@ -74,7 +74,7 @@ def edge_wedge(pos, edge_nodes, edge_faces, edge_third, e, px, py, pz):
 
 
 @njit(inline="always", **_NJ)
-def edge_region(pos, edge_nodes, edge_faces, edge_third, face_flat_sign, face_edges, e, px, py, pz):
+def edge_region(pos, edge_nodes, edge_faces, edge_third, e, px, py, pz):
     """P in edge e's region: beyond neither end (the exact complement of the end vertices' cone
     tests), and behind both adjacent faces' inward normals."""
     a = edge_nodes[e, 0]
@@ -222,7 +222,7 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         elif kind == VE:
             b0 = edge_nodes[fb, 0]
             b1 = edge_nodes[fb, 1]
-            if not edge_region(pos, edge_nodes, edge_faces, edge_third, face_flat_sign, face_edges, fb,
+            if not edge_region(pos, edge_nodes, edge_faces, edge_third, fb,
                                pax, pay, paz):
                 return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
             t, pbx, pby, pbz, d2 = _pt_seg(pax, pay, paz, pos[b0, 0], pos[b0, 1], pos[b0, 2],
@@ -255,7 +255,7 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         if kind == EV:
             a0 = edge_nodes[fa, 0]
             a1 = edge_nodes[fa, 1]
-            if not edge_region(pos, edge_nodes, edge_faces, edge_third, face_flat_sign, face_edges, fa,
+            if not edge_region(pos, edge_nodes, edge_faces, edge_third, fa,
                                pbx, pby, pbz):
                 return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
             t, pax, pay, paz, d2 = _pt_seg(pbx, pby, pbz, pos[a0, 0], pos[a0, 1], pos[a0, 2],
