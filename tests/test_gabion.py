@@ -1,4 +1,5 @@
 """Gabion scene (paper section 3), quick version: fill, containment, impact, energy balance, CLI."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -6,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from prism.scenes import gabion
 from prism.scenes.gabion import QUICK, GabionSetup, load_fill, run_fill, run_gabion
 
 
@@ -93,3 +95,15 @@ def test_cli_quick_json_from_saved_fill(quick_fill, tmp_path):
     assert out.exists()
     h = subprocess.run([sys.executable, "-m", "prism.scenes.gabion", "--help"], capture_output=True, text=True)
     assert h.returncode == 0 and "--save-fill" in h.stdout
+
+
+def test_every_command_line_option_reaches_the_setup():
+    """Each scene option parses and lands in the GabionSetup field it names (no stale option)."""
+    a = gabion.parser().parse_args(["--quick", "--mesh", "hexagonal", "--seed", "7", "--fill-settle-time", "0.05",
+                                    "--impact-time", "0.01", "--speed", "12", "--deformable-boulder",
+                                    "--elastic-wire", "--dt", "1e-7"])
+    s = gabion.setup_from_args(a)
+    assert (s.mesh, s.opening, s.seed, s.fill_settle_time, s.impact_time, s.boulder_speed) == \
+        ("hexagonal", None, 7, 0.05, 0.01, 12.0)
+    assert s.boulder_rigid is False and s.wire is None and s.dt == 1e-7
+    assert gabion.setup_from_args(gabion.parser().parse_args([])) == gabion.GabionSetup()

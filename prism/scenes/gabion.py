@@ -619,23 +619,10 @@ def plot(res: dict, path: str) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    ap = scene_parser("python -m prism.scenes.gabion",
-                      "Gabion barrier under a 75 kg boulder impact (PRISM paper section 3).")
-    ap.add_argument("--quick", action="store_true", help="coarse version (square mesh, fewer stones)")
-    ap.add_argument("--mesh", choices=("hexagonal", "square"), default=None)
-    ap.add_argument("--seed", type=int, default=None)
-    ap.add_argument("--fill", metavar="FILE.h5", default=None, help="load the packed fill from this file")
-    ap.add_argument("--save-fill", metavar="FILE.h5", default=None, help="save the packed fill here")
-    ap.add_argument("--fill-time", type=float, default=None, help="deposition time [s]")
-    ap.add_argument("--impact-time", type=float, default=None, help="duration after first contact [s]")
-    ap.add_argument("--speed", type=float, default=None, help="boulder speed [m/s]")
-    ap.add_argument("--deformable-boulder", action="store_true", help="bonded PRISM boulder")
-    ap.add_argument("--elastic-wire", action="store_true", help="no wire plasticity or rupture")
-    ap.add_argument("--plot", metavar="FILE.png", default=None, help="plot the time series (matplotlib)")
-    a = ap.parse_args(argv)
+def setup_from_args(a) -> GabionSetup:
+    """The scene's set-up from the parsed command line (raises ValueError on bad values)."""
     s = QUICK if a.quick else GabionSetup()
-    changes = {k: v for k, v in (("mesh", a.mesh), ("seed", a.seed), ("fill_time", a.fill_time),
+    changes = {k: v for k, v in (("mesh", a.mesh), ("seed", a.seed), ("fill_settle_time", a.fill_settle_time),
                                  ("impact_time", a.impact_time), ("boulder_speed", a.speed)) if v is not None}
     changes["dt"] = a.dt
     if a.deformable_boulder:
@@ -644,6 +631,30 @@ def main(argv=None) -> int:
         changes["wire"] = None
     if changes.get("mesh") == "hexagonal":
         changes["opening"] = None
+    return dataclasses.replace(s, **changes)
+
+
+def parser():
+    """The command line of ``python -m prism.scenes.gabion``."""
+    ap = scene_parser("python -m prism.scenes.gabion",
+                      "Gabion barrier under a 75 kg boulder impact (PRISM paper section 3).")
+    ap.add_argument("--quick", action="store_true", help="coarse version (square mesh, fewer stones)")
+    ap.add_argument("--mesh", choices=("hexagonal", "square"), default=None)
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--fill", metavar="FILE.h5", default=None, help="load the packed fill from this file")
+    ap.add_argument("--save-fill", metavar="FILE.h5", default=None, help="save the packed fill here")
+    ap.add_argument("--fill-settle-time", type=float, default=None,
+                    help="extra settling time of each deposition batch after its fall [s]")
+    ap.add_argument("--impact-time", type=float, default=None, help="duration after first contact [s]")
+    ap.add_argument("--speed", type=float, default=None, help="boulder speed [m/s]")
+    ap.add_argument("--deformable-boulder", action="store_true", help="bonded PRISM boulder")
+    ap.add_argument("--elastic-wire", action="store_true", help="no wire plasticity or rupture")
+    ap.add_argument("--plot", metavar="FILE.png", default=None, help="plot the time series (matplotlib)")
+    return ap
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
     progress = not a.quiet and not a.json
     if a.plot:
         try:
@@ -652,7 +663,7 @@ def main(argv=None) -> int:
             print("error: --plot needs matplotlib: pip install -e '.[plot]'", file=sys.stderr)
             return 2
     try:
-        s = dataclasses.replace(s, **changes)
+        s = setup_from_args(a)
         fill = load_fill(a.fill, s) if a.fill else run_fill(s, progress=progress, save=a.save_fill)
         r = run_gabion(s, fill=fill, output=a.output, frame_every=a.frame_every, progress=progress,
                        force_dt=a.force_dt)
