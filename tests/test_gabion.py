@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from prism.scenes import gabion
+from prism.simulation import Simulation
 from prism.scenes.gabion import QUICK, GabionSetup, load_fill, run_fill, run_gabion
 
 
@@ -107,3 +108,22 @@ def test_every_command_line_option_reaches_the_setup():
         ("hexagonal", None, 7, 0.05, 0.01, 12.0)
     assert s.boulder_rigid is False and s.wire is None and s.dt == 1e-7
     assert gabion.setup_from_args(gabion.parser().parse_args([])) == gabion.GabionSetup()
+
+
+@pytest.mark.parametrize("mesh", ["square", "hexagonal"])
+def test_released_basket_rests_on_the_ground_without_start_overlap(mesh):
+    """The free closed basket on its ground starts with no contact overlap (the hexagonal mesh's
+    twisted pairs are √2 thicker than the plain wire: a ground placed at the plain wire radius started
+    2 mm deep in them and blew the basket apart at 1 km/s) and stays nearly at rest under gravity."""
+    s = dataclasses.replace(GabionSetup(), mesh=mesh, opening=0.1 if mesh == "square" else None)
+    empty = {"stones": [], "centres": np.zeros((0, 3)), "quaternions": np.zeros((0, 4)),
+             "velocities": np.zeros((0, 3)), "angular_velocities": np.zeros((0, 3))}
+    model, state, info = gabion._impact_parts(s, empty, with_boulder=False)
+    sim = Simulation(model, state, dt="auto")
+    assert sim.contacts.n_cand > 0                                # the bottom wires are near the ground
+    assert sim.energies()["contact_elastic"] == 0.0
+    sim.run(n_steps=1000)
+    wires = info["net_index"]
+    speed = np.linalg.norm(sim.state.vel[wires], axis=1).max()
+    assert speed < 10 * 9.81 * sim.state.time                    # free fall would give g·t
+    assert abs(sim.energies()["balance"]) < 1e-3 * sim.energies()["bond_elastic"] + 1e-6

@@ -70,6 +70,9 @@ PAPER = {"max_horizontal_deformation_m": 0.154, "time_after_impact_s": 0.05, "dt
 #: the quick impact's energy balance was off by 23 % (dt 3.3e-6 s), at 8 it closes (see the tests)
 STONE_CONTACTS_PER_VERTEX = 0.5
 MAX_FILL_BATCHES = 12
+#: the released scene (basket, fill, ground) may start with at most this fraction of the boulder's
+#: kinetic energy stored in contacts; more means overlapping parts, and the run is refused
+START_ENERGY_LIMIT = 0.01
 
 
 @dataclass(frozen=True)
@@ -188,7 +191,8 @@ def _flip_quaternion(rng) -> np.ndarray:
     return np.eye(4)[k] if k else np.array([1.0, 0.0, 0.0, 0.0])
 
 
-def drop_positions(s: GabionSetup, stones, rng, z0: float = 0.0, z_max: float = np.inf, gap: float = 5e-3):
+def drop_positions(s: GabionSetup, stones, rng, z0: float = 0.0, z_max: float = np.inf, gap: float = 5e-3,
+                   skin: float | None = None):
     """Initial stone centroids and orientations, shelf-packed inside the basket footprint.
 
     Each stone is turned so that its principal axes lie along x, y, z (longest along x, shortest
@@ -196,9 +200,10 @@ def drop_positions(s: GabionSetup, stones, rng, z0: float = 0.0, z_max: float = 
     along y, layers stack up, ``gap`` apart (surfaces, radius included), so nothing overlaps and the
     column is as low as the footprint allows. They tumble into a random packing as they fall.
     The first layer starts at ``z0``; no layer starts above ``z_max`` (the stones that do not fit are
-    left out: the result has one centroid and quaternion per stone placed, in order).
+    left out: the result has one centroid and quaternion per stone placed, in order). ``skin``: the
+    walls' thickest wire radius (default ``s.wire_radius``).
     """
-    inset = s.wire_radius + gap
+    inset = (s.wire_radius if skin is None else skin) + gap
     out_c, out_q = [], []
     x = y = inset
     z = z0 + inset
@@ -249,9 +254,12 @@ def _basket(s: GabionSetup, lid: bool):
                                segment_radius=net.segment_radius[seg_keep], node_panel=net.node_panel[keep])
 
 
-def _add_ground(sb: SceneBuilder, s: GabionSetup, mats: dict) -> list:
+def _add_ground(sb: SceneBuilder, s: GabionSetup, mats: dict, net) -> list:
+    """Fixed pfacet ground just below the basket: its surface 0.1 mm under the thickest wire of the
+    bottom panel (the twisted pairs of a hexagonal mesh are √2 times the wire radius: a ground placed
+    at the plain wire radius starts 2 mm deep into them, 5 MN per node)."""
     t = 0.2
-    top = -s.wire_radius - 1e-4                  # the basket's bottom wires rest on it
+    top = -float(net.segment_radius.max()) - 1e-4
     size = (s.length + 4.0, s.depth + 2.0, t)
     centre = (0.5 * s.length - 1.0, 0.5 * s.depth, top - s.ground_radius - 0.5 * t)
     return sb.add_fixed_box(centre, size, mats["ground"], s.ground_radius)
@@ -337,12 +345,12 @@ def run_fill(s: GabionSetup, progress: bool = False, save: str | None = None) ->
     batch = 0
     while placed < len(stones) and batch < MAX_FILL_BATCHES and level < s.height - s.wire_radius:
         c_new, q_new = drop_positions(s, stones[placed:], rng, z0=level,
-                                      z_max=level + s.fill_batch_height)
+                                      z_max=level + s.fill_batch_height, skin=float(net.segment_radius.max()))
         n_new = len(c_new)
         top = level + s.fill_batch_height + s.stone_d_max
         sb = SceneBuilder(gravity=(0.0, 0.0, -9.81), local_damping=s.fill_damping)
         mats = _materials(sb, s, fill=True)
-        _add_ground(sb, s, mats)
+        _add_ground(sb, s, mats, net)
         sb.add_wire_net(net, mats["wire"], fixed_nodes=np.ones(net.n_nodes, bool))
         _hopper(sb, s, mats, max(top - s.height, 0.0) + 0.5)
         _add_stones(sb, stones[:placed], mats, *poses)
@@ -422,8 +430,8 @@ def _impact_parts(s: GabionSetup, fill: dict, with_boulder: bool, front_x: float
     front face's foremost wire at ``front_x`` (the settled basket bulges)."""
     sb = SceneBuilder(gravity=(0.0, 0.0, -9.81), local_damping=0.0 if with_boulder else s.settle_damping)
     mats = _materials(sb, s)
-    _add_ground(sb, s, mats)
     net = _basket(s, lid=True)
+    _add_ground(sb, s, mats, net)
     bond0 = len(sb._bonds)
     net_index = sb.add_wire_net(net, mats["wire"], bond_kwargs={"wire": s.wire} if s.wire else None)
     basket_bonds = np.arange(bond0, len(sb._bonds))
@@ -437,7 +445,7 @@ def _impact_parts(s: GabionSetup, fill: dict, with_boulder: bool, front_x: float
                              n_points=s.boulder_points)
         part = build_particle(pts, s.rock_density, s.rock_radius)
         x = part.node_positions[:-1] - part.node_positions[-1]
-        c = np.array([front_x - s.boulder_gap - s.wire_radius - x[:, 0].max() - part.radius, 0.5 * s.depth,
+        c = np.array([front_x - s.boulder_gap - float(net.segment_radius.max()) - x[:, 0].max() - part.radius, 0.5 * s.depth,
                       0.5 * s.height if s.boulder_height is None else s.boulder_height])
         pid = sb.add_particle(part, mats["rock"], position=c, velocity=(s.boulder_speed, 0.0, 0.0),
                               rigid=s.boulder_rigid)
@@ -462,11 +470,12 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     # stage 2: release the basket, close the lid, settle
     m_s, st_s, info_s = _impact_parts(s, fill, with_boulder=False)
     sim = Simulation(m_s, st_s, dt="auto")
-    if sim.contacts is not None and sim.contacts.n_cand:
+    u_start = sim.energies()["contact_elastic"]
+    if u_start > START_ENERGY_LIMIT * 0.5 * s.boulder_mass * s.boulder_speed ** 2:
         deepest = float(sim.contacts.overlap[:sim.contacts.n_cand].max())
-        if deepest > 0.5 * s.wire_radius:
-            raise ValueError(f"gabion: the packed fill overlaps the closed basket by {deepest:.3g} m "
-                             f"(more than half the wire radius); refill with these parameters")
+        raise ValueError(f"gabion: the released basket and fill start with {u_start:.3g} J of contact "
+                         f"energy (deepest overlap {deepest:.3g} m), more than {100 * START_ENERGY_LIMIT:g} % "
+                         f"of the boulder's kinetic energy: the parts overlap; refill with these parameters")
     _progress(f"gabion settle: basket {info_s['net'].n_nodes} nodes / {len(info_s['basket_bonds'])} wires, "
               f"{fill['n_stones']} stones, dt = {sim.dt:.3g} s, {s.settle_time} s", progress)
     t_settle = time.perf_counter()
