@@ -307,6 +307,18 @@ def test_random_rocks_conserve_momentum(friction):
         assert sim.energies()["dissipated"] > 0
 
 
+def test_friction_slip_work_closes_the_energy_balance():
+    """24 colliding rocks with friction 30°, no damping, gravity or loads: the energy the bodies lose
+    is the slip work counted as dissipated, to 1e-3 of it over 1e4 steps (measured 8.6e-5; the usual
+    slip work (F_trial − F)·F/ks, exact only for a steady Coulomb cap, left 2.1 % unaccounted)."""
+    model, state = random_rock_scene(n=24, seed=1, friction=np.radians(30))
+    sim = Simulation(model, state, dt="auto")
+    sim.run(n_steps=10_000)
+    e = sim.energies()
+    assert e["dissipated"] > 1.0
+    assert abs(e["balance"]) < 1e-3 * e["dissipated"]
+
+
 def test_cube_resting_on_ground_does_not_drift_or_jitter():
     """A deformable cube dropped 2 mm onto a pfacet ground box, friction 30°, restitution 0.3 and
     Cundall local damping 0.2 (the bonds themselves are undamped): after 1 s it rests in place."""

@@ -62,9 +62,6 @@ def test_quick_impact_is_physically_plausible(quick_impact):
     assert momentum / 0.1 < r["peak_contact_force"] < momentum / 1e-5
 
 
-@pytest.mark.xfail(strict=True, reason="known: contact manifold points appear/disappear at non-zero "
-                   "overlap and shear (issue #4), losing 1.7 % of the boulder's energy in the quick "
-                   "impact at the automatic dt (1.22e-6 s) and 1.4 % at 1.6e-6 s: not a time-step error")
 def test_quick_impact_energy_balance_closes_to_one_percent(quick_impact):
     assert quick_impact["energy"]["balance_error_relative"] < 0.01
 

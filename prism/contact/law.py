@@ -9,7 +9,13 @@ cap (Numba kernel, called every step for the current candidates):
   body, so the explicit damper stays stable on light vertex nodes;
 * shear: the stored shear force is first turned into the new tangent plane (projected, length
   kept), then ``Fs −= ks·v_t·dt`` with ``v_t`` the tangential relative velocity of the two contact
-  points, then capped at ``|Fs| ≤ tan φ · kn·δ`` (the slip work is counted as dissipated energy).
+  points, then capped at ``|Fs| ≤ tan φ · kn·δ``. The slip work counted as dissipated is
+  ``(F_trial − F)·(F_prev + F)/(2 ks)``, the leapfrog's work of the shear force over the step minus
+  the change of the spring's energy ``½|F|²/ks``, so the energy balance closes exactly even when the
+  cap drops in one step (the usual ``(F_trial − F)·F/ks`` is the same only for a steady cap, and
+  left 1 % of the quick gabion impact's energy unaccounted). A contact that ends with a stored
+  shear force (a point of a face–face manifold that vanishes at non-zero overlap, without a
+  neighbour to hand its history to) releases ``½|F|²/ks``: counted as dissipated too.
 
 Both forces reach the nodes through the weights. The normal force acts at the closest points of the
 two cores (``Σ w_k x_k``), which lie on the line of the normal, so it needs no moments and is the exact
@@ -186,6 +192,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     for c in range(n_cand):
         ov = c_overlap[c]
         if ov <= 0.0:
+            if c_active[c] and friction and c_ks[c] > 0.0:
+                acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
             c_active[c] = 0
             c_fn[c] = 0.0
             c_shear[c, 0] = 0.0
@@ -234,15 +242,19 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                 if s1 > 0.0:
                     sx, sy, sz = sx * (s0 / s1), sy * (s0 / s1), sz * (s0 / s1)
                 vtx, vty, vtz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
+                px, py, pz = sx, sy, sz
                 sx -= ks * vtx * dt
                 sy -= ks * vty * dt
                 sz -= ks * vtz * dt
                 cap = c_mu[c] * fn_el
                 s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
                 if s2 > cap:
-                    if ks > 0.0:
-                        acc[1] += (s2 - cap) * cap / ks
                     f = cap / s2
+                    if ks > 0.0:
+                        # slip work consistent with the leapfrog's work of the shear force:
+                        # (F_trial − F)·(F_prev + F)/(2 ks)
+                        g = 1.0 - f
+                        acc[1] += g * (sx * (px + f * sx) + sy * (py + f * sy) + sz * (pz + f * sz)) / (2.0 * ks)
                     sx, sy, sz = sx * f, sy * f, sz * f
                     s2 = cap
                 c_shear[c, 0], c_shear[c, 1], c_shear[c, 2] = sx, sy, sz

@@ -664,7 +664,7 @@ def parser():
 
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
-    progress = not a.quiet and not a.json
+    progress = not a.quiet          # on stderr: stdout stays one JSON object with --json
     if a.plot:
         try:
             import matplotlib  # noqa: F401
