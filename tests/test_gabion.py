@@ -30,7 +30,8 @@ def test_fill_keeps_every_stone_inside_the_basket(quick_fill):
     assert f["n_stones"] >= 10
     assert f["n_outside"] == 0
     assert f["max_protrusion"] < 0.5 * QUICK.opening
-    assert 0.0 < f["porosity"] < 1.0
+    assert 0.3 < f["porosity"] < 0.6              # rounded stones; loose gravel in a narrow box
+    assert f["porosity"] < f["porosity_hull"] < 1.0
     assert f["fill_level"] <= QUICK.height
 
 
@@ -63,17 +64,17 @@ def test_quick_impact_is_physically_plausible(quick_impact):
 
 
 def test_quick_impact_energy_balance_closes_to_one_percent(quick_impact):
+    """Boulder kinetic energy = wire elastic + plastic work + friction + gravel and wire motion +
+    gravity + contact energy, to 1 % of the boulder's kinetic energy (measured 0.31 %; 1.7 % before
+    the slip work was made consistent with the leapfrog's work of the shear force)."""
     assert quick_impact["energy"]["balance_error_relative"] < 0.01
-
-
-def test_quick_impact_energy_balance_is_bounded(quick_impact):
-    """What the balance does achieve today (a regression guard, not the target: see the xfail above)."""
-    assert quick_impact["energy"]["balance_error_relative"] < 0.03
 
 
 def test_bad_setup_is_refused():
     with pytest.raises(ValueError, match="stone_d_min"):
         GabionSetup(stone_d_min=0.3, stone_d_max=0.2)
+    with pytest.raises(ValueError, match="skin"):
+        GabionSetup(stone_d_min=0.04, rock_radius=0.02)
     with pytest.raises(ValueError, match="mesh"):
         GabionSetup(mesh="triangular")
     with pytest.raises(ValueError, match="fill_porosity"):

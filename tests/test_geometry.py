@@ -4,8 +4,9 @@ import pytest
 
 from prism.geometry import (box_points, boulder_points, build_particle, cube_points, gravel_points,
                             mass_properties, principal_frame, random_rock_points, rotate_points,
-                            sieve_diameter)
+                            rounded_volume, sieve_diameter)
 from prism.geometry import rotation as rot
+from scipy.spatial import ConvexHull
 
 
 # ----------------------------------------------------------------------------- independent reference
@@ -347,3 +348,23 @@ def test_demo_runs_and_prints_json(capsys):
     assert main(["--shape", "cube", "--size", "1", "--density", "1000", "--radius", "0.08", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["mass_kg"] == pytest.approx(1000.0) and info["pfacets"] == 12 and info["vertex_nodes"] == 8
+
+
+def test_rounded_volume_against_cube_formula_and_sampled_minkowski_sum():
+    """Steiner's formula: a cube of side a swept by r is a³ + 6a²r + 3πar² + 4/3πr³ (exact); a random
+    rock's rounded volume matches the hull of its vertices offset along 6000 sphere directions (an
+    inscribed approximation, below the exact value by O(1/n))."""
+    a, r = 0.3, 0.05
+    exact = a ** 3 + 6 * a * a * r + 3 * np.pi * a * r * r + 4 / 3 * np.pi * r ** 3
+    assert rounded_volume(cube_points(a), r) == pytest.approx(exact, rel=1e-13)
+    assert rounded_volume(cube_points(a), 0.0) == pytest.approx(a ** 3, rel=1e-13)
+    x, r = random_rock_points(5, n_points=14, sieve=0.15), 0.02
+    n = 6000
+    k = np.arange(n) + 0.5
+    phi, th = np.arccos(1 - 2 * k / n), np.pi * (1 + 5 ** 0.5) * k
+    d = np.column_stack([np.cos(th) * np.sin(phi), np.sin(th) * np.sin(phi), np.cos(phi)])
+    sampled = ConvexHull((x[:, None, :] + r * d[None]).reshape(-1, 3)).volume
+    v = rounded_volume(x, r)
+    assert sampled < v < sampled * (1 + 1e-3)
+    with pytest.raises(ValueError, match="radius"):
+        rounded_volume(x, -1.0)

@@ -1,13 +1,13 @@
 """Geometry: point clouds → PRISM particles (topology, exact mass properties), rotations, rock shapes."""
 from .polyhedron import (MassProperties, PointCloudReport, clean_point_cloud, facet_edges,
-                         hull_topology, mass_properties, principal_frame)
+                         hull_topology, mass_properties, principal_frame, rounded_volume)
 from .particle import DEFAULT_VERTEX_MASS_FRACTION, PrismParticle, build_particle, vertex_mass_weights
 from .rocks import (box_points, boulder_points, cube_points, gravel_points, random_rock_points,
                     rotate_points, scale_to_mass, scale_to_sieve_diameter, sieve_diameter)
 from . import rotation
 
 __all__ = ["MassProperties", "PointCloudReport", "clean_point_cloud", "facet_edges", "hull_topology",
-           "mass_properties", "principal_frame", "DEFAULT_VERTEX_MASS_FRACTION", "PrismParticle",
+           "mass_properties", "principal_frame", "rounded_volume", "DEFAULT_VERTEX_MASS_FRACTION", "PrismParticle",
            "build_particle", "vertex_mass_weights", "box_points", "boulder_points", "cube_points",
            "gravel_points", "random_rock_points", "rotate_points", "scale_to_mass",
            "scale_to_sieve_diameter", "sieve_diameter", "rotation"]

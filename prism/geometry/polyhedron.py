@@ -31,7 +31,7 @@ from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 from .rotation import quat_from_matrix
 
 __all__ = ["PointCloudReport", "MassProperties", "clean_point_cloud", "hull_topology", "facet_edges",
-           "mass_properties", "principal_frame", "MERGE_RTOL"]
+           "mass_properties", "principal_frame", "rounded_volume", "MERGE_RTOL"]
 
 #: Points closer than ``MERGE_RTOL`` × (bounding-box diagonal) are merged (the first one is kept).
 MERGE_RTOL = 1e-9
@@ -304,3 +304,26 @@ def mass_properties(points, density: float, merge_rtol: float = MERGE_RTOL) -> M
                           inertia=inertia, principal_moments=lam, principal_axes=A,
                           quaternion=quat_from_matrix(A), vertices=vertices, facets=facets,
                           tetrahedra=tets, tet_volumes=vol, report=report)
+
+
+def rounded_volume(points, radius: float) -> float:
+    """Volume [m³] of the convex hull of ``points`` swept by a sphere of ``radius`` (the space a
+    PRISM particle's contact surface encloses), by Steiner's formula
+    ``V + A·r + M·r² + (4/3)π r³`` with the hull's volume V, area A and
+    ``M = ½ Σ_edges L·θ`` (θ the angle between the outward normals of the edge's two faces; edges
+    between coplanar triangles add nothing). The mass model uses the hull alone (paper Eqs. 2–11)."""
+    r = float(radius)
+    if not (np.isfinite(r) and r >= 0.0):
+        raise ValueError(f"radius must be non-negative and finite, got {radius!r}")
+    hull = ConvexHull(np.asarray(points, float))
+    x, tri, nrm = hull.points, hull.simplices, hull.equations[:, :3]
+    m = 0.0
+    for i, nb in enumerate(hull.neighbors):
+        for k in range(3):
+            j = nb[k]
+            if j < i:                                 # each edge once
+                continue
+            a, b = np.delete(tri[i], k)               # the edge opposite vertex k
+            cos = np.clip(nrm[i] @ nrm[j], -1.0, 1.0)
+            m += np.linalg.norm(x[a] - x[b]) * np.arccos(cos)
+    return float(hull.volume + hull.area * r + 0.5 * m * r * r + 4.0 / 3.0 * np.pi * r ** 3)

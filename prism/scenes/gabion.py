@@ -4,10 +4,12 @@ A 75 kg PRISM boulder at 10 m/s hits a gravel-filled wire-mesh gabion 1.0 m × 0
 on a pfacet ground. Three stages:
 
 1. **fill** — random convex PRISM stones (rigid bodies, sieve diameters uniform in
-   [``stone_d_min``, ``stone_d_max``]) are dropped into the open basket, whose wires are held fixed
+   [``stone_d_min``, ``stone_d_max``] of the rounded stone, skin included) are dropped into the open basket, whose wires are held fixed
    (a stiff mould: the wire time step does not limit the deposition); Cundall local damping
    ``fill_damping`` brings them to rest. Stones whose top sticks out above the rim are removed; the
-   porosity is ``1 − V_stones / (L·W·H)``. The packed state can be saved (``--save-fill``) and
+   porosity is ``1 − V_stones / (L·W·H)`` with the stones' rounded volumes (hull swept by the node
+   radius: the space their contact surfaces enclose; ``porosity_hull`` counts the hulls alone, the
+   mass model's volume). The packed state can be saved (``--save-fill``) and
    reloaded (``--fill``): the stones are regenerated from the seed, their poses read from the file.
 2. **settle** — the wires are released (elastic–plastic steel, :data:`prism.model.GABION_WIRE`), the
    lid is closed, and the filled basket settles on the ground under gravity for ``settle_time``
@@ -49,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import build_particle
+from ..geometry import build_particle, rounded_volume
 from ..geometry.rocks import boulder_points, gravel_points
 from ..geometry.rotation import quat_conj, quat_mul, quat_to_matrix
 from ..geometry.wire_mesh import gabion_basket
@@ -87,11 +89,11 @@ class GabionSetup:
     wire_young: float = 2e11
     wire_density: float = 7900.0
     wire: WireMaterial | None = GABION_WIRE   #: None: elastic wires
-    stone_d_min: float = 0.10        #: sieve diameters of the gravel [m] (typical gabion stone)
+    stone_d_min: float = 0.10        #: sieve diameters of the rounded gravel [m] (typical gabion stone)
     stone_d_max: float = 0.20
     stone_points: int = 14           #: points per stone cloud
     n_stones: int | None = None      #: default: enough for ``fill_porosity`` if all stayed in
-    fill_porosity: float = 0.35      #: solid volume generated = (1 − this) · L·W·H
+    fill_porosity: float = 0.35      #: rounded stone volume generated = (1 − this) · L·W·H
     rock_young: float = 1e11
     rock_density: float = 2500.0
     rock_radius: float = 0.02        #: radius of the rocks' grid nodes and connections [m]
@@ -127,6 +129,9 @@ class GabionSetup:
                 raise ValueError(f"gabion: {k} must be positive and finite, got {v!r}")
         if self.stone_d_min > self.stone_d_max:
             raise ValueError("gabion: stone_d_min exceeds stone_d_max")
+        if self.stone_d_min <= 2.0 * self.rock_radius:
+            raise ValueError(f"gabion: stone_d_min ({self.stone_d_min}) must exceed the stones' rounded "
+                             f"skin, twice rock_radius ({2.0 * self.rock_radius})")
         if not 0.0 < self.fill_porosity < 1.0:
             raise ValueError(f"gabion: fill_porosity must lie in (0, 1), got {self.fill_porosity!r}")
         if self.settle_time < 0 or self.boulder_gap < 0:
@@ -168,20 +173,26 @@ def _materials(sb: SceneBuilder, s: GabionSetup, fill: bool = False) -> dict:
 
 
 def make_stones(s: GabionSetup) -> list:
-    """The gravel stones (rigid PRISM particles, reproducible from ``s.seed``), largest first."""
+    """The gravel stones (rigid PRISM particles, reproducible from ``s.seed``), largest first.
+
+    The sieve diameter is that of the rounded stone (what a sieve or the mesh sees): the hull is
+    generated with ``d − 2·rock_radius``. Stones are generated until their rounded volume reaches
+    ``(1 − fill_porosity)·L·W·H`` (or ``n_stones``)."""
     target = (1.0 - s.fill_porosity) * s.length * s.depth * s.height
-    stones, volume = [], 0.0
+    stones, rounded, volume = [], [], 0.0
     k = 0
     while (s.n_stones is None and volume < target) or (s.n_stones is not None and k < s.n_stones):
-        pts = gravel_points(1, seed=(s.seed, k), d_min=s.stone_d_min, d_max=s.stone_d_max,
+        skin = 2.0 * s.rock_radius
+        pts = gravel_points(1, seed=(s.seed, k), d_min=s.stone_d_min - skin, d_max=s.stone_d_max - skin,
                             n_points=s.stone_points)[0]
         p = build_particle(pts, s.rock_density, s.rock_radius, vertex_mass_fraction=0.1)
         stones.append(p)
-        volume += p.mass_properties.volume
+        rounded.append(rounded_volume(p.mass_properties.vertices, s.rock_radius))
+        volume += rounded[-1]
         k += 1
         if k > 100_000:
             raise ValueError("gabion: too many stones for this basket")
-    order = np.argsort([-p.mass_properties.volume for p in stones], kind="stable")
+    order = np.argsort(-np.array(rounded), kind="stable")
     return [stones[i] for i in order]
 
 
@@ -405,7 +416,8 @@ def _fill_result(s: GabionSetup, stones, model, state) -> dict:
     keep = ext[:, 1, 2] <= s.height - s.wire_radius
     c, q, v, w = _stone_poses(model, state, pids, stones)
     kept = [p for p, k in zip(stones, keep) if k]
-    vol = sum(p.mass_properties.volume for p in kept)
+    vol = sum(rounded_volume(p.mass_properties.vertices, p.radius) for p in kept)
+    vol_hull = sum(p.mass_properties.volume for p in kept)
     box = np.array([s.length, s.depth, s.height])
     inside = np.all(c[keep] > 0.0, axis=1) & np.all(c[keep] < box, axis=1)
     protrusion = max(0.0, float(np.max(-ext[keep, 0], initial=0.0)), float(np.max(ext[keep, 1] - box, initial=0.0)))
@@ -417,6 +429,7 @@ def _fill_result(s: GabionSetup, stones, model, state) -> dict:
         "n_stones": len(kept), "n_removed_above_rim": int((~keep).sum()), "n_outside": int((~inside).sum()),
         "max_protrusion": protrusion,
         "stone_volume": vol, "porosity": 1.0 - vol / (s.length * s.depth * s.height),
+        "porosity_hull": 1.0 - vol_hull / (s.length * s.depth * s.height),
         "fill_level": float(ext[keep, 1, 2].max()) if keep.any() else 0.0,
         "stone_mass": sum(p.mass_properties.mass for p in kept),
         "kinetic_energy_end": float(ke[0] + ke[1]),
@@ -578,6 +591,7 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
         "n_nodes": model.n_nodes, "n_bonds": model.n_bonds, "basket_nodes": int(len(wire_nodes)),
         "basket_wires": int(len(bonds)), "front_nodes": int(len(front)),
         "n_stones": info["n_stones"], "stone_mass": fill["stone_mass"], "porosity": fill["porosity"],
+        "porosity_hull": fill["porosity_hull"],
         "fill": {k: v for k, v in fill.items() if k not in ("stones", "centres", "quaternions", "velocities",
                                                            "angular_velocities", "kept_mask")},
         "boulder_mass": info["boulder_mass"], "boulder_size": info["boulder_sieve"],
@@ -683,7 +697,7 @@ def main(argv=None) -> int:
     lines = [
         "PRISM gabion barrier under boulder impact (paper section 3)" + (" [quick]" if a.quick else ""),
         f"  basket {r['setup']['mesh']} mesh: {r['basket_nodes']} wire nodes, {r['basket_wires']} wires; "
-        f"{r['n_stones']} stones ({r['stone_mass']:.0f} kg, porosity {r['porosity']:.3f}); "
+        f"{r['n_stones']} stones ({r['stone_mass']:.0f} kg, porosity {r['porosity']:.3f} rounded, {r['porosity_hull']:.3f} hulls); "
         f"boulder {r['boulder_mass']:.1f} kg",
         f"  dt = {r['dt']:.3g} s (critical estimate {r['dt_critical_estimate']:.3g} s), {r['steps']} impact steps",
         f"  front-face deformation {r['setup']['impact_time']:.3g} s after contact: "
