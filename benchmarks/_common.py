@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -25,9 +26,70 @@ def machine() -> dict:
                     break
     except OSError:
         pass
+    import prism
+    root = Path(prism.__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                                text=True, timeout=10).stdout.strip() or None
+        dirty = bool(subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                    capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = None, None
     return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
             "numpy": np.__version__, "numba": numba.__version__, "scipy": scipy.__version__,
-            "platform": platform.platform(), "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
+            "platform": platform.platform(), "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+            "prism_path": str(Path(prism.__file__).resolve().parent), "git_commit": commit,
+            "git_dirty": dirty, "loadavg": loadavg()}
+
+
+def loadavg() -> list | None:
+    """The 1, 5 and 15 minute load averages (None where the OS does not give them)."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
+def _status_kb(key: str) -> int | None:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+class PeakRSS:
+    """Peak resident set size of this process during a ``with`` block.
+
+    On Linux the kernel's high-water mark is reset at entry (``/proc/self/clear_refs`` = 5) and read
+    (``VmHWM``) at exit, so ``peak_bytes`` is the block's own peak and ``increase_bytes`` its rise over
+    the resident size at entry (``method`` = "VmHWM reset"). Elsewhere ``resource.getrusage`` max RSS,
+    the whole process's high-water mark so far (``method`` = "ru_maxrss, process lifetime")."""
+
+    def __enter__(self):
+        self.method = "ru_maxrss, process lifetime"
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+            if _status_kb("VmHWM") is not None:
+                self.method = "VmHWM reset"
+        except OSError:
+            pass
+        self.start_bytes = 1024 * (_status_kb("VmRSS") or 0)
+        return self
+
+    def __exit__(self, *exc):
+        if self.method == "VmHWM reset":
+            self.peak_bytes = 1024 * _status_kb("VmHWM")
+        else:
+            import resource
+            kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+            self.peak_bytes = kb * (1 if sys.platform == "darwin" else 1024)
+        self.increase_bytes = max(self.peak_bytes - self.start_bytes, 0)
+        return False
 
 
 def nbytes(*objs) -> int:

@@ -12,8 +12,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import table, write  # noqa: E402
+if __package__ in (None, ""):     # run as a script: this worktree's prism, not an installed one
+    sys.path[:0] = [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
+    from _common import table, write  # noqa: E402
+else:
+    from ._common import table, write  # noqa: E402
 
 from prism.scenes.collision import build_collision_scene, run_collision  # noqa: E402
 from prism.simulation import Simulation  # noqa: E402

@@ -14,8 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import nbytes, table, write  # noqa: E402
+if __package__ in (None, ""):     # run as a script: this worktree's prism, not an installed one
+    sys.path[:0] = [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
+    from _common import nbytes, table, write  # noqa: E402
+else:
+    from ._common import nbytes, table, write  # noqa: E402
 
 from prism.geometry import build_particle, cube_points  # noqa: E402
 from prism.model import Material  # noqa: E402

@@ -1,0 +1,1 @@
+"""PRISM benchmarks: speed, accuracy against cost, scaling (``python -m benchmarks --help``)."""
