@@ -33,18 +33,19 @@ from prism.simulation import Simulation  # noqa: E402
 def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False):
     cols = int(np.ceil(np.sqrt(n / 4)))           # about 4 cubes per column
     layers = int(np.ceil(n / cols ** 2))
-    pitch = side + 2 * 0.005 + gap
-    width = cols * pitch
+    r = 0.005                                      # surface radius of the cubes and the walls
+    pitch = side + 2 * r + gap
+    width = cols * pitch + 2 * r                   # the walls' rounded surfaces lie r inside their cores
     sb = SceneBuilder(gravity=(0, 0, -9.81), local_damping=0.2)
     mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30),
                                    restitution=0.5))
     t = 0.05                                       # wall thickness
     h = layers * pitch + 0.1
-    sb.add_fixed_box((width / 2, width / 2, -t / 2), (width + 2 * t, width + 2 * t, t), mat, 0.005)
+    sb.add_fixed_box((width / 2, width / 2, -t / 2), (width + 2 * t, width + 2 * t, t), mat, r)
     for x, y, sx, sy in ((-t / 2, width / 2, t, width), (width + t / 2, width / 2, t, width),
                          (width / 2, -t / 2, width, t), (width / 2, width + t / 2, width, t)):
-        sb.add_fixed_box((x, y, h / 2), (sx, sy, h), mat, 0.005)
-    part = build_particle(cube_points(side), 2500.0, 0.005, vertex_mass_fraction=0.1)
+        sb.add_fixed_box((x, y, h / 2), (sx, sy, h), mat, r)
+    part = build_particle(cube_points(side), 2500.0, r, vertex_mass_fraction=0.1)
     rng = np.random.default_rng(0)
     k = 0
     for l in range(layers):
@@ -52,7 +53,7 @@ def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False):
             for j in range(cols):
                 if k == n:
                     break
-                c = (np.array([i, j, l]) + 0.5) * pitch + [0, 0, 0.005 + gap]
+                c = (np.array([i, j, l]) + 0.5) * pitch + [r, r, r + gap]
                 sb.add_particle(part, mat, position=c + rng.uniform(-1e-4, 1e-4, 3), rigid=rigid)
                 k += 1
     return sb.build()
@@ -79,7 +80,11 @@ def bench_settling(n, steps, warm, rigid=False):
             "contact_steps_per_s": touching * steps / best, "candidates": c.n_cand,
             "candidates_per_contact": c.n_cand / max(touching, 1),
             "refreshes_in_timed_run": c.refreshes - refreshes,
-            "bytes_per_body": (nbytes(model, state) + contact_bytes) / n}
+            "bytes_per_body": (nbytes(model, state) + contact_bytes) / n,
+            "bytes_model_state": nbytes(model, state), "bytes_contact_engine": contact_bytes,
+            "bytes_per_node": nbytes(model, state) / model.n_nodes,
+            "contact_bytes_per_contact": contact_bytes / max(touching, 1),
+            "contact_bytes_per_candidate": contact_bytes / max(c.n_cand, 1)}
 
 
 def main(argv=None):
