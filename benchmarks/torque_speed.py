@@ -27,8 +27,9 @@ from prism.scenes.torque import build_torque_scene  # noqa: E402
 from prism.simulation import Simulation  # noqa: E402
 
 
-def cubes(n: int):
-    """n torque-test cubes on a grid 2 m apart (no contacts), each spinning and vibrating."""
+def cubes(n: int, rigid: bool = False):
+    """n torque-test cubes on a grid 2 m apart (no contacts), each spinning (and vibrating, unless
+    ``rigid``)."""
     sb = SceneBuilder()
     mat = sb.add_material(Material("cube", young=1e12, density=1000.0))
     part = build_particle(cube_points(1.0), 1000.0, 0.08)
@@ -37,9 +38,12 @@ def cubes(n: int):
     for k in range(n):
         i, j, l = k % side, (k // side) % side, k // side ** 2
         sb.add_particle(part, mat, position=(2.0 * i, 2.0 * j, 2.0 * l),
-                        angular_velocity=rng.normal(size=3))
+                        angular_velocity=rng.normal(size=3), rigid=rigid)
     model, state = sb.build()
-    state.vel += rng.normal(scale=1e-3, size=state.vel.shape)
+    noise = rng.normal(scale=1e-3, size=state.vel.shape)
+    if rigid:      # a rigid body's surface nodes follow its master: disturb the masters only
+        noise[model.node_master >= 0] = 0.0
+    state.vel += noise
     return model, state
 
 
@@ -53,29 +57,36 @@ def time_run(sim, steps, repeats=3):
     return best
 
 
+def bench_one_cube(steps: int, repeats: int = 3) -> dict:
+    """The torque scene's deformable cube at dt = 1e-6 s, output off (the paper's 16,350 steps/s row)."""
+    model, state, _ = build_torque_scene()
+    sim = Simulation(model, state, dt=1e-6)
+    w = time_run(sim, steps, repeats)
+    return {"case": "torque scene, 1 cube", "n_cubes": 1, "n_nodes": model.n_nodes,
+            "n_bonds": model.n_bonds, "steps": steps, "wall_s": w, "steps_per_s": steps / w,
+            "body_steps_per_s": steps / w, "ns_per_body_step": 1e9 * w / steps,
+            "bytes_per_node": nbytes(model, state) / model.n_nodes}
+
+
+def bench_free_cubes(n: int, steps: int, rigid: bool = False, repeats: int = 3) -> dict:
+    """n free (never touching) torque-test cubes at dt = 1e-6 s: the cost of bonds and integration."""
+    model, state = cubes(n, rigid=rigid)
+    sim = Simulation(model, state, dt=1e-6)
+    w = time_run(sim, steps, repeats)
+    return {"case": f"{n} free {'rigid ' if rigid else ''}cubes", "n_cubes": n, "n_nodes": model.n_nodes,
+            "n_bonds": model.n_bonds, "steps": steps, "wall_s": w, "steps_per_s": steps / w,
+            "body_steps_per_s": n * steps / w, "ns_per_body_step": 1e9 * w / (n * steps),
+            "bytes_model_state": nbytes(model, state), "bytes_per_node": nbytes(model, state) / model.n_nodes}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="fewer steps")
     ap.add_argument("--json", default=None, help="output file (default benchmarks/results/torque_speed.json)")
     a = ap.parse_args(argv)
-    rows = []
-    model, state, _ = build_torque_scene()
-    sim = Simulation(model, state, dt=1e-6)
-    steps = 50_000 if a.quick else 300_000
-    w = time_run(sim, steps)
-    rows.append({"case": "torque scene, 1 cube", "n_cubes": 1, "n_nodes": model.n_nodes,
-                 "n_bonds": model.n_bonds, "steps": steps, "wall_s": w, "steps_per_s": steps / w,
-                 "body_steps_per_s": steps / w, "ns_per_body_step": 1e9 * w / steps,
-                 "bytes_per_node": nbytes(model, state) / model.n_nodes})
+    rows = [bench_one_cube(50_000 if a.quick else 300_000)]
     for n in (1, 8, 64, 512):
-        model, state = cubes(n)
-        sim = Simulation(model, state, dt=1e-6)
-        steps = max(200, int((20_000 if a.quick else 100_000) / n))
-        w = time_run(sim, steps)
-        rows.append({"case": f"{n} free cubes", "n_cubes": n, "n_nodes": model.n_nodes,
-                     "n_bonds": model.n_bonds, "steps": steps, "wall_s": w, "steps_per_s": steps / w,
-                     "body_steps_per_s": n * steps / w, "ns_per_body_step": 1e9 * w / (n * steps),
-                     "bytes_per_node": nbytes(model, state) / model.n_nodes})
+        rows.append(bench_free_cubes(n, max(200, int((20_000 if a.quick else 100_000) / n))))
     print(table(rows, [("case", "case", "s"), ("n_nodes", "nodes", "d"), ("n_bonds", "bonds", "d"),
                        ("steps_per_s", "steps/s", ",.0f"), ("body_steps_per_s", "body-steps/s", ",.0f"),
                        ("ns_per_body_step", "ns/body-step", ".0f"), ("bytes_per_node", "bytes/node", ".0f")]))
