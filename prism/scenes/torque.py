@@ -115,6 +115,7 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
     omega_c_avg = float(samples[-period_steps:].mean())
     omega_c = float(samples[-1])
     P = sim.linear_momentum()
+    L = sim.angular_momentum(sim.centre_of_mass())
     return {
         "scene": "torque", "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit,
         "steps": sim.state.step, "time": sim.state.time, "wall_time_s": wall,
@@ -130,6 +131,7 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
         "centroid_oscillation_period_s": period_steps * sim.dt,
         "off_axis_omega_body": [float(omega_body[0]), float(omega_body[1])],
         "linear_momentum_kgms": P.tolist(),
+        "angular_momentum_kgm2s": L.tolist(), "angular_momentum_theory": omega_th * info["inertia_z"],
         "couple": "follows the centroid node" if scene.get("follow") else "fixed in space",
         "rigid": bool(scene.get("rigid")),
         "energy": sim.energies(), "n_nodes": info["n_nodes"], "n_bonds": info["n_bonds"],
