@@ -1,0 +1,110 @@
+"""The benchmark report's pure functions on synthetic data with known answers (no timing, no runs)."""
+import math
+
+import numpy as np
+import pytest
+
+from benchmarks.run import fmt, growth_exponent, markdown_report, md_table, paper_comparison, richardson
+
+
+def ladder(n=6, h0=1e-3):
+    return [h0 / 2 ** k for k in range(n)]
+
+
+@pytest.mark.parametrize("p", [1.0, 2.0, 3.0])
+def test_richardson_recovers_order_and_limit(p):
+    dts = ladder()
+    q = [3.0 + 0.7 * h ** p / 1e-3 ** p + 0.0 * h for h in dts]
+    r = richardson(dts, q)
+    assert r["asymptotic"] is True
+    assert r["observed_order"] == pytest.approx(p, rel=1e-6)
+    assert r["reference"] == pytest.approx(3.0, abs=1e-12)
+    assert r["method"].startswith("Richardson")
+    assert all(o == pytest.approx(p, rel=1e-6) for o in r["orders"])
+
+
+def test_richardson_order_with_higher_term_and_shuffled_input():
+    dts = ladder(7)
+    q = [1.0 + 2.0 * h ** 2 / 1e-6 + 0.1 * h ** 3 / 1e-9 for h in dts]
+    o = np.random.default_rng(1).permutation(len(dts))
+    r = richardson(np.array(dts)[o], np.array(q)[o])
+    assert r["observed_order"] == pytest.approx(2.0, abs=0.02)
+    assert r["reference"] == pytest.approx(1.0, abs=1e-4)
+
+
+def test_richardson_not_asymptotic_falls_back_to_finest():
+    dts = ladder(5)
+    q = [5.0, 5.1, 4.95, 5.02, 5.0]          # finest first after sorting: 5.0 (dt smallest)
+    q = q[::-1]                              # values listed coarse to fine
+    r = richardson(dts, q)
+    assert r["asymptotic"] is False
+    assert r["reference"] == q[-1]
+    assert r["method"].startswith("finest run")
+    assert None in r["orders"]
+    assert r["uncertainty"] == pytest.approx(np.ptp(sorted(zip(dts, q))[0:3], axis=0)[1])
+
+
+def test_richardson_few_points_and_roundoff():
+    assert richardson([1e-3], [2.0])["method"] == "single run"
+    two = richardson([1e-3, 5e-4], [2.0, 2.1])
+    assert two["reference"] == 2.1 and two["uncertainty"] == pytest.approx(0.1)
+    three = richardson(ladder(3), [1.0 + h for h in ladder(3)])
+    assert three["asymptotic"] is None and three["reference"] == pytest.approx(1.0 + ladder(3)[-1])
+    assert three["observed_order"] == pytest.approx(1.0)
+    flat = richardson(ladder(4), [7.0, 7.0, 7.0, 7.0 * (1 + 1e-15)])
+    assert "round-off" in flat["method"] and flat["reference"] == pytest.approx(7.0)
+    with pytest.raises(ValueError):
+        richardson([], [])
+
+
+def test_growth_exponent():
+    n = np.array([1, 8, 64, 512, 4096])
+    assert growth_exponent(n, 3e-6 * n ** 1.1) == pytest.approx(1.1)
+    noisy = 2e-6 * n * np.array([1.02, 0.97, 1.01, 0.99, 1.0])
+    assert growth_exponent(n, noisy) == pytest.approx(1.0, abs=0.01)
+    assert growth_exponent([8], [1.0]) is None
+    assert growth_exponent([8, 64], [1.0, float("nan")]) is None
+
+
+def test_fmt_and_md_table():
+    assert fmt(None) == "—" and fmt(float("nan")) == "—" and fmt(math.inf) == "—"
+    assert fmt(12345.6, ",.0f") == "12,346" and fmt("x") == "x" and fmt(True) == "yes"
+    t = md_table([{"a": 1.5, "b": "s"}, {"a": None}], [("a", "A", ".2f"), ("b", "B", "s")])
+    assert t.splitlines() == ["| A | B |", "|:---|---:|", "| 1.50 | s |", "| — | — |"]
+
+
+def _row(dt, value, error, **kw):
+    return {"dt": dt, "dt_over_crit": 1.0, "steps": 10, "wall_s": 0.1, "steps_per_s": 100.0, "value": value,
+            "error": error, "status": "ok", **kw}
+
+
+def test_markdown_report_synthetic():
+    ref = {"reference": 1.0, "method": "analytic", "uncertainty": 0.0, "orders": [], "asymptotic": None}
+    rep = {"mode": "quick", "command": "python -m benchmarks --quick",
+           "machine": {"cpu": "TestCPU", "cores": 2, "date": "today", "git_commit": "abc"},
+           "sections": {
+               "torque": {"date": "d", "loadavg_start": [3.0, 1, 1], "loadavg_end": [1.0, 1, 1],
+                          "section_wall_s": 1.0, "description": "torque desc", "findings": ["flat error"],
+                          "models": {"deformable": {"dt_start": 1e-6, "dt_start_rule": "critical estimate",
+                                                    "reference": ref,
+                                                    "rows": [_row(1e-9, 1.0, 2e-7), _row(1e-6, 1.0, 3e-7),
+                                                             {"dt": 2e-6, "status": "failed: X"}]}}},
+               "collision": {"models": {"deformable": {"reference": ref, "rows": [
+                   _row(1e-10, 8.9, 1e-5, angular_momentum_residual=4e-12),
+                   _row(1e-9, 8.9, 1e-5, angular_momentum_residual=9e-12)]}}},
+               "scaling": {"one_cube": {"steps_per_s": 600000.0}, "description": "s",
+                           "series": {"free, rigid": {"rows": [{"n_cubes": 8, "n_nodes": 72, "steps": 5,
+                                                                "body_steps_per_s": 1e6, "ns_per_body_step": 1e3}],
+                                                      "growth": {"all": 1.01, "n_ge_64": None}}}}},
+           "plots": {"written": [], "skipped": "matplotlib is not installed"}}
+    md = markdown_report(rep)
+    assert md.startswith("# PRISM speed against error (quick)")
+    assert "**Load-contaminated:**" in md                     # 1-minute load 3.0 > 1.5
+    assert "| steps/s, one deformable cube" in md and "16,350" in md and "600,000" in md
+    assert "2.00e-07" in md and "at dt = 1e-9 s" in md        # the torque row at the paper's dt
+    assert "4.00e-12" in md and "at dt = 1e-10 s" in md       # the collision row at the paper's dt
+    assert "failed: X" in md and "- flat error" in md
+    assert "| free, rigid | 8 | 72 |" in md and "1.010" in md
+    assert "Plots skipped: matplotlib is not installed." in md
+    rows = paper_comparison(rep)
+    assert [r["prism"] for r in rows] == ["600,000", "2.00e-07", "4.00e-12"]
