@@ -191,7 +191,7 @@ def fmt(v, spec: str = ".3g") -> str:
 def md_table(rows, columns) -> str:
     """Markdown table; ``columns`` = (key, header, format spec); missing keys give "—"."""
     head = "| " + " | ".join(h for _, h, _ in columns) + " |"
-    sep = "|" + "|".join(":---" if i == 0 else "---:" for i in range(len(columns))) + "|"
+    sep = "|" + "|".join(":---" if f == "s" else "---:" for _, _, f in columns) + "|"
     body = ["| " + " | ".join(fmt(r.get(k), f) for k, _, f in columns) + " |" for r in rows]
     return "\n".join([head, sep, *body])
 
@@ -261,23 +261,139 @@ def _load_line(sec: dict) -> str:
             f"(1/5/15 min) {f(a)} at the start, {f(b)} at the end")
 
 
+def load_contamination(report: dict) -> dict:
+    """Whether other work shared the machine: a 1-minute load average above 1 + cores/4 at the start or
+    end of any section (the benchmark itself accounts for about 1)."""
+    cores = report.get("machine", {}).get("cores") or 1
+    loads = [v[0] for s in report.get("sections", {}).values()
+             for v in (s.get("loadavg_start"), s.get("loadavg_end")) if v]
+    peak = max(loads) if loads else None
+    return {"load_contaminated": bool(peak is not None and peak > 1.0 + cores / 4), "max_loadavg_1min": peak,
+            "threshold": 1.0 + cores / 4}
+
+
+def _monotone(values) -> bool:
+    d = np.diff(np.asarray(values, float))
+    return bool(np.all(d >= 0) or np.all(d <= 0))
+
+
+def section_findings(name: str, sec: dict) -> list[str]:
+    """Plain-language findings of one section, computed from its measured rows (so that re-rendering
+    an old JSON gives them too)."""
+    out = []
+    models = sec.get("models", {})
+    if name == "torque":
+        d = _ok_rows(models.get("deformable", {}).get("rows", []))
+        if d:
+            errs = [r["error"] for r in d]
+            bal = [abs(r.get("energy_balance_J", np.nan)) for r in d]
+            out.append(f"Deformable cube: the ω error does not decrease with dt ({min(errs):.3e}–{max(errs):.3e} "
+                       f"from dt = {d[0]['dt']:.3g} to {d[-1]['dt']:.3g} s): the couple's impulse is exact for "
+                       "any dt and the offset is the cube's lever arms changing under the couple, a model error."
+                       + (f" The energy balance error falls with dt ({bal[0]:.3g} → {bal[-1]:.3g} J, first order: "
+                          "the couple is switched on and off abruptly)." if bal[-1] < 0.5 * bal[0] else ""))
+        rg = _ok_rows(models.get("rigid", {}).get("rows", []))
+        if rg and all(r.get("energy_balance_J") == 0.0 for r in rg):
+            out.append("Rigid cube: the energy balance is exactly 0.0 J in every run, so it does not test the "
+                       f"rigid integration here (the ω error, {rg[0]['error']:.2g}, does).")
+    elif name == "collision":
+        for model, m in models.items():
+            ok = _ok_rows(m["rows"])
+            ref = m["reference"]
+            ladder = [r for r in ok if not r.get("paper_dt")]
+            if ref.get("asymptotic") is False and ladder:
+                fine = ladder[len(ladder) // 2:]
+                v = [r["value"] for r in fine]
+                out.append(f"{model}: u_b is not in its asymptotic range (observed orders "
+                           f"{', '.join(fmt(p, '.2f') for p in ref['orders'])}, finest triple first; — = the "
+                           f"differences change sign): over dt = {fine[0]['dt']:.3g}–{fine[-1]['dt']:.3g} s it "
+                           f"varies within {np.ptp(v) / abs(np.mean(v)):.1e} (relative) "
+                           f"{'monotonically' if _monotone(v) else 'without a trend'}; the reference is the finest "
+                           f"run, uncertain by {ref['uncertainty']:.1e} m/s "
+                           f"({ref['uncertainty'] / abs(ref['reference']):.1e} relative), and smaller errors in "
+                           "the table are not meaningful.")
+            for r in ok:
+                if r.get("paper_dt"):
+                    inside = abs(r["value"] - ref["reference"]) <= (ref.get("uncertainty") or 0.0)
+                    out.append(f"{model} at the paper's dt = {r['dt']:.3g} s ({r['steps']:,} steps, "
+                               f"{r['wall_s']:.0f} s): u_b = {r['value']:.7f}, {r['error']:.1e} from the "
+                               f"ladder's reference ({'within' if inside else 'outside'} its uncertainty); "
+                               f"angular momentum residual {r['angular_momentum_residual']:.1e} kg·m²/s.")
+            res = [r["angular_momentum_residual"] for r in ok]
+            if res:
+                out.append(f"{model}: the angular momentum residual about O stays at round-off "
+                           f"({min(res):.1e}–{max(res):.1e} kg·m²/s, growing with the number of steps).")
+    elif name == "gabion":
+        for model, m in models.items():
+            ok = _ok_rows(m["rows"])
+            if len(ok) < 2:
+                continue
+            v = [r["value"] for r in ok]
+            b = [r["energy_balance_relative"] for r in ok]
+            steps = " → ".join(f"{x:.5f}" for x in v)
+            out.append(f"{model} boulder: δ(t*) = {steps} m from dt = {ok[0]['dt']:.3g} to {ok[-1]['dt']:.3g} s, "
+                       f"{'monotone' if _monotone(v) else 'not monotone in dt'}; changes of "
+                       f"{np.max(np.abs(np.diff(v))) / abs(v[-1]):.1%} between neighbouring dts "
+                       + ("— not converged at the finest dt." if len(ok) >= 3 and not _monotone(v) else "."))
+            seq = " → ".join(f"{100 * x:.2f} %" for x in b)
+            out.append(f"{model} boulder: the energy balance error is {seq} of the boulder's kinetic energy over the "
+                       "same dts" + (" — it depends on the time step (the README's gabion section calls it "
+                                     "not a time-step error)" if b[-1] < 0.8 * b[0] else "") + ".")
+        d, r = models.get("deformable", {}).get("rows", []), models.get("rigid", {}).get("rows", [])
+        if d and r and d[0].get("contact_time_s") and r[0].get("contact_time_s") \
+                and d[0]["contact_time_s"] < 0.25 * r[0]["contact_time_s"]:
+            out.append(f"Deformable boulder: the scene's first-contact time is {d[0]['contact_time_s']:.3g} s, the "
+                       f"first 20 µs sample (rigid boulder: {r[0]['contact_time_s']:.3g} s): the scene's contact test "
+                       "`|Σ F| > 0` on the boulder's nodes fires on the round-off of its internal bond forces "
+                       "(~1e-22 N), so the scene's 'δ 0.02 s after contact' is measured 0.02 s after the start. "
+                       "The sweep compares at the fixed time t*, which this does not affect.")
+    elif name == "scaling":
+        for k, ser in sec.get("series", {}).items():
+            rows = sorted(ser["rows"], key=lambda r: r["n_cubes"])
+            if len(rows) >= 2:
+                a, b = rows[0], rows[-1]
+                out.append(f"{k}: {a['body_steps_per_s']:,.0f} body-steps/s at n = {a['n_cubes']}, "
+                           f"{b['body_steps_per_s']:,.0f} at n = {b['n_cubes']} (cost per step ∝ n^"
+                           f"{fmt(ser['growth'].get('all'), '.2f')}).")
+            if rows and "touching_contacts" in rows[0]:
+                cpc = [r["touching_contacts"] / r["n_cubes"] for r in rows]
+                big_n = [c for r, c in zip(rows, cpc) if r["n_cubes"] >= 8]
+                uneven = len(big_n) >= 2 and min(big_n) < 0.75 * max(big_n)
+                out.append(f"{k}: touching contacts per cube {', '.join(f'{c:.1f}' for c in cpc)} at n = "
+                           f"{', '.join(str(r['n_cubes']) for r in rows)}"
+                           + (": the piles are not equally compacted in the timed window (a large pile is still "
+                              "falling), so the cost per body is not like for like across n; contact-steps/s is "
+                              "the fairer rate." if uneven else "."))
+                big = rows[-1]
+                if big.get("bytes_contact_engine"):
+                    out.append(f"{k}, n = {big['n_cubes']}: the contact engine's arrays take "
+                               f"{big['bytes_contact_engine'] / 2 ** 20:.0f} MB "
+                               f"({big['bytes_contact_engine'] / big['bytes_model_state']:.0f}× the model and "
+                               f"state), {big['contact_bytes_per_candidate']:.0f} bytes per candidate pair and "
+                               f"{big['candidates_per_contact']:.0f} candidates per touching contact (the arrays "
+                               "are sized to a capacity of up to twice the candidates; their zero-filled pages that "
+                               f"are never written are not resident, so the peak RSS rise is "
+                               f"{big['peak_rss_increase_MB']:.0f} MB).")
+    return out
+
+
 def markdown_report(report: dict) -> str:
     """The Markdown report (paper comparison, sweep tables, scaling, plots) from a report dict."""
     mc = report.get("machine", {})
     sec = report.get("sections", {})
     quick = report.get("mode") == "quick"
     cores = mc.get("cores") or 1
-    loads = [v[0] for s in sec.values() for v in (s.get("loadavg_start"), s.get("loadavg_end")) if v]
+    lc = load_contamination(report)
     lines = [f"# PRISM speed against error{' (quick)' if quick else ''}", "",
              f"Generated by `{report.get('command', 'python -m benchmarks')}` — {mc.get('date', '?')} on "
              f"{mc.get('cpu', '?')}, {cores} cores, {mc.get('platform', '')}; Python {mc.get('python', '?')}, "
              f"NumPy {mc.get('numpy', '?')}, Numba {mc.get('numba', '?')}; prism at `{mc.get('prism_path', '?')}`, "
              f"commit {str(mc.get('git_commit'))[:10]}{' (uncommitted changes)' if mc.get('git_dirty') else ''}.",
              "", f"Wall times: {report.get('notes', {}).get('wall_time', WALL_NOTE)}."]
-    if loads and max(loads) > 1.5:
-        lines += ["", f"**Load-contaminated:** the 1-minute load average reached {max(loads):.2f} on {cores} "
-                      "cores (the benchmark itself accounts for about 1): other work shared the machine, so "
-                      "the wall times and rates below are pessimistic and not for publication."]
+    if lc["load_contaminated"]:
+        lines += ["", f"**Load-contaminated:** the 1-minute load average reached {lc['max_loadavg_1min']:.2f} "
+                      f"on {cores} cores (the benchmark itself accounts for about 1): other work shared the "
+                      "machine, so the wall times and rates below are pessimistic and not for publication."]
     lines += ["", "## The paper's figures beside ours", "",
               md_table(paper_comparison(report), [("quantity", "quantity", "s"), ("paper", "paper (Yade)", "s"),
                                                   ("prism", "PRISM (this run)", "s"), ("note", "note", "s")])]
@@ -320,26 +436,29 @@ def markdown_report(report: dict) -> str:
                                      ("orders", "observed orders (finest triple first)", "s"),
                                      ("asymptotic", "asymptotic", "s")]), "",
                   md_table(rows, sweep_cols + extra[name])]
-        for note in s.get("findings", []):
+        for note in section_findings(name, s):
             lines += ["", f"- {note}"]
     sc = sec.get("scaling")
     if sc:
         lines += ["", "## Cost against the number of cubes", "", _load_line(sc) + ".", "",
                   sc.get("description", ""), ""]
-        rows = [{"series": name, **r} for name, ser in sc["series"].items() for r in ser["rows"]]
+        rows = [{"series": name, **r, "contact_MB": r["bytes_contact_engine"] / 2 ** 20 if r.get("bytes_contact_engine")
+                 else None} for name, ser in sc["series"].items() for r in ser["rows"]]
         lines += [md_table(rows, [("series", "series", "s"), ("n_cubes", "cubes", "d"), ("n_nodes", "nodes", ",d"),
                                   ("steps", "steps", ",d"), ("body_steps_per_s", "body-steps/s", ",.0f"),
                                   ("ns_per_body_step", "ns/body-step", ",.0f"),
                                   ("touching_contacts", "contacts", ",d"),
                                   ("contact_steps_per_s", "contact-steps/s", ",.0f"),
                                   ("bytes_per_node", "bytes/node", ",.0f"),
+                                  ("candidates_per_contact", "candidates/contact", ".1f"),
                                   ("contact_bytes_per_contact", "contact bytes/contact", ",.0f"),
+                                  ("contact_MB", "contact arrays [MB]", ".1f"),
                                   ("peak_rss_increase_MB", "peak RSS rise [MB]", ".1f")]), "",
                   md_table([{"series": k, **v["growth"]} for k, v in sc["series"].items()],
                            [("series", "series", "s"), ("all", "cost/step ∝ n^p, all n", ".3f"),
                             ("n_ge_64", "n ≥ 64", ".3f")]),
                   "", f"Memory: {sc.get('memory_note', MEMORY_NOTE)}."]
-        for note in sc.get("findings", []):
+        for note in section_findings("scaling", sc):
             lines += ["", f"- {note}"]
     pl = report.get("plots", {})
     lines += ["", "## Plots", ""]
@@ -478,30 +597,18 @@ def sweep_torque(quick: bool, paper_dt: bool = True) -> dict:
                          "dt_start_rule": rule, "warmup_wall_s": warm, "rows": rows,
                          "reference": {"reference": theory_omega(), "method": "analytic √2·F·T·L/I",
                                        "uncertainty": 0.0, "orders": [], "asymptotic": None}}
-    findings = []
-    d = _ok_rows(models["deformable"]["rows"])
-    if d:
-        errs = [r["error"] for r in d]
-        findings.append(f"The deformable cube's ω error does not decrease with dt: {min(errs):.3e}–{max(errs):.3e} "
-                        "over the sweep (the couple's impulse is exact for any dt; the offset is the cube's "
-                        "lever arms changing under the couple, a model error). The energy balance error "
-                        "falls with dt (the couple switched on and off abruptly adds a first-order term).")
-    rg = _ok_rows(models["rigid"]["rows"])
-    if rg and all(r["energy_balance_J"] == 0.0 for r in rg):
-        findings.append("The rigid cube's energy balance is exactly 0.0 J in every run: it does not test the "
-                        "rigid integration here (the ω error, 1.8e-10, does).")
     return {"description": "One cube, couple 1e6 N × 1e-4 s, run for 2e-3 s. Quantity: ω_z of the body (total L / "
                            "total I) against ω = √2·F·T·L/I = 0.848528 1/s; error relative. dt₀: the start of "
                            "the sweep; dt halves down the table. Conserved quantities: |P| against the impulse "
                            "F·T of one force, L_z against I·ω, the energy balance against the couple's work.",
-            "duration_s": duration, "models": models, "findings": findings}
+            "duration_s": duration, "models": models}
 
 
 def sweep_collision(quick: bool, paper_dt: bool = True) -> dict:
     from prism.scenes.collision import build_collision_scene, run_collision
     from prism.simulation import Simulation, SimulationUnstable, TimeStepTooLarge
     ks = range(6) if quick else range(10)
-    models, findings = {}, []
+    models = {}
     for model in ("deformable", "rigid"):
         rigid = model == "rigid"
         m, s, _ = build_collision_scene(rigid=rigid)
@@ -541,17 +648,13 @@ def sweep_collision(quick: bool, paper_dt: bool = True) -> dict:
                 r["error"] = None        # the reference itself
         models[model] = {"dt_critical_estimate": crit, "dt_start": crit, "dt_start_rule": "critical estimate",
                          "warmup_wall_s": warm, "rows": rows, "reference": ref}
-        if ref["asymptotic"] is False:
-            findings.append(f"{model}: u_b is not in its asymptotic range at the finest time steps (observed "
-                            f"orders {', '.join(fmt(p, '.2f') for p in ref['orders'])}, finest triple first): "
-                            f"the reference is the finest run, uncertain by {ref['uncertainty']:.1e} m/s.")
     return {"description": "Two unit cubes, 10 m/s, offset L/4. Quantity: u_b [m/s]; error relative to each "
                            "model's own dt → 0 reference. Conserved quantities: linear momentum, angular "
                            "momentum about O (absolute, the paper's measure), the energy balance against the "
                            "initial kinetic energy (50 kJ). Wall time: the scene's loop, which samples the "
                            "contacts every 20 µs of simulated time (at the rigid model's largest dt that is "
                            "every 2–3 steps, so Python overhead lowers its steps/s).",
-            "models": models, "findings": findings}
+            "models": models}
 
 
 def sweep_gabion(quick: bool, **_) -> dict:
@@ -562,7 +665,7 @@ def sweep_gabion(quick: bool, **_) -> dict:
     fill = run_fill(QUICK)
     fill_wall = time.perf_counter() - t
     factors = [1, 2] if quick else [1, 2, 4]
-    models, findings = {}, []
+    models = {}
     for model in ("rigid", "deformable"):
         s = dataclasses.replace(QUICK, boulder_rigid=model == "rigid")
         t = time.perf_counter()
@@ -603,27 +706,12 @@ def sweep_gabion(quick: bool, **_) -> dict:
         models[model] = {"dt_critical_estimate": crit, "dt_start": crit, "dt_start_rule": "critical estimate",
                          "warmup_wall_s": warm, "t_star_s": t_star, "rows": [row for row, _ in runs],
                          "reference": ref}
-        if len(ok) >= 2:
-            b = [row["energy_balance_relative"] for row, _ in ok]
-            seq = " → ".join(f"{100 * v:.2f} %" for v in b)
-            findings.append(f"{model} boulder: the energy balance error is {seq} "
-                            f"of the boulder's kinetic energy from dt = {ok[0][0]['dt']:.3g} s down to "
-                            f"{ok[-1][0]['dt']:.3g} s" + (" — it depends on the time step" if b[-1] < 0.8 * b[0]
-                                                          else ""))
-        if model == "deformable" and ok and ok[0][0]["contact_time_s"] is not None \
-                and ok[0][0]["contact_time_s"] < 0.25 * models["rigid"]["rows"][0].get("contact_time_s", 0.0):
-            findings.append(f"deformable boulder: the scene's first-contact time is "
-                            f"{ok[0][0]['contact_time_s']:.3g} s, the first 20 µs sample (rigid boulder: "
-                            f"{models['rigid']['rows'][0]['contact_time_s']:.3g} s): the contact test "
-                            "`|Σ F| > 0` on the boulder's nodes fires on the round-off of its internal bond "
-                            "forces, so its 'δ 0.02 s after contact' is measured 0.02 s after the start. The "
-                            "sweep compares at the fixed time t*, which this does not affect.")
     return {"description": "Quick gabion (square mesh, 38-stone fill shared by all runs, 0.02 s impact). Quantity: "
                            "front-face deformation δ [m] at t* (the earliest end time of the model's runs, "
                            "about 0.02 s after contact), interpolated in the 20 µs series; error relative to the "
                            "finest run. Wall time and steps: the impact stage. Momentum is not conserved "
                            "(ground, gravity); the energy balance is against the boulder's 3,750 J.",
-            "fill_wall_s": fill_wall, "fill_stones": fill["n_stones"], "models": models, "findings": findings}
+            "fill_wall_s": fill_wall, "fill_stones": fill["n_stones"], "models": models}
 
 
 def scaling(quick: bool, sizes=None, **_) -> dict:
@@ -726,6 +814,8 @@ def main(argv=None) -> int:
             jpath.write_text(json.dumps(_clean(report), indent=1) + "\n")   # keep what is done
         report["total_wall_s"] = time.perf_counter() - t0
     report["plots"] = plot_report(report, outdir, suffix)
+    report.update(load_contamination(report))
+    report["findings"] = {k: section_findings(k, v) for k, v in report.get("sections", {}).items()}
     report = _clean(report)
     jpath.write_text(json.dumps(report, indent=1) + "\n")
     mpath.write_text(markdown_report(report))

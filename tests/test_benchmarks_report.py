@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks.run import fmt, growth_exponent, markdown_report, md_table, paper_comparison, richardson
+from benchmarks.run import (fmt, growth_exponent, load_contamination, markdown_report, md_table,
+                            paper_comparison, richardson)
 
 
 def ladder(n=6, h0=1e-3):
@@ -70,7 +71,7 @@ def test_fmt_and_md_table():
     assert fmt(None) == "—" and fmt(float("nan")) == "—" and fmt(math.inf) == "—"
     assert fmt(12345.6, ",.0f") == "12,346" and fmt("x") == "x" and fmt(True) == "yes"
     t = md_table([{"a": 1.5, "b": "s"}, {"a": None}], [("a", "A", ".2f"), ("b", "B", "s")])
-    assert t.splitlines() == ["| A | B |", "|:---|---:|", "| 1.50 | s |", "| — | — |"]
+    assert t.splitlines() == ["| A | B |", "|---:|:---|", "| 1.50 | s |", "| — | — |"]
 
 
 def _row(dt, value, error, **kw):
@@ -84,7 +85,7 @@ def test_markdown_report_synthetic():
            "machine": {"cpu": "TestCPU", "cores": 2, "date": "today", "git_commit": "abc"},
            "sections": {
                "torque": {"date": "d", "loadavg_start": [3.0, 1, 1], "loadavg_end": [1.0, 1, 1],
-                          "section_wall_s": 1.0, "description": "torque desc", "findings": ["flat error"],
+                          "section_wall_s": 1.0, "description": "torque desc",
                           "models": {"deformable": {"dt_start": 1e-6, "dt_start_rule": "critical estimate",
                                                     "reference": ref,
                                                     "rows": [_row(1e-9, 1.0, 2e-7), _row(1e-6, 1.0, 3e-7),
@@ -103,8 +104,30 @@ def test_markdown_report_synthetic():
     assert "| steps/s, one deformable cube" in md and "16,350" in md and "600,000" in md
     assert "2.00e-07" in md and "at dt = 1e-9 s" in md        # the torque row at the paper's dt
     assert "4.00e-12" in md and "at dt = 1e-10 s" in md       # the collision row at the paper's dt
-    assert "failed: X" in md and "- flat error" in md
+    assert "failed: X" in md and "- Deformable cube: the ω error does not decrease with dt" in md
     assert "| free, rigid | 8 | 72 |" in md and "1.010" in md
     assert "Plots skipped: matplotlib is not installed." in md
+    assert load_contamination(rep)["load_contaminated"] is True
+    rep["sections"]["torque"]["loadavg_start"] = [1.2, 1, 1]
+    assert load_contamination(rep) == {"load_contaminated": False, "max_loadavg_1min": 1.2, "threshold": 1.5}
     rows = paper_comparison(rep)
     assert [r["prism"] for r in rows] == ["600,000", "2.00e-07", "4.00e-12"]
+
+
+def test_section_findings_synthetic():
+    from benchmarks.run import section_findings
+    rows = [_row(4e-7, 0.061, None, energy_balance_relative=0.02, contact_time_s=7e-4),
+            _row(2e-7, 0.058, None, energy_balance_relative=0.012),
+            _row(1e-7, 0.060, None, energy_balance_relative=0.007)]
+    drows = [dict(r, contact_time_s=2e-5) for r in rows]
+    sec = {"models": {"rigid": {"rows": rows}, "deformable": {"rows": drows}}}
+    notes = section_findings("gabion", sec)
+    assert any("not monotone in dt" in n and "not converged" in n for n in notes)
+    assert any("2.00 % → 1.20 % → 0.70 %" in n and "depends on the time step" in n for n in notes)
+    assert any("first-contact time is 2e-05 s" in n for n in notes)
+    dts, vals = ladder(6), [1.0, 1.2, 0.9, 1.1, 0.95, 1.05]
+    col = {"models": {"deformable": {"reference": richardson(dts, vals), "rows": [
+        _row(h, v, 0.0, angular_momentum_residual=1e-12) for h, v in zip(dts, vals)]}}}
+    notes = section_findings("collision", col)
+    assert any("not in its asymptotic range" in n and "without a trend" in n for n in notes)
+    assert any("round-off (1.0e-12–1.0e-12" in n for n in notes)
