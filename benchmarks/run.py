@@ -67,6 +67,7 @@ if __package__ in (None, ""):     # run as a script: import this worktree's benc
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._common import RESULTS, PeakRSS, loadavg, machine  # noqa: E402
+from prism.scenes._cli import _clean  # noqa: E402  (NumPy scalars and arrays to JSON, non-finite to null)
 
 SECTIONS = ("torque", "collision", "gabion", "scaling")
 
@@ -331,10 +332,11 @@ def section_findings(name: str, sec: dict) -> list[str]:
             v = [r["value"] for r in ok]
             b = [r["energy_balance_relative"] for r in ok]
             steps = " → ".join(f"{x:.5f}" for x in v)
-            out.append(f"{model} boulder: δ(t*) = {steps} m from dt = {ok[0]['dt']:.3g} to {ok[-1]['dt']:.3g} s, "
-                       f"{'monotone' if _monotone(v) else 'not monotone in dt'}; changes of "
-                       f"{np.max(np.abs(np.diff(v))) / abs(v[-1]):.1%} between neighbouring dts "
-                       + ("— not converged at the finest dt." if len(ok) >= 3 and not _monotone(v) else "."))
+            trend = "" if len(ok) < 3 else ", monotone" if _monotone(v) else ", not monotone in dt"
+            out.append(f"{model} boulder: δ(t*) = {steps} m from dt = {ok[0]['dt']:.3g} to {ok[-1]['dt']:.3g} s"
+                       f"{trend}; changes of up to {np.max(np.abs(np.diff(v))) / abs(v[-1]):.1%} between "
+                       "neighbouring dts" + (" — not converged at the finest dt." if trend == ", not monotone in dt"
+                                            else "."))
             seq = " → ".join(f"{100 * x:.2f} %" for x in b)
             out.append(f"{model} boulder: the energy balance error is {seq} of the boulder's kinetic energy over the "
                        "same dts" + (" — it depends on the time step (the README's gabion section calls it "
@@ -487,18 +489,25 @@ def plot_report(report: dict, outdir: Path, suffix: str = "") -> dict:
                          if r.get("error") and r["error"] > 0 and r.get("wall_s"))
             if pts:
                 x, y = zip(*pts)
-                ax.loglog(x, y, "o-", label=f"{name}, {model}")
+                line, = ax.loglog(x, y, "o-", label=f"{name}, {model}")
+                ref = m["reference"]
+                if ref.get("uncertainty") and ref.get("reference"):    # the reference's own uncertainty
+                    ax.axhline(ref["uncertainty"] / abs(ref["reference"]), ls=":", lw=1, color=line.get_color())
                 curves += 1
-    if curves:
-        ax.set_xlabel("wall time [s]")
-        ax.set_ylabel("relative error against the reference")
-        ax.set_title("error against wall time" + (" (quick)" if report.get("mode") == "quick" else ""))
+    def finish(fig, ax, xlabel, ylabel, title, name):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title + (" (quick)" if report.get("mode") == "quick" else ""))
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        p = outdir / f"error_vs_wall{suffix}.png"
-        fig.savefig(p, dpi=120)
-        written.append(str(p))
+        path = outdir / f"{name}{suffix}.png"
+        fig.savefig(path, dpi=120)
+        written.append(str(path))
+
+    if curves:
+        finish(fig, ax, "wall time [s]", "relative error against the reference (dotted: its uncertainty)",
+               "error against wall time", "error_vs_wall")
     plt.close(fig)
     sc = sec.get("scaling")
     if sc:
@@ -509,15 +518,7 @@ def plot_report(report: dict, outdir: Path, suffix: str = "") -> dict:
                 x, y = zip(*pts)
                 p = ser["growth"].get("all")
                 ax.loglog(x, y, "o-", label=f"{name}" + (f" (∝ n^{p:.2f})" if p is not None else ""))
-        ax.set_xlabel("cubes n")
-        ax.set_ylabel("wall time per step [s]")
-        ax.set_title("cost against n")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        p = outdir / f"cost_vs_n{suffix}.png"
-        fig.savefig(p, dpi=120)
-        written.append(str(p))
+        finish(fig, ax, "cubes n", "wall time per step [s]", "cost against n", "cost_vs_n")
         plt.close(fig)
     return {"written": written, "skipped": None if written else "nothing to plot"}
 
@@ -754,22 +755,6 @@ RUNNERS = {"torque": sweep_torque, "collision": sweep_collision, "gabion": sweep
 
 
 # ============================================================================ command line
-def _clean(o):
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _clean(o.tolist())
-    if isinstance(o, (np.bool_,)):
-        return bool(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o) if np.isfinite(o) else None
-    return o
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
