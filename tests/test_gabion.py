@@ -125,3 +125,12 @@ def test_released_basket_rests_on_the_ground_without_start_overlap(mesh):
     speed = np.linalg.norm(sim.state.vel[wires], axis=1).max()
     assert speed < 10 * 9.81 * sim.state.time                    # free fall would give g·t
     assert abs(sim.energies()["balance"]) < 1e-3 * sim.energies()["bond_elastic"] + 1e-6
+
+
+def test_deformable_boulder_first_contact_is_its_real_contact(quick_fill, quick_impact):
+    """A bonded boulder's internal forces sum to round-off, not zero: the first contact must still be
+    the real one (it was taken at the first sample, 2e-5 s), close to the rigid boulder's."""
+    s = dataclasses.replace(QUICK, boulder_rigid=False, impact_time=2e-4)
+    r = run_gabion(s, fill=quick_fill[0])
+    assert r["contact_time"] > 0.5 * QUICK.boulder_gap / QUICK.boulder_speed
+    assert abs(r["contact_time"] - quick_impact["contact_time"]) < 0.2 * quick_impact["contact_time"]

@@ -543,7 +543,9 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                           f"{sim.energies()['balance']:.3g} J", True)
             st = sim.state
             f = np.linalg.norm(sim.force[boulder_nodes].sum(axis=0))
-            if t_contact is None and f > 0:
+            # first contact: a force on the boulder above 1e-3 of its weight (a bonded boulder's
+            # internal bond forces sum to round-off, ~1e-22 N, not to zero)
+            if t_contact is None and f > 1e-3 * info["boulder_mass"] * 9.81:
                 t_contact = st.time
                 t_end = t_contact + s.impact_time
             e = sim.energies()
