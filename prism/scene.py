@@ -270,12 +270,17 @@ class SceneBuilder:
         return len(self._loads) - 1
 
     def add_wire_net(self, net, material: int, radius: float | None = None, mass="lumped",
-                     fixed_nodes=(), bond_kwargs: dict | None = None) -> np.ndarray:
+                     fixed_nodes=(), bond_kwargs: dict | None = None,
+                     contact_radius: float | None = None) -> np.ndarray:
         """Add a :class:`prism.geometry.wire_mesh.WireNet`: one node per net node, one bond per segment.
 
-        Each segment becomes a bond with a contact connection (``surface=True``) of the segment's
-        radius (``net.segment_radius``), or of ``radius`` for every segment if given. A node's sphere
-        radius is the largest radius of its segments (or ``radius``).
+        Each segment becomes a bond of the segment's radius (``net.segment_radius``, or ``radius``
+        for every segment if given: stiffness, strength, mass) with a contact connection
+        (``surface=True``). The contact surface has one radius for the whole net,
+        ``contact_radius`` (default: the smallest bond radius, the plain wire), for every
+        connection and node sphere: where a node's sphere is thicker than a connection meeting it
+        the surface has a step, and a contact crossing it would start at a finite overlap (the
+        hexagonal mesh's twisted pairs, √2 r, threw stones' energy around by hundreds of joules).
         ``mass="lumped"``: each segment's mass, density × π r² × L (r its radius, L its length), goes
         half to each of its two nodes, so the nodes' total mass is exactly the wire volume × the
         material density (the node spheres add nothing). A number or an array of one mass per node
@@ -293,10 +298,14 @@ class SceneBuilder:
             if not (np.isfinite(radius) and radius > 0):
                 raise ValueError(f"wire radius must be positive, got {radius!r}")
             r_seg = np.full(len(segs), float(radius))
-        r_node = np.zeros(n)
-        np.maximum.at(r_node, segs.ravel(), np.repeat(r_seg, 2))
-        if np.any(r_node <= 0):
+        used = np.zeros(n, dtype=bool)
+        used[segs.ravel()] = True
+        if not used.all():
             raise ValueError("every net node needs at least one segment")
+        rc = float(r_seg.min()) if contact_radius is None else float(contact_radius)
+        if not (np.isfinite(rc) and rc > 0):
+            raise ValueError(f"contact_radius must be positive, got {contact_radius!r}")
+        r_node = np.full(n, rc)
         if isinstance(mass, str):
             if mass != "lumped":
                 raise ValueError(f"mass must be 'lumped', a number or one mass per node, got {mass!r}")
@@ -322,7 +331,8 @@ class SceneBuilder:
                                         fixed=bool(fixed[k])) for k in range(n)], dtype=np.int64)
         kw = dict(bond_kwargs or {})
         for (i, j), r in zip(segs, r_seg):
-            self.add_bond(int(index[i]), int(index[j]), radius=float(r), surface=True, **kw)
+            self.add_bond(int(index[i]), int(index[j]), radius=float(r), surface=False, **kw)
+            self.add_connection(int(index[i]), int(index[j]), rc)
         return index
 
     # ------------------------------------------------------------------ build

@@ -354,13 +354,21 @@ def test_add_wire_net_hand_masses_and_overrides():
     model, _ = sb.build()
     np.testing.assert_allclose(model.node_mass, 0.5)
     assert model.node_fixed[0] and not model.node_fixed[1:].any()
-    # node sphere radius: largest segment radius at the node (twists are √2 thicker)
+    # one contact radius for the whole net (the plain wire's), bonds keep each segment's own radius
+    # (twists are √2 thicker: stiffness and mass of two wires)
     hexnet = double_twisted_hexagonal_panel(0.16, 0.14)
     sb, _ = _scene(hexnet)
     model, _ = sb.build()
-    has_twist = np.isin(np.arange(hexnet.n_nodes), hexnet.segments[hexnet.segment_kind == TWIST])
-    np.testing.assert_allclose(model.node_radius[has_twist], np.sqrt(2) * 0.005)
-    np.testing.assert_allclose(model.node_radius[~has_twist], 0.005)
+    np.testing.assert_allclose(model.node_radius, 0.005)
+    np.testing.assert_allclose(model.connection_radius, 0.005)
+    np.testing.assert_allclose(model.bond_radius, hexnet.segment_radius)
+    assert model.bond_radius.max() == pytest.approx(np.sqrt(2) * 0.005)
+    sb, _ = _scene(hexnet, contact_radius=0.006)
+    model, _ = sb.build()
+    np.testing.assert_allclose(model.node_radius, 0.006)
+    np.testing.assert_allclose(model.connection_radius, 0.006)
+    with pytest.raises(ValueError, match="contact_radius"):
+        _scene(hexnet, contact_radius=-1.0)
     with pytest.raises(ValueError, match="mass"):
         _scene(net, mass="spheres")
     with pytest.raises(ValueError, match="out of range"):

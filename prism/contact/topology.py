@@ -126,6 +126,26 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     body_fixed[free_body] = 0
     body_mass[body_fixed == 1] = np.inf
 
+    # one radius at every junction of the contact surface: a node sphere thicker or thinner than a
+    # connection (or pfacet) meeting it is a step in the surface, where the Voronoi-region handover
+    # from one feature to the next would jump in overlap (a contact appearing at a finite overlap)
+    r_node = model.node_radius
+    if len(conn):
+        r_edge = np.asarray(model.connection_radius, dtype=np.float64)
+        step = np.abs(r_node[conn] - r_edge[:, None]).max(axis=1) > 1e-9 * r_edge
+        if step.any():
+            k = int(np.flatnonzero(step)[0])
+            raise ValueError(f"contact connection {k} (nodes {tuple(int(x) for x in conn[k])}) has radius "
+                             f"{r_edge[k]:.6g} m but its nodes' spheres have {r_node[conn[k]]} m: a contact "
+                             f"surface needs one radius at every junction (give the connection and its "
+                             f"nodes the same radius)")
+    if len(faces):
+        rf = r_node[faces]
+        step = np.abs(rf - rf[:, :1]).max(axis=1) > 1e-9 * rf[:, 0]
+        if step.any():
+            k = int(np.flatnonzero(step)[0])
+            raise ValueError(f"pfacet {k} has nodes of different radii {rf[k]} m: a pfacet needs one radius")
+
     # edges and their adjacent faces
     ne = len(conn)
     edge_index = {(int(a), int(b)): k for k, (a, b) in enumerate(conn)}
