@@ -255,5 +255,30 @@ class Model:
             raise ValueError("model.bond_hardening must be non-negative and finite")
         if np.any(~(self.bond_rupture_strain > 0)):
             raise ValueError("model.bond_rupture_strain must be positive (inf: no rupture)")
+        # one radius at every junction of the contact surface: a node sphere thicker or thinner than a
+        # connection (or pfacet) meeting it is a step in the surface, where the Voronoi-region handover
+        # from one feature to the next would jump in overlap (a contact appearing at a finite overlap)
+        r_node = self.node_radius
+        if len(self.connection_nodes):
+            conn = self.connection_nodes
+            if conn.min() < 0 or conn.max() >= n:
+                raise ValueError("model.connection_nodes refers to nodes that do not exist")
+            r_edge = self.connection_radius
+            step = np.abs(r_node[conn] - r_edge[:, None]).max(axis=1) > 1e-9 * r_edge
+            if step.any():
+                k = int(np.flatnonzero(step)[0])
+                raise ValueError(f"contact connection {k} (nodes {tuple(int(x) for x in conn[k])}) has radius "
+                                 f"{r_edge[k]:.6g} m but its nodes' spheres have {r_node[conn[k]]} m: a contact "
+                                 f"surface needs one radius at every junction (give the connection and its "
+                                 f"nodes the same radius)")
+        if len(self.facet_nodes):
+            faces = self.facet_nodes
+            if faces.min() < 0 or faces.max() >= n:
+                raise ValueError("model.facet_nodes refers to nodes that do not exist")
+            rf = r_node[faces]
+            step = np.abs(rf - rf[:, :1]).max(axis=1) > 1e-9 * rf[:, 0]
+            if step.any():
+                k = int(np.flatnonzero(step)[0])
+                raise ValueError(f"pfacet {k} has nodes of different radii {rf[k]} m: a pfacet needs one radius")
         if len(self.load_node) and (self.load_node.min() < 0 or self.load_node.max() >= n):
             raise ValueError("model.load_node refers to nodes that do not exist")

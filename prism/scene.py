@@ -277,7 +277,7 @@ class SceneBuilder:
         Each segment becomes a bond of the segment's radius (``net.segment_radius``, or ``radius``
         for every segment if given: stiffness, strength, mass) with a contact connection
         (``surface=True``). The contact surface has one radius for the whole net,
-        ``contact_radius`` (default: the smallest bond radius, the plain wire), for every
+        ``contact_radius`` (default: ``net.contact_radius``, the plain wire's), for every
         connection and node sphere: where a node's sphere is thicker than a connection meeting it
         the surface has a step, and a contact crossing it would start at a finite overlap (the
         hexagonal mesh's twisted pairs, √2 r, threw stones' energy around by hundreds of joules).
@@ -302,7 +302,7 @@ class SceneBuilder:
         used[segs.ravel()] = True
         if not used.all():
             raise ValueError("every net node needs at least one segment")
-        rc = float(r_seg.min()) if contact_radius is None else float(contact_radius)
+        rc = float(r_seg.min()) if contact_radius is None else float(contact_radius)   # net.contact_radius
         if not (np.isfinite(rc) and rc > 0):
             raise ValueError(f"contact_radius must be positive, got {contact_radius!r}")
         r_node = np.full(n, rc)

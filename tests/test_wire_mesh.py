@@ -442,3 +442,102 @@ def test_other_basket_sizes_well_formed(L, W, H, mesh):
         on, _ = _edge_nodes(net, a, b)
         assert len(on) > 0
         assert np.all(net.node_degree()[on] == 4)
+
+
+def test_sphere_sliding_along_a_twist_onto_a_wire_keeps_its_force():
+    """A sphere carried at constant height along a double twist, over its end node and on along a
+    single wire of the hexagonal mesh: one touching point counted once all the way (at the node: two
+    wire contacts and the junction's −1 term) and the normal force constant to 1e-9.
+    With the twist node's sphere √2 r thick (the twist's bond radius) the force stepped at the node:
+    contacts started at a finite overlap and stones gained hundreds of joules in the full gabion."""
+    net = double_twisted_hexagonal_panel(0.4, 0.4)
+    sb = SceneBuilder()
+    steel = sb.add_material(Material("steel", young=2e11, density=7900.0))
+    sb.add_wire_net(net, steel, fixed_nodes=np.ones(net.n_nodes, bool))
+    centre = net.nodes.mean(axis=0)
+    tw = net.segments[net.segment_kind == TWIST]
+    tw = tw[np.argmin(np.linalg.norm(net.nodes[tw].mean(axis=1) - centre, axis=1))]
+    end = tw[1]                                            # the twist's end node, where two wires leave
+    wires = net.segments[(net.segment_kind == MESH_WIRE) & np.any(net.segments == end, axis=1)]
+    assert len(wires) == 2
+    far = wires[0][wires[0] != end][0]
+    start = net.nodes[tw[0]] + 0.5 * (net.nodes[end] - net.nodes[tw[0]])
+    rs, delta = 0.02, 1e-5
+    h = rs + net.contact_radius - delta
+    legs = [(start, net.nodes[end]), (net.nodes[end], net.nodes[end] + 0.5 * (net.nodes[far] - net.nodes[end]))]
+    speed, dt = 0.2, 2e-5
+    s = sb.add_node(start + [0, 0, h], rs, steel, fixed=True, velocity=(0.0, speed, 0.0))  # kinematic
+    model, state = sb.build()
+    from prism.simulation import Simulation
+    sim = Simulation(model, state, dt=dt)
+    forces = []
+    for a, b in legs:
+        d = b - a
+        n_steps = int(round(np.linalg.norm(d) / (speed * dt)))
+        np.testing.assert_allclose(state.pos[s], a + [0, 0, h], atol=1e-12)   # legs join
+        state.vel[s] = d / (n_steps * dt)
+        for _ in range(n_steps):
+            sim.run(n_steps=1)
+            assert _counted_contacts(sim) == 1
+            forces.append(np.linalg.norm(sim.force[s]))
+    forces = np.array(forces)
+    assert forces.mean() > 0
+    assert np.ptp(forces) <= 1e-9 * forces.mean()
+
+
+def _counted_contacts(sim):
+    """Touching contacts counted with their weights (a wire junction's inclusion–exclusion term −1).
+    Re-evaluates the forces first: after a broadphase refresh the per-candidate geometry is that of
+    the old candidate order until the next evaluation."""
+    sim.update_forces()
+    c = sim.contacts
+    return int(round(c.geo[c.touching(), 6].sum()))
+
+
+def _hex_junction():
+    """A fixed hexagonal panel, the end node of its most central twist and that node's two wires."""
+    net = double_twisted_hexagonal_panel(0.4, 0.4)
+    tw = net.segments[net.segment_kind == TWIST]
+    tw = tw[np.argmin(np.linalg.norm(net.nodes[tw].mean(axis=1) - net.nodes.mean(axis=0), axis=1))]
+    return net, tw
+
+
+def test_sphere_circling_a_wire_junction_feels_a_continuous_conservative_force():
+    """A sphere carried round a closed loop over a junction of the hexagonal mesh (the twist's end,
+    where two single wires leave at 110°), through the slabs of all three wires and the angles
+    between them. Inside the angle between two wires both wires' contacts exist; counted with the
+    junction's −1 term the force stays continuous (|ΔF| ≤ 6 kn |Δx| between samples: no jump of
+    kn δ as the second wire's contact appears) and does no work round the loop. Without the
+    correction the second wire's contact started at the junction's overlap: a 5.2 MN jump here
+    (measured; 10 kN at most with it, against the 181 kN bound)."""
+    net, tw = _hex_junction()
+    sb = SceneBuilder()
+    steel = sb.add_material(Material("steel", young=2e11, density=7900.0))
+    sb.add_wire_net(net, steel, fixed_nodes=np.ones(net.n_nodes, bool))
+    node = net.nodes[tw[1]]
+    rs, h, rho = 0.02, 0.02, 0.012
+    centre = node + [0.003, 0.002, h]               # off-centre: the apex distance varies round the loop
+    n = 4000
+    phi = np.linspace(0.0, 2 * np.pi, n + 1)
+    path = centre + rho * np.column_stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)])
+    dt = 1e-5
+    s = sb.add_node(path[0], rs, steel, fixed=True, velocity=(path[1] - path[0]) / dt)
+    model, state = sb.build()
+    from prism.simulation import Simulation
+    sim = Simulation(model, state, dt=dt)
+    forces, weights = [sim.force[s].copy()], set()
+    for k in range(1, n + 1):
+        state.vel[s] = (path[k] - path[k - 1]) / dt
+        sim.run(n_steps=1)
+        np.testing.assert_allclose(state.pos[s], path[k], atol=1e-12)
+        assert _counted_contacts(sim) >= 1
+        weights.update(sim.contacts.geo[sim.contacts.touching(), 6].tolist())   # fresh: see above
+        forces.append(sim.force[s].copy())
+    forces = np.array(forces)
+    kn = sim.contacts.kn[sim.contacts.touching()[0]]
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    jump = np.linalg.norm(np.diff(forces, axis=0), axis=1)
+    assert np.all(jump <= 6 * kn * step)
+    assert -1.0 in weights                            # the loop did pass inside the wires' angles
+    work = np.sum(0.5 * (forces[1:] + forces[:-1]) * np.diff(path, axis=0))
+    assert abs(work) <= 1e-6 * 0.5 * kn * (rs + net.contact_radius - h) ** 2

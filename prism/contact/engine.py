@@ -158,7 +158,7 @@ class ContactEngine:
         self.fn = np.zeros(cap)
         self.nodes = np.zeros((cap, 6), dtype=np.int64)
         self.weights = np.zeros((cap, 6))
-        self.geo = np.zeros((cap, 6))
+        self.geo = np.zeros((cap, 7))      # normal, contact point, weight
 
     @property
     def half_margin(self) -> float:
@@ -213,7 +213,7 @@ class ContactEngine:
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
-                t.face_edge_slot, self.edge_inward, self.face_normal)
+                t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

@@ -134,8 +134,8 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
 
 @njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
-                   vert_node, vert_nbr_ptr, vert_nbr, edge_nodes, edge_radius, edge_faces, edge_third,
-                   face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
+                   vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
+                   edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction, force, torque, acc):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
@@ -147,8 +147,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inward, face_normal)
     n_touch = 0
     for c in range(n_cand):
-        ok, ov, nx, ny, nz, cx, cy, cz = pair_geometry(
-            cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+        ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
+            cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
             edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
             face_edge_slot, face_normal, c_nodes, c_w, c)
         if ok:
@@ -160,12 +160,13 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             c_geo[c, 3] = cx
             c_geo[c, 4] = cy
             c_geo[c, 5] = cz
+            c_geo[c, 6] = wt
         else:
             c_overlap[c] = 0.0
     # pass 2: friction history of contacts that moved to a neighbouring feature pair
     if friction:
         for c in range(n_cand):
-            if c_overlap[c] > 0.0 and not c_active[c]:
+            if c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, 6] > 0.0:
                 A = cand[c, 3]
                 B = cand[c, 4]
                 best = -1
@@ -175,7 +176,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                     lo -= 1
                 d = lo
                 while d < n_cand and cand[d, 3] == A and cand[d, 4] == B:
-                    if c_active[d] and c_overlap[d] <= 0.0:
+                    if c_active[d] and c_overlap[d] <= 0.0 and c_geo[d, 6] > 0.0:
                         dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
                               + (c_point[d, 2] - c_geo[c, 5]) ** 2)
                         if dd < best_d:
@@ -212,7 +213,14 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         fsx = 0.0
         fsy = 0.0
         fsz = 0.0
-        if friction or c_cn[c] > 0.0:
+        wt = c_geo[c, 6]
+        if wt != 1.0:
+            # a wire junction's correction term (negative weight, see the module docstring): normal
+            # spring only, no damper and no friction (a negative-weight damper or slider is an
+            # active element that makes energy)
+            fn = wt * fn_el
+            energy += wt * 0.5 * kn * ov * ov
+        elif friction or c_cn[c] > 0.0:
             vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
                                             node_master)
             vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
@@ -264,7 +272,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         c_active[c] = 1
         c_point[c, 0], c_point[c, 1], c_point[c, 2] = cx, cy, cz
         c_fn[c] = fn
-        energy += 0.5 * kn * ov * ov
+        if wt == 1.0:
+            energy += 0.5 * kn * ov * ov
         # force on B = fn n + fs; on A the opposite. Normal part at the core points, shear at c.
         fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
         for k in range(3):

@@ -15,7 +15,20 @@ Region tests use the same floating-point expressions on both sides of every boun
 ``(P − x_a)·(x_b − x_a)``; edge | face: ``(P − x_lo)·t`` with ``t`` the face's unit in-plane
 inward normal of the edge), so neighbouring features' tests are exact complements: a touching point
 sliding from a face onto an edge or over a vertex is always owned by exactly one pair and the force
-passes on continuously.
+passes on continuously. A vertex pair also needs the other feature's closest point in the vertex's
+region, the complement of the edge–edge pairs' end tests (an edge crossing an edge near its end
+vertex is one contact, not an edge–edge plus a vertex–edge one).
+
+Wire junctions. A net has no pfacets, so the regions of two wires meeting at a node at an angle
+below 180° overlap (the slab over one wire's interior and the slab over the other's): a point inside
+that angle is in both, and a sphere over the junction would touch both wires *and* the junction is
+one touching point. Where ``n`` ≥ 2 connections of a wire vertex claim the point, the vertex's pair
+is kept with weight ``1 − n`` (inclusion–exclusion: the ``n`` wire contacts share the junction
+sphere, counted once). The energy ``Σ w·½kδ²`` is then continuous: when the point enters a second
+wire's slab, that wire's contact starts with the junction's overlap and normal, and the junction's
+new −1 term cancels it exactly; far from the junction (out of reach of the node) two wires are two
+touching points. The negative term is a normal spring only (the law gives it no damper and no
+friction, which with a negative weight would make energy).
 """
 from __future__ import annotations
 
@@ -26,7 +39,7 @@ from numba import njit
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap",
-           "surface_frames", "vertex_region", "edge_region", "face_region", "face_height"]
+           "surface_frames", "vertex_region", "vertex_weight", "vertex_edge_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
 PAIR_NAMES = ("vertex-vertex", "vertex-edge", "edge-vertex", "vertex-face", "face-vertex", "edge-edge")
@@ -56,6 +69,84 @@ def vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, v, px, py, pz):
         if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) > 0.0:
             return False
     return True
+
+
+@njit(inline="always", **_NJ)
+def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, px, py, pz):
+    """Weight of the contact of vertex v with a point P: 1 in v's region (see :func:`vertex_region`),
+    0 outside it (one of v's edges or faces owns P) — except at a wire vertex (a net junction, no
+    pfacets), where P can lie in the regions of ``n`` ≥ 2 of its connections at once (inside the
+    angle between two wires): there the ``n`` wire contacts and this vertex's, with weight
+    ``1 − n``, count the one touching point once (inclusion–exclusion; module docstring)."""
+    i = vert_node[v]
+    x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
+    dx, dy, dz = px - x0, py - x1, pz - x2
+    n_in = 0
+    for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
+        j = vert_nbr[k]
+        if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) > 0.0:
+            if not vert_wire[v]:
+                return 0.0
+            n_in += 1
+    return 1.0 - n_in
+
+
+@njit(inline="always", **_NJ)
+def vertex_edge_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
+                       edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz):
+    """Weight of the contact of vertex v with edge e (Q: the point of e closest to v): 0 where an
+    edge of v makes an edge–edge contact with e (a crossing near v: that pair owns the touching
+    point; its test at v's end is the cone test ``(Q − x_v)·(x_j − x_v) > 0``, so the handover is
+    exact), else 1; at a wire vertex ``1 − n`` with ``n`` such crossings (see
+    :func:`vertex_weight`). Only a crossing that is itself a contact counts: two nearly parallel
+    edges lying on each other keep the vertex–edge contacts at both ends of their overlap."""
+    i = vert_node[v]
+    x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
+    dx, dy, dz = qx - x0, qy - x1, qz - x2
+    n_in = 0
+    for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
+        j = vert_nbr[k]
+        ed = vert_nbr_edge[k]
+        if ed < 0:
+            continue
+        if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) > 0.0:
+            ok, s, t, pax, pay, paz, pbx, pby, pbz = _ee_closest(pos, edge_nodes, edge_radius, edge_faces,
+                                                                   edge_inward, ed, e)
+            if ok:
+                if not vert_wire[v]:
+                    return 0.0
+                n_in += 1
+    return 1.0 - n_in
+
+
+@njit(inline="always", **_NJ)
+def _ee_closest(pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb):
+    """Edge–edge pair (fa, fb): ``(ok, s, t, p_A, p_B)``, ok when the cores' closest points are a
+    crossing (at neither end of either edge, each in the other edge's wedge), within reach and the
+    edges not parallel."""
+    a0 = edge_nodes[fa, 0]
+    a1 = edge_nodes[fa, 1]
+    b0 = edge_nodes[fb, 0]
+    b1 = edge_nodes[fb, 1]
+    s, t, pax, pay, paz, pbx, pby, pbz, d2, par = _seg_seg(
+        pos[a0, 0], pos[a0, 1], pos[a0, 2], pos[a1, 0], pos[a1, 1], pos[a1, 2],
+        pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1], pos[b1, 2])
+    ra = edge_radius[fa]
+    rb = edge_radius[fb]
+    ok = True
+    # parallel overlapping edges touch through the vertex–edge contacts at the overlap's ends
+    if par or d2 >= (ra + rb) * (ra + rb):
+        ok = False
+    elif not edge_wedge(pos, edge_nodes, edge_faces, edge_inward, fa, pbx, pby, pbz):
+        ok = False
+    elif not edge_wedge(pos, edge_nodes, edge_faces, edge_inward, fb, pax, pay, paz):
+        ok = False
+    # crossing edges only: the closest points lie at neither end of either edge (tested with
+    # the expressions of the end vertices' cone tests)
+    elif not (_end_leads_inward(pos, a0, a1, b0, b1) and _end_leads_inward(pos, a1, a0, b0, b1)
+              and _end_leads_inward(pos, b0, b1, a0, a1) and _end_leads_inward(pos, b1, b0, a0, a1)):
+        ok = False
+    return ok, s, t, pax, pay, paz, pbx, pby, pbz
 
 
 @njit(**_NJ)
@@ -223,17 +314,19 @@ def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius,
 
 @njit(inline="always", **_NJ)
 def _miss():
-    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
 @njit(inline="always", **_NJ)
-def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, edge_nodes,
+def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                  edge_nodes,
                   edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
                   face_edge_slot, face_normal, c_nodes, c_w, row):
     """Geometry of candidate pair ``(kind, fa, fb)``; ``edge_inward``/``face_normal`` from
     :func:`surface_frames` at the current positions.
 
-    Returns ``(touching, overlap, nx, ny, nz, cx, cy, cz)``; ``touching`` is False when a closest
+    Returns ``(touching, overlap, nx, ny, nz, cx, cy, cz, weight)``; ``weight`` is 1 except for a
+    wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`); ``touching`` is False when a closest
     point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0. The
     cheapest test that can reject a pair runs first (distance or plane height, then region tests),
     so the many candidates that do not touch cost little. For a touching pair row ``row`` of
@@ -249,9 +342,11 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         rb = node_radius[ib]
         if (pbx - pax) ** 2 + (pby - pay) ** 2 + (pbz - paz) ** 2 >= (ra + rb) ** 2:
             return _miss()
-        if not vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, fb, pax, pay, paz):
+        weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fb, pax, pay, paz)
+        if weight == 0.0:
             return _miss()
-        if not vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, fa, pbx, pby, pbz):
+        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fa, pbx, pby, pbz)
+        if weight == 0.0:
             return _miss()
         na0, na1, na2, wa0, wa1, wa2 = ia, -1, -1, 1.0, 0.0, 0.0
         nb0, nb1, nb2, wb0, wb1, wb2 = ib, -1, -1, 1.0, 0.0, 0.0
@@ -265,6 +360,11 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         e1 = edge_nodes[e, 1]
         t, qx, qy, qz, d2 = _pt_seg(px, py, pz, pos[e0, 0], pos[e0, 1], pos[e0, 2],
                                     pos[e1, 0], pos[e1, 1], pos[e1, 2])
+        # an edge crossing one of v's edges near v is one contact, the edge–edge one
+        weight = vertex_edge_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
+                                    edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz)
+        if weight == 0.0:
+            return _miss()
         if kind == VE:
             pax, pay, paz, ra, pbx, pby, pbz, rb = px, py, pz, node_radius[iv], qx, qy, qz, edge_radius[e]
             na0, na1, na2, wa0, wa1, wa2 = iv, -1, -1, 1.0, 0.0, 0.0
@@ -277,6 +377,7 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         v, f = (fa, fb) if kind == VF else (fb, fa)
         iv = vert_node[v]
         px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
+        weight = 1.0
         f0, f1, f2 = face_nodes[f, 0], face_nodes[f, 1], face_nodes[f, 2]
         rv = node_radius[iv]
         rf = node_radius[f0]
@@ -299,27 +400,17 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             na0, na1, na2, wa0, wa1, wa2 = f0, f1, f2, u, w1, w2
             nb0, nb1, nb2, wb0, wb1, wb2 = iv, -1, -1, 1.0, 0.0, 0.0
     else:  # EE
+        weight = 1.0
+        ok, s, t, pax, pay, paz, pbx, pby, pbz = _ee_closest(pos, edge_nodes, edge_radius, edge_faces,
+                                                               edge_inward, fa, fb)
+        if not ok:
+            return _miss()
         a0 = edge_nodes[fa, 0]
         a1 = edge_nodes[fa, 1]
         b0 = edge_nodes[fb, 0]
         b1 = edge_nodes[fb, 1]
-        s, t, pax, pay, paz, pbx, pby, pbz, d2, par = _seg_seg(
-            pos[a0, 0], pos[a0, 1], pos[a0, 2], pos[a1, 0], pos[a1, 1], pos[a1, 2],
-            pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1], pos[b1, 2])
         ra = edge_radius[fa]
         rb = edge_radius[fb]
-        # parallel overlapping edges touch through the vertex–edge contacts at the overlap's ends
-        if par or d2 >= (ra + rb) * (ra + rb):
-            return _miss()
-        if not edge_wedge(pos, edge_nodes, edge_faces, edge_inward, fa, pbx, pby, pbz):
-            return _miss()
-        if not edge_wedge(pos, edge_nodes, edge_faces, edge_inward, fb, pax, pay, paz):
-            return _miss()
-        # crossing edges only: the closest points lie at neither end of either edge (tested with
-        # the expressions of the end vertices' cone tests)
-        if not (_end_leads_inward(pos, a0, a1, b0, b1) and _end_leads_inward(pos, a1, a0, b0, b1)
-                and _end_leads_inward(pos, b0, b1, a0, a1) and _end_leads_inward(pos, b1, b0, a0, a1)):
-            return _miss()
         na0, na1, na2, wa0, wa1, wa2 = a0, a1, -1, 1.0 - s, s, 0.0
         nb0, nb1, nb2, wb0, wb1, wb2 = b0, b1, -1, 1.0 - t, t, 0.0
     dx, dy, dz = pbx - pax, pby - pay, pbz - paz
@@ -333,4 +424,4 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     c_w[row, 3], c_w[row, 4], c_w[row, 5] = wb0, wb1, wb2
     nx, ny, nz = dx / d, dy / d, dz / d
     h = ra - 0.5 * overlap          # contact point midway between the two surfaces
-    return True, overlap, nx, ny, nz, pax + h * nx, pay + h * ny, paz + h * nz
+    return True, overlap, nx, ny, nz, pax + h * nx, pay + h * ny, paz + h * nz, weight

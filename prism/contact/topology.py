@@ -46,6 +46,8 @@ class ContactTopology:
     vert_node: np.ndarray        #: (nv,) node of each vertex feature
     vert_nbr_ptr: np.ndarray     #: (nv + 1,) CSR offsets into vert_nbr
     vert_nbr: np.ndarray         #: neighbour nodes along connections
+    vert_nbr_edge: np.ndarray    #: the edge feature to each neighbour (-1: a flat edge, no feature)
+    vert_wire: np.ndarray        #: (nv,) uint8, 1 for a wire vertex: its connections have no pfacet
     # edges (= connections)
     edge_nodes: np.ndarray       #: (ne, 2), lower node index first
     edge_radius: np.ndarray      #: (ne,)
@@ -126,26 +128,6 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     body_fixed[free_body] = 0
     body_mass[body_fixed == 1] = np.inf
 
-    # one radius at every junction of the contact surface: a node sphere thicker or thinner than a
-    # connection (or pfacet) meeting it is a step in the surface, where the Voronoi-region handover
-    # from one feature to the next would jump in overlap (a contact appearing at a finite overlap)
-    r_node = model.node_radius
-    if len(conn):
-        r_edge = np.asarray(model.connection_radius, dtype=np.float64)
-        step = np.abs(r_node[conn] - r_edge[:, None]).max(axis=1) > 1e-9 * r_edge
-        if step.any():
-            k = int(np.flatnonzero(step)[0])
-            raise ValueError(f"contact connection {k} (nodes {tuple(int(x) for x in conn[k])}) has radius "
-                             f"{r_edge[k]:.6g} m but its nodes' spheres have {r_node[conn[k]]} m: a contact "
-                             f"surface needs one radius at every junction (give the connection and its "
-                             f"nodes the same radius)")
-    if len(faces):
-        rf = r_node[faces]
-        step = np.abs(rf - rf[:, :1]).max(axis=1) > 1e-9 * rf[:, 0]
-        if step.any():
-            k = int(np.flatnonzero(step)[0])
-            raise ValueError(f"pfacet {k} has nodes of different radii {rf[k]} m: a pfacet needs one radius")
-
     # edges and their adjacent faces
     ne = len(conn)
     edge_index = {(int(a), int(b)): k for k, (a, b) in enumerate(conn)}
@@ -202,8 +184,18 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
         dst = np.concatenate([conn[:, 1], conn[:, 0]])
         keep = vid[src] >= 0
         vert_nbr_ptr, vert_nbr = _csr(vid[src[keep]], dst[keep], len(vert_node))
+        eid = np.concatenate([np.arange(ne), np.arange(ne)])
+        eid = np.where(edge_flat[eid] == 1, -1, eid)     # flat edges are not features
+        _, vert_nbr_edge = _csr(vid[src[keep]], eid[keep], len(vert_node))
     else:
         vert_nbr_ptr, vert_nbr = np.zeros(len(vert_node) + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        vert_nbr_edge = np.zeros(0, dtype=np.int64)
+    # wire vertices: every incident connection without an adjacent pfacet (a net's junctions)
+    faced = np.zeros(n, dtype=bool)
+    if ne:
+        has_face = edge_faces[:, 0] >= 0
+        faced[conn[has_face].ravel()] = True
+    vert_wire = ((incident[vert_node] > 0) & ~faced[vert_node]).astype(np.uint8)
     real_edges = np.flatnonzero(edge_flat == 0)
     bvp, bv = _csr(node_body[vert_node], np.arange(len(vert_node)), nbodies)
     bep, be = _csr(node_body[conn[real_edges, 0]] if len(real_edges) else np.zeros(0, np.int64),
@@ -211,7 +203,7 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     bfp, bf = _csr(node_body[faces[:, 0]] if nf else np.zeros(0, np.int64), np.arange(nf), nbodies)
     return ContactTopology(
         n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
-        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr,
+        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge, vert_wire=vert_wire,
         edge_nodes=conn, edge_radius=np.ascontiguousarray(model.connection_radius, dtype=np.float64),
         edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
         face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,

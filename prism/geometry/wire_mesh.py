@@ -13,7 +13,10 @@ Segment kinds
   cross-section area of the two wires, i.e. radius ``√2 · wire_radius`` (area 2πr², so axial
   stiffness and mass are those of two wires; bending stiffness of the twist is then 4× one wire's,
   between the 2× of two loose wires and the 4× of a solid bar of that area — the real twist lies
-  between too). The number of half-turns does not enter the geometry.
+  between too). The number of half-turns does not enter the geometry. The larger radius is the
+  bond's (stiffness, mass, strength); for contact the whole net has one radius,
+  :attr:`WireNet.contact_radius` (the plain wire's), because a thicker node sphere at a twist would
+  be a step in the contact surface, where contacts start at a finite overlap.
 * :data:`SELVEDGE` (2) — an edge (selvedge) wire along a panel boundary or a basket edge, through every
   node on that edge. Radius ``selvedge_radius`` (default ``wire_radius``: the PRISM paper uses one grid
   connection diameter, 0.01 m, for the whole basket; real selvedge wire is thicker, e.g. 3.4 mm for a
@@ -137,6 +140,13 @@ class WireNet:
     @property
     def n_segments(self) -> int:
         return len(self.segments)
+
+    @property
+    def contact_radius(self) -> float:
+        """Radius of the net's contact surface [m]: the plain (thinnest) wire's. One radius for the
+        whole net, so that the surface has no step where a thick segment meets a thin one; a
+        twist's larger radius enters its bond (stiffness, mass, strength) only."""
+        return float(self.segment_radius.min())
 
     def segment_lengths(self) -> np.ndarray:
         return np.linalg.norm(self.nodes[self.segments[:, 1]] - self.nodes[self.segments[:, 0]], axis=1)

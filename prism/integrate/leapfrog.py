@@ -73,7 +73,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     energy[5] = 0.0
     if n_cand > 0:
         e, nt = contact_forces(pos, vel, quat, angmom, inertia, aspherical, cargs[0], cargs[1], cargs[2],
-                               cargs[3], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
+                               cargs[3], cargs[30], cargs[29], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
                                cargs[10], cargs[26], cargs[27], cargs[28], n_cand, cargs[11], cargs[12],
                                cargs[13], cargs[14], cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
                                cargs[21], cargs[22], cargs[23], cargs[25], node_master, dt, friction,

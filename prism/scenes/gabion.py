@@ -266,11 +266,10 @@ def _basket(s: GabionSetup, lid: bool):
 
 
 def _add_ground(sb: SceneBuilder, s: GabionSetup, mats: dict, net) -> list:
-    """Fixed pfacet ground just below the basket: its surface 0.1 mm under the thickest wire of the
-    bottom panel (the twisted pairs of a hexagonal mesh are √2 times the wire radius: a ground placed
-    at the plain wire radius starts 2 mm deep into them, 5 MN per node)."""
+    """Fixed pfacet ground just below the basket: its surface 0.1 mm under the contact surface of the
+    bottom panel (the net's one contact radius, ``net.contact_radius``)."""
     t = 0.2
-    top = -float(net.segment_radius.max()) - 1e-4
+    top = -net.contact_radius - 1e-4
     size = (s.length + 4.0, s.depth + 2.0, t)
     centre = (0.5 * s.length - 1.0, 0.5 * s.depth, top - s.ground_radius - 0.5 * t)
     return sb.add_fixed_box(centre, size, mats["ground"], s.ground_radius)
@@ -356,7 +355,7 @@ def run_fill(s: GabionSetup, progress: bool = False, save: str | None = None) ->
     batch = 0
     while placed < len(stones) and batch < MAX_FILL_BATCHES and level < s.height - s.wire_radius:
         c_new, q_new = drop_positions(s, stones[placed:], rng, z0=level,
-                                      z_max=level + s.fill_batch_height, skin=float(net.segment_radius.max()))
+                                      z_max=level + s.fill_batch_height, skin=net.contact_radius)
         n_new = len(c_new)
         top = level + s.fill_batch_height + s.stone_d_max
         sb = SceneBuilder(gravity=(0.0, 0.0, -9.81), local_damping=s.fill_damping)
@@ -458,7 +457,7 @@ def _impact_parts(s: GabionSetup, fill: dict, with_boulder: bool, front_x: float
                              n_points=s.boulder_points)
         part = build_particle(pts, s.rock_density, s.rock_radius)
         x = part.node_positions[:-1] - part.node_positions[-1]
-        c = np.array([front_x - s.boulder_gap - float(net.segment_radius.max()) - x[:, 0].max() - part.radius, 0.5 * s.depth,
+        c = np.array([front_x - s.boulder_gap - net.contact_radius - x[:, 0].max() - part.radius, 0.5 * s.depth,
                       0.5 * s.height if s.boulder_height is None else s.boulder_height])
         pid = sb.add_particle(part, mats["rock"], position=c, velocity=(s.boulder_speed, 0.0, 0.0),
                               rigid=s.boulder_rigid)
