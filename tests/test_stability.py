@@ -1,0 +1,485 @@
+"""Stability suite of hard cases (issue 6): time-step limits, 50 m/s impacts, near-degenerate
+polyhedra, stiffness and mass contrasts, a resting stack, a fast spin.
+
+Every test asserts physics (bounded energy, conserved momentum, no tunnelling, normalised
+orientation). Cases that fail are kept as strict xfails whose reason gives the measured figures:
+they are findings, not loosened thresholds. ``python -m pytest -q tests/test_stability.py`` runs the
+default part, ``-m slow`` the long ones.
+"""
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.spatial import ConvexHull
+
+from prism.geometry import build_particle, cube_points, random_rock_points, welded_square_panel
+from prism.geometry.rotation import quat_from_axis_angle, quat_mul, quat_to_matrix
+from prism.model import Material
+from prism.scene import SceneBuilder
+from prism.simulation import Simulation, SimulationUnstable, TimeStepTooLarge
+from tests.test_geometry import surface_integral_mass_properties
+
+G = (0.0, 0.0, -9.81)
+STEEL = Material("steel", young=2e11, poisson=0.3, density=7900.0)
+SIDE, SKIN = 0.2, 0.01          # cube side and node/connection radius of the rocks [m]
+
+
+# ----------------------------------------------------------------------------- helpers
+def kinetic(sim):
+    e = sim.energies()
+    return e["kinetic_translational"] + e["kinetic_rotational"]
+
+
+def body_velocity(sim, nodes):
+    m = sim.model.node_mass[nodes]
+    return (m[:, None] * sim.state.vel[nodes]).sum(axis=0) / m.sum()
+
+
+def quaternion_error(sim):
+    return float(np.abs(np.linalg.norm(sim.state.quat, axis=1) - 1.0).max())
+
+
+def core_clearance(sim, a, b):
+    """Smallest signed distance of a vertex node of body a (or b) to the core hull of the other
+    body's vertex nodes (negative: the cores cross, i.e. the rocks interpenetrate beyond their
+    rounded skins — the start of tunnelling). Vertex nodes are all of a particle's nodes but its
+    last (the centroid)."""
+    out = np.inf
+    for p, q in ((a, b), (b, a)):
+        eq = ConvexHull(sim.state.pos[q[:-1]]).equations
+        d = (sim.state.pos[p[:-1]] @ eq[:, :3].T + eq[:, 3]).max(axis=1)
+        out = min(out, float(d.min()))
+    return out
+
+
+def leading_quaternion(lead, axis):
+    """Orientation of an axis-aligned cube that points an edge ("edge") or a corner ("vertex")
+    along the coordinate axis ``axis``."""
+    a = np.zeros(3)
+    a[axis] = 1.0
+    if lead == "edge":
+        other = np.zeros(3)
+        other[(axis + 2) % 3] = 1.0              # a 45° turn about an axis normal to the approach
+        return quat_from_axis_angle(other, np.pi / 4)
+    d = np.ones(3) / np.sqrt(3.0)                # body diagonal onto the approach axis
+    return quat_from_axis_angle(np.cross(d, a), np.arccos(d @ a))
+
+
+def lead_extent(lead):
+    """Half-extent of the leading cube along the approach axis (its core)."""
+    return 0.5 * SIDE * (np.sqrt(2.0) if lead == "edge" else np.sqrt(3.0))
+
+
+def vibrating_cube(young=1e11, seed=0):
+    """One deformable PRISM cube (0.2 m, 1 % vertex mass), spinning, with random node velocities."""
+    sb = SceneBuilder()
+    mat = sb.add_material(Material("rock", young=young, density=2500.0))
+    sb.add_particle(build_particle(cube_points(SIDE), 2500.0, 2 * SKIN), mat, angular_velocity=(3.0, -1.0, 2.0))
+    model, state = sb.build()
+    state.vel += np.random.default_rng(seed).normal(size=state.vel.shape) * 0.01
+    return model, state
+
+
+def linear_omega_max(model, state, eps=1e-9):
+    """Highest angular frequency of the linearised model at its state: √ of the largest eigenvalue of
+    K x = ω² M x, with K by central differences of the engine's forces and torques over every node's
+    three translations and three (space-frame) rotations, M the node masses and space-frame
+    inertia tensors. Independent of the Gershgorin bound of prism.integrate.timestep."""
+    sim = Simulation(model, state.copy(), dt=1e-12, force_dt=True)
+    n = model.n_nodes
+    x0, q0 = sim.state.pos.copy(), sim.state.quat.copy()
+    K = np.zeros((6 * n, 6 * n))
+    for a in range(n):
+        for d in range(6):
+            f = []
+            for sgn in (1.0, -1.0):
+                sim.state.pos[:], sim.state.quat[:] = x0, q0
+                if d < 3:
+                    sim.state.pos[a, d] += sgn * eps
+                else:
+                    sim.state.quat[a] = quat_mul(quat_from_axis_angle(np.eye(3)[d - 3], sgn * eps), q0[a])
+                sim.update_forces()
+                f.append(np.concatenate([sim.force, sim.torque], axis=1).ravel())
+            K[:, 6 * a + d] = -(f[0] - f[1]) / (2 * eps)
+    M = np.zeros_like(K)
+    R = quat_to_matrix(q0)
+    for a in range(n):
+        M[6 * a:6 * a + 3, 6 * a:6 * a + 3] = model.node_mass[a] * np.eye(3)
+        M[6 * a + 3:6 * a + 6, 6 * a + 3:6 * a + 6] = R[a] @ np.diag(model.node_inertia[a]) @ R[a].T
+    w2 = scipy.linalg.eigh(0.5 * (K + K.T), M, eigvals_only=True)
+    return float(np.sqrt(w2.max()))
+
+
+# ----------------------------------------------------------------------------- 1. time step
+def test_dt_0p9_of_estimate_is_stable_for_a_million_steps():
+    """A spinning, vibrating deformable cube at 0.9 × the critical estimate for 1e6 steps: no
+    SimulationUnstable, the energy balance stays below 1e-5 of the energy with no growth (measured
+    6e-7), momentum to 1e-12 (measured ~1e-15), quaternions normalised to 1e-12."""
+    model, state = vibrating_cube()
+    crit = Simulation(model, state.copy()).critical.dt_crit
+    sim = Simulation(model, state, dt=0.9 * crit)
+    e0 = kinetic(sim) + sim.energies()["bond_elastic"]
+    P0, L0 = sim.linear_momentum(), sim.angular_momentum()
+    bal = []
+    for _ in range(100):
+        sim.run(n_steps=10_000, chunk=10_000)
+        bal.append(abs(sim.energies()["balance"]) / e0)
+    assert sim.state.step == 1_000_000
+    bal = np.array(bal)
+    assert bal.max() < 1e-5
+    assert bal[-20:].max() <= 2.0 * bal[:20].max()          # bounded, no secular growth
+    assert np.abs(sim.linear_momentum() - P0).max() <= 1e-12 * np.abs(P0).max() + 1e-15
+    assert np.abs(sim.angular_momentum() - L0).max() <= 1e-12 * np.abs(L0).max()
+    assert quaternion_error(sim) < 1e-12
+
+
+def test_real_stability_limit_is_the_linear_one_1p43_times_the_estimate():
+    """The Gershgorin estimate is a lower bound: the cube's linearised highest frequency gives the
+    true limit 2/ω_max = 1.426 × the estimate (measured). The run is stable 1 % below that limit
+    (2e5 steps) and the blow-up is detected 1 % above it. 1.1 × the estimate is refused without
+    force_dt and runs stably with it."""
+    model, state = vibrating_cube()
+    crit = Simulation(model, state.copy()).critical.dt_crit
+    limit = 2.0 / linear_omega_max(model, state) / crit
+    assert 1.3 < limit < 1.6                                   # measured 1.4263
+    with pytest.raises(TimeStepTooLarge):
+        Simulation(model, state.copy(), dt=1.1 * crit)
+    for f in (1.1, 0.99 * limit):
+        sim = Simulation(model, state.copy(), dt=f * crit, force_dt=True)
+        sim.run(n_steps=200_000, chunk=20_000)
+        assert abs(sim.energies()["balance"]) < 1e-4 * kinetic(sim)
+    bad = Simulation(model, state.copy(), dt=1.01 * limit * crit, force_dt=True)
+    with pytest.raises(SimulationUnstable):
+        bad.run(n_steps=200_000, chunk=20_000)
+    assert np.all(np.isfinite(bad.state.pos)) and np.all(np.isfinite(bad.state.vel))
+
+
+@pytest.mark.parametrize("factor, caught_as", [(1.5, "energy"), (2.0, "energy"), (3.0, None), (5.0, None)])
+def test_unstable_dt_is_reported_and_no_garbage_reaches_the_state(factor, caught_as):
+    """Above the real limit the run raises SimulationUnstable naming step, node and quantity and
+    rolls the state back to a finite chunk boundary. Up to 2 × the estimate the runaway-energy check
+    (every 100 steps) stops it before any non-finite value exists ("energy"); at 3 × and 5 × the
+    values overflow within the first 100 steps (steps 26 and 13) and the per-step finiteness check
+    catches them (measured)."""
+    model, state = vibrating_cube()
+    crit = Simulation(model, state.copy()).critical.dt_crit
+    sim = Simulation(model, state.copy(), dt=factor * crit, force_dt=True)
+    with pytest.raises(SimulationUnstable) as exc:
+        sim.run(n_steps=100_000, chunk=500)
+    assert exc.value.step > 0 and exc.value.node >= 0
+    if caught_as is not None:
+        assert exc.value.quantity == caught_as
+    assert sim.state.step % 500 == 0 and sim.state.step < exc.value.step
+    for a in (sim.state.pos, sim.state.vel, sim.state.quat, sim.state.angmom, sim.force):
+        assert np.all(np.isfinite(a))
+    assert quaternion_error(sim) < 1e-12
+
+
+# ----------------------------------------------------------------------------- 2. 50 m/s impacts
+DEFORMABLE_IMPACT_GAINS = ("deformable rocks gain energy at 50 m/s (contacts of the deformed, no longer "
+                           "convex cubes appear and vanish at non-zero overlap): max balance +25 % of "
+                           "the kinetic energy edge-on (+23.5 % at dt/16: not a time-step error), "
+                           "+1.34 % vertex-on (+0.93 % at dt/16)")
+
+
+def rock_on_rock(lead, rigid, speed=50.0):
+    """A 0.2 m cube (E = 1e10 Pa, 20 kg) at 50 m/s along +x onto the face of an equal cube at rest,
+    edge- or vertex-on, off-centre by (0.03, 0.02) m; no friction, damping or gravity."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e10, density=2500.0))
+    part = build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1)
+    x = -(lead_extent(lead) + SIDE / 2 + 2 * SKIN + 1e-3)
+    sb.add_particle(part, m, position=(x, 0.03, 0.02), quaternion=leading_quaternion(lead, 0),
+                    velocity=(speed, 0, 0), rigid=rigid)
+    sb.add_particle(part, m, position=(0, 0, 0), rigid=rigid)
+    return sb.build()
+
+
+@pytest.mark.parametrize("rigid", [True, pytest.param(False, marks=pytest.mark.xfail(
+    strict=True, reason=DEFORMABLE_IMPACT_GAINS))], ids=["rigid", "deformable"])
+@pytest.mark.parametrize("lead", ["edge", "vertex"])
+def test_50ms_rock_on_rock_no_tunnelling_no_energy_gain_exact_momentum(lead, rigid):
+    """Rock on rock at 50 m/s, dt auto: the cores never cross (core clearance > 0, sampled every
+    step; measured ≥ 5 mm rigid, 1.6 mm deformable), the projectile ends behind the target and
+    slower, linear momentum to 1e-10 relative (measured ≤ 6e-16 rigid, 1.4e-15 deformable) and the
+    energy balance never above +1 % of the kinetic energy (measured rigid +0.27 % edge-on, +0.017 %
+    vertex-on)."""
+    model, state = rock_on_rock(lead, rigid)
+    sim = Simulation(model, state, dt="auto")
+    a, b = model.particle_node_indices(0), model.particle_node_indices(1)
+    P0, ke0 = sim.linear_momentum(), kinetic(sim)
+    clearance, gain = np.inf, -np.inf
+    while sim.state.time < 4e-3:
+        sim.run(n_steps=1)
+        clearance = min(clearance, core_clearance(sim, a, b))
+        gain = max(gain, sim.energies()["balance"] / ke0)
+    assert np.linalg.norm(sim.linear_momentum() - P0) <= 1e-10 * np.linalg.norm(P0)
+    assert clearance > 0
+    ua, ub = body_velocity(sim, a)[0], body_velocity(sim, b)[0]
+    assert sim.centre_of_mass(a)[0] < sim.centre_of_mass(b)[0] and ua < ub and ub > 0
+    assert int(sim.bond_energy[5]) == 0                       # separated
+    assert gain <= 1e-2
+
+
+def rock_on_net(lead, rigid, speed=50.0, size=1.0, opening=0.1):
+    """The same cube falling at 50 m/s, edge- or vertex-on, onto a 1 m × 1 m welded square steel
+    mesh (0.1 m cells, wire radius 5 mm, elastic) fixed along its border; no gravity or friction."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e10, density=2500.0))
+    st = sb.add_material(STEEL)
+    net = welded_square_panel(size, size, opening)
+    xy = net.nodes[:, :2]
+    border = np.flatnonzero((np.abs(xy) < 1e-9).any(axis=1) | (np.abs(xy - size) < 1e-9).any(axis=1))
+    net_nodes = sb.add_wire_net(net, st, fixed_nodes=border)
+    part = build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1)
+    z = lead_extent(lead) + SKIN + net.segment_radius.max() + 1e-3
+    sb.add_particle(part, m, position=(size / 2 + 0.013, size / 2 + 0.021, z),
+                    quaternion=leading_quaternion(lead, 2), velocity=(0, 0, -speed), rigid=rigid)
+    model, state = sb.build()
+    return model, state, net_nodes
+
+
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
+@pytest.mark.parametrize("lead", ["edge", "vertex"])
+def test_50ms_rock_on_wire_mesh_rebounds_without_tunnelling_or_energy_gain(lead, rigid):
+    """Rock on wire mesh at 50 m/s, dt auto: the rock's centre of mass stays above the lowest net
+    node throughout (measured ≥ 0.137 m), it rebounds (moves up, out of contact, within 0.05 s) and
+    the energy balance never exceeds +1 % of its kinetic energy (measured ≤ +0.1 %). Momentum is
+    not conserved here (the border is held)."""
+    model, state, net_nodes = rock_on_net(lead, rigid)
+    sim = Simulation(model, state, dt="auto")
+    a = model.particle_node_indices(0)
+    ke0 = kinetic(sim)
+    above, gain, rebounded = np.inf, -np.inf, False
+    while sim.state.time < 0.05:
+        sim.run(duration=2e-4)
+        com = sim.centre_of_mass(a)
+        above = min(above, com[2] - sim.state.pos[net_nodes, 2].min())
+        gain = max(gain, sim.energies()["balance"] / ke0)
+        if body_velocity(sim, a)[2] > 0 and int(sim.bond_energy[5]) == 0 and com[2] > 0.2:
+            rebounded = True
+            break
+    assert rebounded
+    assert above > 0
+    assert gain <= 1e-2
+    assert np.all(np.isfinite(sim.state.pos))
+
+
+# ----------------------------------------------------------------------------- 3. degenerate shapes
+def degenerate_points(name):
+    if name == "sliver":                       # tetrahedron 0.2 m across, 2 mm high
+        return np.array([[0, 0, 0], [0.2, 0, 0], [0.1, 0.17, 0], [0.1, 0.06, 0.002]])
+    if name == "nearly coplanar":              # cube + 3 points per face, 1e-7 m out of its plane
+        rng = np.random.default_rng(0)
+        extra = []
+        for ax in range(3):
+            for sgn in (-1, 1):
+                p = rng.uniform(-0.08, 0.08, size=(3, 3))
+                p[:, ax] = sgn * (0.1 + 1e-7)
+                extra.append(p)
+        return np.vstack([cube_points(SIDE)] + extra)
+    if name == "elongated 20":                 # Zingg b/a = 0.05
+        return random_rock_points(1, sieve=0.05, elongation=0.05, flatness=1.0, orientation="principal")
+    if name == "flat 20":                      # Zingg c/b = 0.05
+        return random_rock_points(2, sieve=0.3, elongation=1.0, flatness=0.05, orientation="principal")
+    if name == "200 vertices":                 # on an ellipsoid without roughness: all on the hull
+        return random_rock_points(3, n_points=200, sieve=0.2, roughness=0.0, elongation=0.7, flatness=0.6)
+    raise KeyError(name)
+
+
+DEGENERATE = ["sliver", "nearly coplanar", "elongated 20", "flat 20", "200 vertices"]
+
+
+DEGENERATE_CASES = [pytest.param(name, rigid, id=f"{name}-{'rigid' if rigid else 'deformable'}",
+                                 marks=[pytest.mark.slow] if (name == "200 vertices" and not rigid) else [])
+                    for name in DEGENERATE for rigid in (True, False)]
+
+
+@pytest.mark.parametrize("name, rigid", DEGENERATE_CASES)
+def test_degenerate_rock_builds_and_drops_stably(name, rigid):
+    """Build the rock (every input point a hull vertex; mass, centroid and inertia equal the
+    independent surface-integral computation to 1e-12), throw it (2 m/s down, spinning) onto a
+    pfacet ground with friction 30° from 0.3 m for 0.2 s at dt auto: it lands (dissipation > 0),
+    its core never crosses the ground's, the energy balance stays within 1 % of its kinetic plus
+    drop energy (measured ≤ 2.3e-3), quaternions normalised."""
+    pts = degenerate_points(name)
+    part = build_particle(pts, 2500.0, 0.005)
+    mp = part.mass_properties
+    assert part.n_vertices == len(pts) - (3 if name == "elongated 20" else 4 if name == "flat 20" else 0)
+    M, c, I = surface_integral_mass_properties(mp.vertices, mp.facets, 2500.0)
+    assert mp.mass == pytest.approx(M, rel=1e-12)
+    np.testing.assert_allclose(mp.centroid, c, rtol=0, atol=1e-12 * np.ptp(mp.vertices))
+    np.testing.assert_allclose(mp.inertia, I, rtol=0, atol=1e-12 * np.abs(I).max())
+    sb = SceneBuilder(gravity=G)
+    m = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30)))
+    sb.add_fixed_box((0, 0, -0.05), (2.0, 2.0, 0.1), m, 0.01)
+    sb.add_particle(part, m, position=(0, 0, 0.3), quaternion=quat_from_axis_angle([1, 2, 3], 0.7),
+                    velocity=(0.5, 0, -2.0), angular_velocity=(3.0, -2.0, 5.0), rigid=rigid)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    scale = kinetic(sim) + 0.3 * 9.81 * mp.mass
+    nodes = model.particle_node_indices(0)
+    worst, lowest = 0.0, np.inf
+    for _ in range(40):
+        sim.run(duration=5e-3)
+        worst = max(worst, abs(sim.energies()["balance"]))
+        lowest = min(lowest, sim.state.pos[nodes[:-1], 2].min())
+    assert sim.energies()["dissipated"] > 0
+    assert lowest > 0.0                                       # the ground's core top face is z = 0
+    assert worst < 1e-2 * scale
+    assert quaternion_error(sim) < 1e-12
+
+
+# ----------------------------------------------------------------------------- 4. contrasts
+MASS_RATIO_GAIN = ("deformable light cube (2 g) on a deformable 20 kg cube at 5 m/s: energy balance "
+                   "+13.5 % of the kinetic energy (contacts of the chattering light vertex nodes "
+                   "appear at non-zero overlap); rigid: +0.58 %")
+
+
+@pytest.mark.parametrize("rigid", [True, pytest.param(False, marks=pytest.mark.xfail(
+    strict=True, reason=MASS_RATIO_GAIN))], ids=["rigid", "deformable"])
+def test_mass_ratio_1e4_collision_is_stable_at_auto_dt(rigid):
+    """A 2 g cube (density 0.25 kg/m³) at 5 m/s, turned 0.3 rad and spinning, hits a 20 kg cube of
+    the same size (mass ratio 1e4), dt auto: it bounces back, linear and angular momentum to 1e-12
+    relative (measured 3.5e-16 and 2.6e-13 rigid), energy balance within 1 % of the kinetic energy."""
+    sb = SceneBuilder()
+    heavy = sb.add_material(Material("heavy", young=1e9, density=2500.0))
+    light = sb.add_material(Material("light", young=1e9, density=0.25))
+    sb.add_particle(build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1), heavy,
+                    rigid=rigid)
+    turn = 0.3
+    x = -(SIDE / 2 + SIDE / 2 * (np.cos(turn) + np.sin(turn)) + 2 * SKIN + 2e-3)
+    sb.add_particle(build_particle(cube_points(SIDE), 0.25, SKIN, vertex_mass_fraction=0.1), light,
+                    position=(x, 0.03, 0.02), quaternion=quat_from_axis_angle([0, 0, 1], turn),
+                    velocity=(5.0, 0, 0), angular_velocity=(0, 0, 2.0), rigid=rigid)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    P0, L0, ke0 = sim.linear_momentum(), sim.angular_momentum(), kinetic(sim)
+    worst = 0.0
+    while sim.state.time < 0.02:
+        sim.run(n_steps=100)
+        worst = max(worst, abs(sim.energies()["balance"]))
+    assert body_velocity(sim, model.particle_node_indices(1))[0] < 0      # bounced back
+    assert np.abs(sim.linear_momentum() - P0).max() <= 1e-12 * np.abs(P0).max()
+    assert np.abs(sim.angular_momentum() - L0).max() <= 1e-12 * np.abs(L0).max()
+    assert worst < 1e-2 * ke0
+
+
+def test_stiffness_contrast_1e4_between_bonds_is_stable_at_auto_dt():
+    """A deformable rock whose hull-edge bonds are 1e4 × softer than its spokes (all four
+    stiffnesses), spinning and vibrating, 1e5 steps at dt auto: energy balance below 1e-5 of the
+    energy (measured 1e-6), momentum to 1e-12 (measured 1.4e-14, 3.3e-14 — the test asserts 1e-12)."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e10, density=2500.0))
+    part = build_particle(random_rock_points(5, sieve=0.2), 2500.0, SKIN, vertex_mass_fraction=0.1)
+    sb.add_particle(part, m, angular_velocity=(3.0, 1.0, -2.0), velocity=(1.0, 0, 0))
+    model, state = sb.build()
+    ne = len(part.edges)                        # the particle's bonds: hull edges first, then spokes
+    for k in (model.bond_kn, model.bond_ks, model.bond_kr, model.bond_ktw):
+        k[:ne] *= 1e-4
+    state.vel += np.random.default_rng(0).normal(size=state.vel.shape) * 0.01
+    sim = Simulation(model, state, dt="auto")
+    P0, L0, e0 = sim.linear_momentum(), sim.angular_momentum(), kinetic(sim)
+    worst = 0.0
+    for _ in range(100):
+        sim.run(n_steps=1000)
+        worst = max(worst, abs(sim.energies()["balance"]))
+    assert worst < 1e-5 * e0
+    assert np.abs(sim.linear_momentum() - P0).max() <= 1e-12 * np.abs(P0).max()
+    assert np.abs(sim.angular_momentum() - L0).max() <= 1e-12 * np.abs(L0).max()
+
+
+# ----------------------------------------------------------------------------- 5. resting stack
+def cube_stack(rigid, n=10, local_damping=0.2, friction=30.0, restitution=0.3):
+    """n 0.2 m cubes (E = 1e8 Pa) stacked 0.5 mm apart on a pfacet ground, each shifted by
+    (1, −0.5) mm from the one below, under gravity."""
+    sb = SceneBuilder(gravity=G, local_damping=local_damping)
+    m = sb.add_material(Material("rock", young=1e8, density=2500.0, friction_angle=np.radians(friction),
+                                 restitution=restitution))
+    sb.add_fixed_box((0, 0, -0.05), (2.0, 2.0, 0.1), m, SKIN)
+    part = build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1)
+    for k in range(n):
+        z = 2 * SKIN + SIDE / 2 + 5e-4 + k * (SIDE + 2 * SKIN + 5e-4)
+        sb.add_particle(part, m, position=(1e-3 * k, -5e-4 * k, z), rigid=rigid)
+    return sb.build()
+
+
+def rest_stack(rigid, seconds=5):
+    """Run the stack; per 0.1 s: the top cube's centre of mass and the kinetic energy."""
+    model, state = cube_stack(rigid)
+    sim = Simulation(model, state, dt="auto")
+    top = model.particle_node_indices(model.n_particles - 1)
+    tops, ke = [], []
+    for _ in range(10 * seconds):
+        sim.run(duration=0.1)
+        tops.append(sim.centre_of_mass(top))
+        ke.append(kinetic(sim))
+    return np.array(tops), np.array(ke)
+
+
+RIGID_STACK_CREEP = ("rigid stack creeps: the top cube moves 1.8e-4 m sideways between t = 2 s and 5 s "
+                     "(3.1e-4 m from 1 s), kinetic energy falls (max 1.4e-4 J in second 2, 7.4e-6 J in "
+                     "the last); dt auto 2.82e-4 s")
+DEFORMABLE_STACK_COLLAPSE = ("deformable stack creeps and topples: top cube x = 0.019, 0.068, 0.158, 0.417 m "
+                             "at t = 1, 2, 3, 4 s, fallen by 5 s; kinetic energy 0.2 J in second 2, "
+                             "1.1 kJ in the last; dt auto 2.09e-4 s")
+
+
+@pytest.mark.parametrize("rigid", [
+    pytest.param(True, marks=pytest.mark.xfail(strict=True, reason=RIGID_STACK_CREEP)),
+    pytest.param(False, marks=[pytest.mark.slow, pytest.mark.xfail(strict=True, reason=DEFORMABLE_STACK_COLLAPSE)])],
+    ids=["rigid", "deformable"])
+def test_stack_of_10_cubes_rests_5s_without_creep_or_jitter_growth(rigid):
+    """Ten cubes resting on a pfacet ground (friction 30°, restitution 0.3, local damping 0.2) for 5 s
+    at dt auto: after settling (t ≥ 2 s) the top cube's centre of mass moves less than 1e-4 m, and
+    the kinetic energy in the last second is not above that in the second second."""
+    tops, ke = rest_stack(rigid)
+    assert np.linalg.norm(tops[-1] - tops[19]) < 1e-4
+    assert np.abs(tops[20:] - tops[19]).max() < 1e-4
+    assert ke[-10:].max() <= ke[10:20].max()
+
+
+ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1) gains energy: balance "
+                      "+109 J after 1 s at dt auto (kinetic energy 194 J; the drop releases ~5 J), "
+                      "+154 J at dt/2, +146 J at dt/4; at dt/8 SimulationUnstable at t = 0.124 s")
+
+
+@pytest.mark.xfail(strict=True, reason=ELASTIC_STACK_GAIN)
+def test_elastic_rigid_stack_keeps_its_energy():
+    """Ten rigid cubes dropped 0.5 mm onto each other and the ground, nothing dissipating: the energy
+    balance stays within 1 J (of the 2.2 kJ gravity potential) over 1 s at dt auto."""
+    model, state = cube_stack(True, local_damping=0.0, friction=0.0, restitution=1.0)
+    sim = Simulation(model, state, dt="auto")
+    sim.run(duration=1.0)
+    assert abs(sim.energies()["balance"]) < 1.0
+
+
+# ----------------------------------------------------------------------------- 6. fast spin
+def test_fast_spin_of_asymmetric_rigid_rock_conserves_angular_momentum():
+    """An asymmetric rigid rock (principal moments 1 : 1.8 : 2.3 roughly) spinning at ω·dt = 0.1
+    about a non-principal axis, moving at (1, 2, 3) m/s, 1e5 steps torque-free: its spin angular
+    momentum is exactly constant (no torque reaches the master), the total about the origin to
+    1e-12 of |x||p| + |L| (round-off of the growing lever arm), quaternions normalised to 1e-14,
+    the kinetic energy bounded (Fincham leapfrog error at ω·dt = 0.1: measured 2.3e-4, no drift)."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e10, density=2500.0))
+    part = build_particle(random_rock_points(4, sieve=0.2, elongation=0.6, flatness=0.5), 2500.0, 0.02)
+    dt = 1e-4
+    axis = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
+    sb.add_particle(part, m, rigid=True, angular_velocity=0.1 / dt * axis, velocity=(1.0, 2.0, 3.0))
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=dt)
+    c = model.particle_centroid_node[0]
+    Ls0, L0, P0, ke0 = sim.state.angmom[c].copy(), sim.angular_momentum(), sim.linear_momentum(), kinetic(sim)
+    err, dL = [], 0.0
+    for _ in range(100):
+        sim.run(n_steps=1000)
+        err.append(abs(kinetic(sim) - ke0) / ke0)
+        scale = np.linalg.norm(sim.state.pos[c]) * np.linalg.norm(P0) + np.linalg.norm(L0)
+        dL = max(dL, np.linalg.norm(sim.angular_momentum() - L0) / scale)
+    np.testing.assert_array_equal(sim.state.angmom[c], Ls0)
+    assert dL < 1e-12
+    np.testing.assert_array_equal(sim.linear_momentum(), P0)
+    assert quaternion_error(sim) < 1e-14
+    err = np.array(err)
+    assert err.max() < 1e-3
+    assert err[-25:].max() < 1.5 * err[:25].max()
