@@ -23,14 +23,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import table, write  # noqa: E402
 
-from prism.scenes.gabion import PAPER, QUICK, GabionSetup, load_fill, run_fill, run_gabion  # noqa: E402
-
-
-def deformation_after(res: dict, t_after: float) -> float:
-    """Front-face deformation [m] ``t_after`` seconds after the first contact (linear interpolation
-    of the sampled series)."""
-    t = np.asarray(res["series"]["time"]) - res["contact_time"]
-    return float(np.interp(t_after, t, res["series"]["deformation"]))
+from prism.scenes.gabion import (PAPER, QUICK, GabionSetup, deformation_after, load_fill, run_fill,  # noqa: E402
+                                 run_gabion)
 
 
 def main(argv=None) -> int:

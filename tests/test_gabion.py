@@ -9,7 +9,7 @@ import pytest
 
 from prism.scenes import gabion
 from prism.simulation import Simulation
-from prism.scenes.gabion import QUICK, GabionSetup, load_fill, run_fill, run_gabion
+from prism.scenes.gabion import MIDDLE, QUICK, GabionSetup, deformation_after, load_fill, run_fill, run_gabion
 
 
 @pytest.fixture(scope="module")
@@ -134,3 +134,18 @@ def test_deformable_boulder_first_contact_is_its_real_contact(quick_fill, quick_
     r = run_gabion(s, fill=quick_fill[0])
     assert r["contact_time"] > 0.5 * QUICK.boulder_gap / QUICK.boulder_speed
     assert abs(r["contact_time"] - quick_impact["contact_time"]) < 0.2 * quick_impact["contact_time"]
+
+
+@pytest.mark.slow
+def test_deformation_moves_toward_the_full_scene_as_the_resolution_increases(quick_impact):
+    """Front-face deformation 0.02 s after the first contact at three resolutions: QUICK (welded
+    square 0.1 m mesh, 0.12–0.18 m stones), MIDDLE (the paper's hexagonal 80 × 100 mm mesh, QUICK's
+    stones and stages) and the paper's set-up (0.10–0.20 m stones, its settling; run to 0.02 s after
+    contact). All lie in a plausible range for a 3.75 kJ impact on a 1 m gabion, and the middle one
+    lies closer to the full scene's than the quick one. About 5 minutes on 2 cores."""
+    t = 0.02
+    mid = run_gabion(MIDDLE)
+    full = run_gabion(dataclasses.replace(GabionSetup(), impact_time=t))
+    d = [deformation_after(r, t) for r in (quick_impact, mid, full)]
+    assert all(0.01 < x < 0.3 for x in d), d
+    assert abs(d[1] - d[2]) < abs(d[0] - d[2]), d

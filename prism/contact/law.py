@@ -27,6 +27,12 @@ contact-point velocity ``Σ w_k (v_k + ω_k × (c − x_k))`` is work-conjugate 
 When a contact passes from one feature pair to a neighbouring one (face → edge → vertex → next face),
 the new pair takes over the shear force of the pair that stopped touching in the same step, nearest
 contact point first: the friction history is carried over.
+
+A contact's weight (``c_geo[:, 6]``, from the narrowphase) is 1, except a wire junction's
+inclusion–exclusion term (weight ``1 − n`` ≤ −1, see :mod:`prism.contact.narrowphase`): that one is a
+normal spring ``w·kn·δ`` with energy ``w·½kn δ²`` only — no damper, no shear spring, and it neither
+takes nor gives friction history (with a negative weight a damper or a Coulomb slider would be an
+active element and make energy).
 """
 from __future__ import annotations
 
@@ -135,7 +141,8 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
 @njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
-                   edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
+                   edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                   edge_inward, face_normal,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction, force, torque, acc):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
@@ -148,7 +155,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     n_touch = 0
     for c in range(n_cand):
         ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
-            cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+            cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+            vert_nbr_edge, vert_wire,
             edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
             face_edge_slot, face_normal, c_nodes, c_w, c)
         if ok:
@@ -217,9 +225,16 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         if wt != 1.0:
             # a wire junction's correction term (negative weight, see the module docstring): normal
             # spring only, no damper and no friction (a negative-weight damper or slider is an
-            # active element that makes energy)
+            # active element that makes energy); a shear force it held as a plain contact (the
+            # point jumped from the node's region straight into the angle between two wires) is
+            # released, its energy counted as dissipated like that of a contact that ends
             fn = wt * fn_el
             energy += wt * 0.5 * kn * ov * ov
+            if c_ks[c] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
+                acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+                c_shear[c, 0] = 0.0
+                c_shear[c, 1] = 0.0
+                c_shear[c, 2] = 0.0
         elif friction or c_cn[c] > 0.0:
             vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
                                             node_master)

@@ -15,9 +15,12 @@ Region tests use the same floating-point expressions on both sides of every boun
 ``(P − x_a)·(x_b − x_a)``; edge | face: ``(P − x_lo)·t`` with ``t`` the face's unit in-plane
 inward normal of the edge), so neighbouring features' tests are exact complements: a touching point
 sliding from a face onto an edge or over a vertex is always owned by exactly one pair and the force
-passes on continuously. A vertex pair also needs the other feature's closest point in the vertex's
-region, the complement of the edge–edge pairs' end tests (an edge crossing an edge near its end
-vertex is one contact, not an edge–edge plus a vertex–edge one).
+passes on continuously. A vertex–vertex pair needs each vertex in the other's region; a
+vertex–edge pair yields to an edge–edge contact that one of the vertex's own edges makes with that
+edge (an edge crossing an edge near its end vertex is one contact, not two; its test at the vertex's
+end is the vertex's cone test, so the handover is exact), but not to a crossing that is no contact:
+two nearly parallel edges lying on each other touch through the vertex–edge pairs at the two ends
+of their overlap.
 
 Wire junctions. A net has no pfacets, so the regions of two wires meeting at a node at an angle
 below 180° overlap (the slab over one wire's interior and the slab over the other's): a point inside
@@ -39,7 +42,8 @@ from numba import njit
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap",
-           "surface_frames", "vertex_region", "vertex_weight", "vertex_edge_weight", "edge_region", "face_region", "face_height"]
+           "surface_frames", "vertex_region", "vertex_weight", "vertex_edge_weight", "edge_region",
+           "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
 PAIR_NAMES = ("vertex-vertex", "vertex-edge", "edge-vertex", "vertex-face", "face-vertex", "edge-edge")
@@ -318,16 +322,15 @@ def _miss():
 
 
 @njit(inline="always", **_NJ)
-def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                  edge_nodes,
-                  edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
+def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge,
+                  vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
                   face_edge_slot, face_normal, c_nodes, c_w, row):
     """Geometry of candidate pair ``(kind, fa, fb)``; ``edge_inward``/``face_normal`` from
     :func:`surface_frames` at the current positions.
 
     Returns ``(touching, overlap, nx, ny, nz, cx, cy, cz, weight)``; ``weight`` is 1 except for a
-    wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`); ``touching`` is False when a closest
-    point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0. The
+    wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`); ``touching`` is False
+    when a closest point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0. The
     cheapest test that can reject a pair runs first (distance or plane height, then region tests),
     so the many candidates that do not touch cost little. For a touching pair row ``row`` of
     ``c_nodes``/``c_w`` gets the nodes and weights (slots 0–2: side A, 3–5: side B; unused slots

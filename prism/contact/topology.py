@@ -203,7 +203,8 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     bfp, bf = _csr(node_body[faces[:, 0]] if nf else np.zeros(0, np.int64), np.arange(nf), nbodies)
     return ContactTopology(
         n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
-        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge, vert_wire=vert_wire,
+        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge,
+        vert_wire=vert_wire,
         edge_nodes=conn, edge_radius=np.ascontiguousarray(model.connection_radius, dtype=np.float64),
         edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
         face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,

@@ -154,6 +154,8 @@ class GabionSetup:
 #: shorter stages
 QUICK = GabionSetup(mesh="square", opening=0.1, stone_d_min=0.12, stone_d_max=0.18, stone_points=10,
                     settle_time=0.01, impact_time=0.02)
+#: between QUICK and the paper's set-up: the paper's hexagonal mesh, QUICK's stones and stages
+MIDDLE = dataclasses.replace(QUICK, mesh="hexagonal", opening=None)
 
 
 # ----------------------------------------------------------------------------- parts
@@ -471,6 +473,15 @@ def _group_kinetic(model, state, nodes) -> float:
     et, er = kinetic_energies(model.node_mass[nodes], model.node_inertia[nodes], model.node_aspherical[nodes],
                               state.vel[nodes], state.quat[nodes], state.angmom[nodes])
     return float(et + er)
+
+
+def deformation_after(result: dict, t_after: float) -> float:
+    """Front-face deformation [m] ``t_after`` seconds after the first contact, linearly interpolated
+    in the sampled series of a :func:`run_gabion` result."""
+    t = np.asarray(result["series"]["time"]) - result["contact_time"]
+    if not t[0] <= t_after <= t[-1]:
+        raise ValueError(f"{t_after} s after contact is outside the sampled series ({t[0]:.4g} to {t[-1]:.4g} s)")
+    return float(np.interp(t_after, t, result["series"]["deformation"]))
 
 
 def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output: str | None = None,
