@@ -541,3 +541,31 @@ def test_sphere_circling_a_wire_junction_feels_a_continuous_conservative_force()
     assert -1.0 in weights                            # the loop did pass inside the wires' angles
     work = np.sum(0.5 * (forces[1:] + forces[:-1]) * np.diff(path, axis=0))
     assert abs(work) <= 1e-6 * 0.5 * kn * (rs + net.contact_radius - h) ** 2
+
+
+def test_free_net_hit_at_a_junction_conserves_momentum():
+    """A free hexagonal panel (no node held, no gravity) struck at a twist's end node by a sphere
+    thrown at an angle: the junction's −1 contact terms act equal and opposite on both bodies along
+    the normal through the core points, so total linear and angular momentum stay at round-off."""
+    net, tw = _hex_junction()
+    sb = SceneBuilder()
+    steel = sb.add_material(Material("steel", young=2e11, density=7900.0))
+    sb.add_wire_net(net, steel)
+    node = net.nodes[tw[1]]
+    rs = 0.02
+    s = sb.add_node(node + [0.0001, 0.0002, rs + net.contact_radius + 1e-5], rs, steel,
+                    velocity=(0.3, 0.5, -5.0))
+    model, state = sb.build()
+    from prism.simulation import Simulation
+    sim = Simulation(model, state, dt="auto")
+    p0, l0 = sim.linear_momentum(), sim.angular_momentum()
+    scale_p = model.node_mass[s] * np.linalg.norm(state.vel[s])
+    scale_l = scale_p * np.linalg.norm(state.pos[s])
+    weights = set()
+    for _ in range(1000):
+        sim.run(n_steps=2)
+        sim.update_forces()
+        weights.update(sim.contacts.geo[sim.contacts.touching(), 6].tolist())
+    assert -1.0 in weights                     # the junction term did act
+    assert np.linalg.norm(sim.linear_momentum() - p0) <= 1e-12 * scale_p
+    assert np.linalg.norm(sim.angular_momentum() - l0) <= 1e-12 * scale_l
