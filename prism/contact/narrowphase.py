@@ -42,8 +42,7 @@ from numba import njit
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap",
-           "surface_frames", "vertex_region", "vertex_weight", "vertex_edge_weight", "edge_region",
-           "face_region", "face_height"]
+           "surface_frames", "vertex_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
 PAIR_NAMES = ("vertex-vertex", "vertex-edge", "edge-vertex", "vertex-face", "face-vertex", "edge-edge")
@@ -63,63 +62,40 @@ def _inward(pos, lo, hi, third):
 
 
 @njit(inline="always", **_NJ)
-def vertex_region(pos, vert_node, vert_nbr_ptr, vert_nbr, v, px, py, pz):
-    """P in vertex v's region: (P − x_v)·(x_nbr − x_v) ≤ 0 for every neighbour along connections."""
-    i = vert_node[v]
-    x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
-    dx, dy, dz = px - x0, py - x1, pz - x2
-    for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
-        j = vert_nbr[k]
-        if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) > 0.0:
-            return False
-    return True
+def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
+                  edge_faces, edge_inward, v, e, px, py, pz):
+    """Weight of the contact of vertex v with the other feature's closest point P.
 
+    The other feature a point (``e < 0``): 1 in v's region, ``(P − x_v)·(x_nbr − x_v) ≤ 0`` for every
+    neighbour along connections, else 0 (one of v's edges or faces owns P). The other feature an
+    edge e (P its point closest to v): 0 where an edge of v makes an edge–edge contact with e (a
+    crossing near v owns the touching point; that pair's test at v's end is this cone test, so the
+    handover is exact), else 1 — only a crossing that is itself a contact counts, so two nearly
+    parallel edges lying on each other keep the vertex–edge contacts at both ends of their overlap.
 
-@njit(inline="always", **_NJ)
-def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, px, py, pz):
-    """Weight of the contact of vertex v with a point P: 1 in v's region (see :func:`vertex_region`),
-    0 outside it (one of v's edges or faces owns P) — except at a wire vertex (a net junction, no
-    pfacets), where P can lie in the regions of ``n`` ≥ 2 of its connections at once (inside the
-    angle between two wires): there the ``n`` wire contacts and this vertex's, with weight
-    ``1 − n``, count the one touching point once (inclusion–exclusion; module docstring)."""
+    At a wire vertex (a net junction, no pfacets) P can lie in the regions of ``n`` ≥ 2 of its
+    connections at once (inside the angle between two wires): the weight is then ``1 − n``, and the
+    ``n`` wire contacts and this vertex's count the one touching point once (inclusion–exclusion;
+    module docstring)."""
     i = vert_node[v]
     x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
     dx, dy, dz = px - x0, py - x1, pz - x2
     n_in = 0
     for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
         j = vert_nbr[k]
-        if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) > 0.0:
-            if not vert_wire[v]:
-                return 0.0
-            n_in += 1
-    return 1.0 - n_in
-
-
-@njit(inline="always", **_NJ)
-def vertex_edge_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
-                       edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz):
-    """Weight of the contact of vertex v with edge e (Q: the point of e closest to v): 0 where an
-    edge of v makes an edge–edge contact with e (a crossing near v: that pair owns the touching
-    point; its test at v's end is the cone test ``(Q − x_v)·(x_j − x_v) > 0``, so the handover is
-    exact), else 1; at a wire vertex ``1 − n`` with ``n`` such crossings (see
-    :func:`vertex_weight`). Only a crossing that is itself a contact counts: two nearly parallel
-    edges lying on each other keep the vertex–edge contacts at both ends of their overlap."""
-    i = vert_node[v]
-    x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
-    dx, dy, dz = qx - x0, qy - x1, qz - x2
-    n_in = 0
-    for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
-        j = vert_nbr[k]
-        ed = vert_nbr_edge[k]
-        if ed < 0:
+        if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) <= 0.0:
             continue
-        if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) > 0.0:
+        if e >= 0:
+            ed = vert_nbr_edge[k]
+            if ed < 0:
+                continue                    # a flat edge: no feature, no edge–edge contact
             ok, s, t, pax, pay, paz, pbx, pby, pbz = _ee_closest(pos, edge_nodes, edge_radius, edge_faces,
                                                                    edge_inward, ed, e)
-            if ok:
-                if not vert_wire[v]:
-                    return 0.0
-                n_in += 1
+            if not ok:
+                continue
+        if not vert_wire[v]:
+            return 0.0
+        n_in += 1
     return 1.0 - n_in
 
 
@@ -345,10 +321,12 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         rb = node_radius[ib]
         if (pbx - pax) ** 2 + (pby - pay) ** 2 + (pbz - paz) ** 2 >= (ra + rb) ** 2:
             return _miss()
-        weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fb, pax, pay, paz)
+        weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
+                               edge_radius, edge_faces, edge_inward, fb, -1, pax, pay, paz)
         if weight == 0.0:
             return _miss()
-        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fa, pbx, pby, pbz)
+        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
+                                edge_radius, edge_faces, edge_inward, fa, -1, pbx, pby, pbz)
         if weight == 0.0:
             return _miss()
         na0, na1, na2, wa0, wa1, wa2 = ia, -1, -1, 1.0, 0.0, 0.0
@@ -364,8 +342,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         t, qx, qy, qz, d2 = _pt_seg(px, py, pz, pos[e0, 0], pos[e0, 1], pos[e0, 2],
                                     pos[e1, 0], pos[e1, 1], pos[e1, 2])
         # an edge crossing one of v's edges near v is one contact, the edge–edge one
-        weight = vertex_edge_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
-                                    edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz)
+        weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
+                               edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz)
         if weight == 0.0:
             return _miss()
         if kind == VE:
