@@ -45,6 +45,9 @@ def main(argv=None) -> int:
         r = run_gabion(dataclasses.replace(s, dt=dt), fill=fill, progress=True)
         rows.append({
             "dt": r["dt"], "dt_label": "auto" if dt == "auto" else "paper", "impact_steps": r["steps"],
+            "dt_critical_estimate": r["dt_critical_estimate"], "dt_limit": r["dt_limit"],
+            "max_stone_contacts_in_fill": r["max_stone_contacts_in_fill"],
+            "stone_contacts_in_dt_estimate": r["stone_contacts_in_dt_estimate"],
             "impact_steps_per_s": r["impact_steps_per_second"], "impact_wall_s": r["impact_wall_time_s"],
             "settle_wall_s": r["settle_wall_time_s"], "fill_wall_s": fill_wall,
             "total_wall_s": fill_wall + r["settle_wall_time_s"] + r["impact_wall_time_s"],

@@ -271,7 +271,7 @@ class SceneBuilder:
 
     def add_wire_net(self, net, material: int, radius: float | None = None, mass="lumped",
                      fixed_nodes=(), bond_kwargs: dict | None = None,
-                     contact_radius: float | None = None) -> np.ndarray:
+                     contact_radius: float | None = None, bonds: bool = True) -> np.ndarray:
         """Add a :class:`prism.geometry.wire_mesh.WireNet`: one node per net node, one bond per segment.
 
         Each segment becomes a bond of the segment's radius (``net.segment_radius``, or ``radius``
@@ -286,6 +286,8 @@ class SceneBuilder:
         material density (the node spheres add nothing). A number or an array of one mass per node
         sets the masses instead. ``fixed_nodes``: net node indices (or a boolean mask) to fix.
         ``bond_kwargs`` are passed on to every :meth:`add_bond` call (e.g. stiffness or strength).
+        ``bonds=False`` builds the contact surface only, for a net whose nodes are all fixed (its
+        bonds would do nothing but cost every step their evaluation); refused with a free node.
         Returns the scene node index of every net node, shape (n,).
         """
         mat = self._check_material(material)
@@ -327,11 +329,15 @@ class SceneBuilder:
             if fx.min() < 0 or fx.max() >= n:
                 raise ValueError(f"fixed_nodes index out of range (net has {n} nodes)")
             fixed[fx] = True
+        if not bonds and not fixed.all():
+            raise ValueError("add_wire_net(bonds=False) needs every net node fixed: a free node "
+                             "without bonds would come loose")
         index = np.array([self.add_node(nodes[k], r_node[k], material, mass=float(m_node[k]),
                                         fixed=bool(fixed[k])) for k in range(n)], dtype=np.int64)
         kw = dict(bond_kwargs or {})
         for (i, j), r in zip(segs, r_seg):
-            self.add_bond(int(index[i]), int(index[j]), radius=float(r), surface=False, **kw)
+            if bonds:
+                self.add_bond(int(index[i]), int(index[j]), radius=float(r), surface=False, **kw)
             self.add_connection(int(index[i]), int(index[j]), rc)
         return index
 

@@ -35,7 +35,7 @@ def _empty_contact_args():
             np.zeros((0, 3), np.int64), np.zeros((0, 5), np.int64), f1, f1, f1, f1, f2,
             np.zeros(0, np.uint8), f2, f1, f1, np.zeros((0, 6), np.int64), np.zeros((0, 6)),
             np.zeros((0, 7)), f2, f1, np.zeros((0, 3), np.int64), np.zeros((0, 2, 3)), np.zeros((0, 4)),
-            np.zeros(0, np.uint8), i1)
+            np.zeros(0, np.uint8), i1, f1, f1)
 
 
 _EMPTY_CONTACT_ARGS = _empty_contact_args()
@@ -59,16 +59,27 @@ class Simulation:
     def __init__(self, model: Model, state: State, dt="auto", safety: float = DEFAULT_SAFETY,
                  force_dt: bool = False, check_every: int = 100, contacts="auto",
                  contact_margin: float | None = None, collision_groups=None, group_mask=None,
-                 rigid_contacts_per_vertex: float = RIGID_CONTACTS_PER_VERTEX):
+                 rigid_contacts_per_vertex: float = RIGID_CONTACTS_PER_VERTEX, rigid_contacts=None):
         """``contacts``: "auto" (a contact engine when the scene has two or more bodies with surface
         features), True or False. ``contact_margin`` is the Verlet distance [m] (default half the
         smallest surface radius); ``collision_groups``/``group_mask`` rule pairs out (see
         :func:`prism.contact.broadphase.sweep_and_prune`). ``rigid_contacts_per_vertex``: how many
         contacts of the stiffest kind each vertex of a rigid particle counts for in the critical time
         step estimate (see RIGID_CONTACTS_PER_VERTEX; a scene that knows its bodies touch through few
-        contacts may lower it)."""
+        contacts may lower it). ``rigid_contacts`` replaces that rule by a number of contacts per
+        rigid particle (one number, or one per particle with NaN for "use the per-vertex rule"), each
+        of its stiffest kind at the particle's largest lever arm (farthest surface node + its radius):
+        for a scene that measured how many contacts its bodies carry, e.g. with
+        :meth:`touching_contacts_per_particle` on a settled packing, plus headroom."""
         if not (np.isfinite(rigid_contacts_per_vertex) and rigid_contacts_per_vertex > 0):
             raise ValueError(f"rigid_contacts_per_vertex must be positive, got {rigid_contacts_per_vertex!r}")
+        per_particle = None
+        if rigid_contacts is not None:
+            per_particle = np.broadcast_to(np.asarray(rigid_contacts, dtype=np.float64),
+                                           (model.n_particles,)).copy()
+            given = per_particle[~np.isnan(per_particle)]
+            if np.any(~(np.isfinite(given) & (given > 0))):
+                raise ValueError("rigid_contacts must be positive numbers (or NaN: per-vertex rule)")
         model.validate()
         if state.pos.shape != (model.n_nodes, 3) or state.bond_broken.shape != (model.n_bonds,):
             raise ValueError("state does not match the model (node or bond counts differ)")
@@ -94,9 +105,24 @@ class Simulation:
             slaves = np.flatnonzero(model.node_master >= 0)
             if len(slaves):
                 arm = np.linalg.norm(model.node_body_offset[slaves], axis=1) + model.node_radius[slaves]
-                kr = k[slaves] * (rigid_contacts_per_vertex / CONTACTS_PER_NODE)
-                np.add.at(extra_t, model.node_master[slaves], 2.0 * kr)
-                np.add.at(extra_r, model.node_master[slaves], 2.0 * kr * arm ** 2)
+                masters = model.node_master[slaves]
+                counted = np.zeros(len(slaves), bool)
+                if per_particle is not None:
+                    c_body = per_particle[model.node_particle[masters]]
+                    counted = ~np.isnan(c_body)
+                    # the master's row: c contacts of the body's stiffest kind at its largest arm
+                    k_body = np.zeros(model.n_nodes)
+                    arm_body = np.zeros(model.n_nodes)
+                    np.maximum.at(k_body, masters, k[slaves] / CONTACTS_PER_NODE)
+                    np.maximum.at(arm_body, masters, arm)
+                    mm = np.unique(masters[counted])
+                    cb = per_particle[model.node_particle[mm]]
+                    extra_t[mm] += 2.0 * cb * k_body[mm]
+                    extra_r[mm] += 2.0 * cb * k_body[mm] * arm_body[mm] ** 2
+                rule = ~counted
+                kr = k[slaves[rule]] * (rigid_contacts_per_vertex / CONTACTS_PER_NODE)
+                np.add.at(extra_t, masters[rule], 2.0 * kr)
+                np.add.at(extra_r, masters[rule], 2.0 * kr * arm[rule] ** 2)
                 extra_t[slaves] = 0.0
                 extra_r[slaves] = 0.0
         self.critical = critical_time_step(model, extra_t, extra_r)
@@ -151,6 +177,20 @@ class Simulation:
                        m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
                        self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc,
                        m.node_master, self._plastic_args())
+
+    def touching_contacts_per_particle(self) -> np.ndarray:
+        """Number of contacts of each particle (n_particles,) that touched at the last force
+        evaluation (a contact between two particles counts for both)."""
+        m = self.model
+        out = np.zeros(m.n_particles, dtype=np.int64)
+        c = self.contacts
+        if c is None or not m.n_particles:
+            return out
+        t = c.touching()
+        for side in (0, 3):
+            p = m.node_particle[c.nodes[t, side]]
+            np.add.at(out, p[p >= 0], 1)
+        return out
 
     def _plastic_args(self):
         m, s = self.model, self.state

@@ -469,3 +469,41 @@ def test_contact_surface_with_a_step_at_a_junction_is_refused():
     sb.add_facet(*n)
     with pytest.raises(ValueError, match="one radius"):
         sb.build()
+
+
+def test_skipping_far_candidates_changes_nothing():
+    """The narrowphase skips a candidate while its gap at the last refresh exceeds its nodes'
+    displacement since (it cannot touch): the trajectory is bit for bit the one without the skip,
+    and the skip does apply to a good share of the candidates."""
+    runs = []
+    for skip in (True, False):
+        model, state = random_rock_scene(n=24, seed=3, friction=np.radians(30))
+        sim = Simulation(model, state, dt="auto")
+        eng = sim.contacts
+        if not skip:
+            plain = eng.refresh
+
+            def refresh(pos, plain=plain, eng=eng):
+                plain(pos)
+                eng.gap0[:] = -np.inf        # every candidate "could touch": full geometry
+            eng.refresh = refresh
+            eng.gap0[:] = -np.inf
+        skipped = []
+        for _ in range(50):
+            sim.run(n_steps=200)
+            if skip and eng.n_cand:
+                t = eng.topology
+                d = np.linalg.norm(sim.state.pos - eng.ref_pos, axis=1)
+                reach = np.zeros(eng.n_cand)
+                for k, (kind, fa, fb) in enumerate(eng.cand[:eng.n_cand, :3]):
+                    for side, f in ((("v", "v", "e", "v", "f", "e")[kind], fa), (("v", "e", "v", "f", "v", "e")[kind], fb)):
+                        nodes = {"v": lambda f: [t.vert_node[f]], "e": lambda f: t.edge_nodes[f],
+                                 "f": lambda f: t.face_nodes[f]}[side](f)
+                        reach[k] += d[nodes].max()
+                skipped.append(np.mean(eng.gap0[:eng.n_cand] > reach))
+        assert eng.refreshes > 3
+        runs.append((sim.state.pos.copy(), sim.state.angmom.copy(), sim.energies()["dissipated"]))
+        if skip:
+            assert np.mean(skipped) > 0.2
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2] == runs[1][2] > 0

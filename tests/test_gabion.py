@@ -149,3 +149,16 @@ def test_deformation_moves_toward_the_full_scene_as_the_resolution_increases(qui
     d = [deformation_after(r, t) for r in (quick_impact, mid, full)]
     assert all(0.01 < x < 0.3 for x in d), d
     assert abs(d[1] - d[2]) < abs(d[0] - d[2]), d
+
+
+def test_deformation_after_interpolates_and_accepts_the_last_half_step():
+    """The impact stops within half a step of ``impact_time`` after contact, so the last sample can
+    lie just before it (the full benchmark's paper-dt run ended 1e-13 s short of 0.05 s)."""
+    r = {"contact_time": 0.001, "dt": 1e-7,
+         "series": {"time": [0.0, 0.001, 0.011, 0.051 - 4e-8], "deformation": [0.0, 0.0, 0.01, 0.05]}}
+    assert deformation_after(r, 0.005) == pytest.approx(0.005)
+    assert deformation_after(r, 0.05) == 0.05
+    with pytest.raises(ValueError, match="outside"):
+        deformation_after(r, 0.05 + 2e-7)
+    with pytest.raises(ValueError, match="outside"):
+        deformation_after(r, -0.002)

@@ -107,3 +107,52 @@ def test_rigid_and_deformable_rocks_collide_with_exact_momentum():
     assert touched > 0
     np.testing.assert_allclose(sim.linear_momentum(), P0, rtol=0, atol=1e-11 * np.abs(P0).max())
     np.testing.assert_allclose(sim.angular_momentum(), L0, rtol=0, atol=1e-11 * np.abs(L0).max() + 1e-12)
+
+
+def _two_cubes_on_ground():
+    """Two rigid cubes, one resting on the ground and one on it (flat, 0.5 mm overlaps)."""
+    sb = SceneBuilder(gravity=(0, 0, -9.81))
+    m = sb.add_material(Material("rock", young=1e8, density=2500.0, shear_ratio=0.5))
+    sb.add_fixed_box((0, 0, -0.05), (2.0, 2.0, 0.1), m, 0.01)
+    part = build_particle(cube_points(0.2), 2500.0, 0.01)
+    sb.add_particle(part, m, rigid=True, position=(0.0, 0.0, 0.12 - 5e-4))
+    sb.add_particle(part, m, rigid=True, position=(0.03, 0.0, 0.34 - 1e-3))
+    return sb.build()
+
+
+def test_rigid_contacts_per_body_sets_the_time_step():
+    """``rigid_contacts=C``: a rigid particle's row of the critical estimate is C contacts of its
+    stiffest kind at its largest lever arm; checked against the bound computed by hand."""
+    model, state = _two_cubes_on_ground()
+    sim = Simulation(model, state.copy(), dt="auto", rigid_contacts=12.0)
+    kn = 1e8 * 0.01                        # 2·E r·E r/(E r + E r), one material and radius
+    k = max(kn, 0.5 * kn)
+    c = model.particle_centroid_node
+    arm = np.linalg.norm(model.node_body_offset[model.particle_node_indices(0)], axis=1).max() + 0.01
+    m, I = model.node_mass[c[0]], model.node_inertia[c[0]].min()
+    rows = max(2 * 12 * k / m, 2 * 12 * k * arm ** 2 / I)
+    assert sim.critical.dt_crit == pytest.approx(2 / np.sqrt(rows), rel=1e-12)
+    assert sim.critical.node in c and sim.critical.dof == "rotation"
+    # NaN for a particle keeps the per-vertex rule there; all NaN is the default estimate
+    default = Simulation(model, state.copy(), dt="auto").critical.dt_crit
+    assert Simulation(model, state.copy(), dt="auto", rigid_contacts=[np.nan, np.nan]).critical.dt_crit == default
+    mixed = Simulation(model, state.copy(), dt="auto", rigid_contacts=[12.0, np.nan]).critical
+    assert mixed.dt_crit == pytest.approx(default, rel=1e-12) and mixed.node == c[1]
+    assert default < sim.critical.dt_crit          # 8 per vertex of a cube: 64 contacts
+    for bad in (0.0, -1.0, np.inf, [1.0, 2.0, 3.0]):
+        with pytest.raises(ValueError):
+            Simulation(model, state.copy(), dt="auto", rigid_contacts=bad)
+
+
+def test_touching_contacts_are_counted_per_particle():
+    model, state = _two_cubes_on_ground()
+    sim = Simulation(model, state, dt="auto")
+    c = sim.contacts
+    t = c.touching()
+    body = c.topology.node_body
+    ground = body[c.nodes[t, 0]] == body[0]      # the box's nodes come first: body of node 0
+    counts = sim.touching_contacts_per_particle()
+    n_ground = int(ground.sum())
+    n_between = len(t) - n_ground
+    assert n_ground >= 4 and n_between >= 4          # both flat faces: a manifold of corner contacts
+    assert counts.tolist() == [n_ground + n_between, n_between]

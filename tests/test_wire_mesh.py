@@ -373,6 +373,13 @@ def test_add_wire_net_hand_masses_and_overrides():
         _scene(net, mass="spheres")
     with pytest.raises(ValueError, match="out of range"):
         _scene(net, fixed_nodes=[7])
+    # a held net as a contact surface only: connections, no bonds; a free node is refused
+    sb, _ = _scene(net, fixed_nodes=np.ones(net.n_nodes, bool), bonds=False)
+    model, _ = sb.build()
+    assert model.n_bonds == 0 and len(model.connection_nodes) == net.n_segments
+    assert (model.node_fixed > 0).all()
+    with pytest.raises(ValueError, match="every net node fixed"):
+        _scene(net, fixed_nodes=[0, 1, 2], bonds=False)
     with pytest.raises(ValueError, match="radius"):
         _scene(net, radius=0.0)
 

@@ -152,11 +152,12 @@ def _select(ptr, lst, fbox, bdy, other_box, other, out):
 @njit(**_NJ_NO_NRT)
 def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
                        body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand,
-                       pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes, margin):
+                       pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0):
     """Candidate feature pairs of the body pairs: rows (kind, feature of A, feature of B, A, B).
 
     A pair is kept when the features' enlarged boxes overlap and the lower bound of their gap
-    (:func:`prism.contact.narrowphase.core_gap`) is below the margin.
+    (:func:`prism.contact.narrowphase.core_gap`) is below the margin; ``gap0`` receives that gap
+    (the narrowphase skips the pair while the nodes' displacements since cannot have closed it).
 
     ``scratch`` is an int64 work array at least as long as the largest body's feature count × 6.
     Returns the number of candidates written, or −(needed) if ``cand`` is too short.
@@ -196,9 +197,12 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
                 x = la[i]
                 for j in range(nb):
                     y = lb[j]
-                    if _overlap(boxa, x, boxb, y) and core_gap(kind, x, y, pos, node_radius, vert_node,
-                                                              edge_nodes, edge_radius, face_nodes) < margin:
+                    if not _overlap(boxa, x, boxb, y):
+                        continue
+                    g = core_gap(kind, x, y, pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes)
+                    if g < margin:
                         if m < cap:
+                            gap0[m] = g
                             cand[m, 0] = kind
                             cand[m, 1] = x
                             cand[m, 2] = y

@@ -142,6 +142,7 @@ class ContactEngine:
         self.n_cand = 0
         self.n_pairs = 0
         self.ref_pos = pos.copy()
+        self.node_disp = np.zeros(len(pos))     # per-step work array: |x − x(last refresh)|
         self.refreshes = 0
         self.refresh(pos)
 
@@ -159,6 +160,7 @@ class ContactEngine:
         self.nodes = np.zeros((cap, 6), dtype=np.int64)
         self.weights = np.zeros((cap, 6))
         self.geo = np.zeros((cap, 7))      # normal, contact point, weight
+        self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
 
     @property
     def half_margin(self) -> float:
@@ -181,15 +183,17 @@ class ContactEngine:
         old = (self.cand, self.n_cand, self.shear, self.active, self.point)
         cap = len(self.cand)
         new_cand = np.zeros((cap, 5), dtype=np.int64)
+        new_gap0 = np.zeros(cap)
         while True:
             n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
                                    t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
                                    self.fbox, self.scratch, new_cand, pos, self.node_radius, t.vert_node,
-                                   t.edge_nodes, t.edge_radius, t.face_nodes, self.margin)
+                                   t.edge_nodes, t.edge_radius, t.face_nodes, self.margin, new_gap0)
             if n >= 0:
                 break
             cap = 2 * -n
             new_cand = np.zeros((cap, 5), dtype=np.int64)
+            new_gap0 = np.zeros(cap)
         if cap != len(self.cand):
             self._alloc(cap)
         shear = np.zeros((cap, 3))
@@ -197,7 +201,7 @@ class ContactEngine:
         point = np.zeros((cap, 3))
         _transfer(old[0], old[1], new_cand, n, max(t.n_bodies, 1), self.n_features, old[2], old[3],
                   old[4], shear, active, point)
-        self.cand, self.shear, self.active, self.point = new_cand, shear, active, point
+        self.cand, self.shear, self.active, self.point, self.gap0 = new_cand, shear, active, point, new_gap0
         self.n_cand = n
         _physics_all(n, new_cand, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, self.node_radius,
                      self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
@@ -213,7 +217,8 @@ class ContactEngine:
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
-                t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge)
+                t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
+                self.gap0, self.node_disp)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

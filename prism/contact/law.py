@@ -69,6 +69,16 @@ def _feature_node_radius(ftype, f, vert_node, edge_nodes, edge_radius, face_node
     return i, node_radius[i]
 
 
+@njit(inline="always", **_NJ)
+def _feature_disp(ftype, f, node_disp, vert_node, edge_nodes, face_nodes):
+    """Largest displacement since the last refresh of the nodes of a feature."""
+    if ftype == 0:
+        return node_disp[vert_node[f]]
+    if ftype == 1:
+        return max(node_disp[edge_nodes[f, 0]], node_disp[edge_nodes[f, 1]])
+    return max(node_disp[face_nodes[f, 0]], node_disp[face_nodes[f, 1]], node_disp[face_nodes[f, 2]])
+
+
 @njit(**_NJ)
 def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes, node_radius,
                     node_material, mat_young, mat_shear_ratio, mat_friction, mat_restitution,
@@ -144,16 +154,32 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                    edge_inward, face_normal,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
-                   c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction, force, torque, acc):
+                   c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
+                   force, torque, acc):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
     slip) is added to ``acc[1]``. ``c_active``, ``c_shear`` and ``c_point`` carry the history.
+
+    A candidate whose core gap at the last refresh (``c_gap0``, positions ``ref_pos``) exceeds the
+    largest displacement since of any node of its two features is skipped without its geometry:
+    every point of a connection or pfacet core is a convex combination of its nodes, so it has
+    moved at most as far as the farthest of them, and the gap cannot have closed. ``node_disp`` is
+    a work array (one entry per node).
     """
     # pass 1: geometry of every candidate (the region tests read this step's surface frames)
     surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inward, face_normal)
+    for i in range(pos.shape[0]):
+        node_disp[i] = math.sqrt((pos[i, 0] - ref_pos[i, 0]) ** 2 + (pos[i, 1] - ref_pos[i, 1]) ** 2
+                                 + (pos[i, 2] - ref_pos[i, 2]) ** 2)
     n_touch = 0
     for c in range(n_cand):
+        kind = cand[c, 0]
+        reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                 + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
+        if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:       # (a rounding allowance)
+            c_overlap[c] = 0.0
+            continue
         ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
             cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
             vert_nbr_edge, vert_wire,

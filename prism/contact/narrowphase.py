@@ -341,6 +341,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         e1 = edge_nodes[e, 1]
         t, qx, qy, qz, d2 = _pt_seg(px, py, pz, pos[e0, 0], pos[e0, 1], pos[e0, 2],
                                     pos[e1, 0], pos[e1, 1], pos[e1, 2])
+        rv = node_radius[iv]
+        re = edge_radius[e]
+        if d2 > (rv + re) * (rv + re) * (1.0 + 1e-12):      # out of reach: skip the weight's tests
+            return _miss()
         # an edge crossing one of v's edges near v is one contact, the edge–edge one
         weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
                                edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz)

@@ -76,7 +76,8 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[3], cargs[30], cargs[29], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
                                cargs[10], cargs[26], cargs[27], cargs[28], n_cand, cargs[11], cargs[12],
                                cargs[13], cargs[14], cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
-                               cargs[21], cargs[22], cargs[23], cargs[25], node_master, dt, friction,
+                               cargs[21], cargs[22], cargs[23], cargs[31], cargs[32], cargs[24], cargs[25],
+                               node_master, dt, friction,
                                force, torque, acc)
         energy[4] = e
         energy[5] = nt
@@ -100,12 +101,22 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel):
-    """Surface nodes of rigid particles follow their master: position, orientation, velocity."""
+    """Surface nodes of rigid particles follow their master: position, orientation, velocity.
+
+    The master's angular velocity is computed once for a run of consecutive slaves of one master
+    (the scene builder adds a particle's nodes together), not once per slave."""
+    last = -1
+    wx = wy = wz = 0.0
     for i in range(node_master.shape[0]):
         m = node_master[i]
         if m < 0:
             continue
         q = quat[m]
+        if m != last:
+            bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[m, 0], angmom[m, 1], angmom[m, 2])
+            wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[m, 0], by / inertia[m, 1],
+                                    bz / inertia[m, 2])
+            last = m
         ox, oy, oz = rotate_xyz(q[0], q[1], q[2], q[3], offset[i, 0], offset[i, 1], offset[i, 2])
         pos[i, 0] = pos[m, 0] + ox
         pos[i, 1] = pos[m, 1] + oy
@@ -115,9 +126,6 @@ def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel):
         quat[i, 1] = q[0] * r[1] + q[1] * r[0] + q[2] * r[3] - q[3] * r[2]
         quat[i, 2] = q[0] * r[2] - q[1] * r[3] + q[2] * r[0] + q[3] * r[1]
         quat[i, 3] = q[0] * r[3] + q[1] * r[2] - q[2] * r[1] + q[3] * r[0]
-        bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[m, 0], angmom[m, 1], angmom[m, 2])
-        wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[m, 0], by / inertia[m, 1],
-                                bz / inertia[m, 2])
         vel[i, 0] = vel[m, 0] + wy * oz - wz * oy
         vel[i, 1] = vel[m, 1] + wz * ox - wx * oz
         vel[i, 2] = vel[m, 2] + wx * oy - wy * ox

@@ -68,9 +68,16 @@ PAPER = {"max_horizontal_deformation_m": 0.154, "time_after_impact_s": 0.05, "dt
 #: contacts each vertex of a rigid stone counts for in the deposition stage's time step estimate: a
 #: stone of 10–14 vertices settling in the pile touches a few neighbours through a few feature
 #: contacts each, so its vertex count over-states its contacts (a blow-up would still be caught and
-#: reported). The settle and impact stages keep the default of :mod:`prism.simulation` (8): at 0.5
-#: the quick impact's energy balance was off by 23 % (dt 3.3e-6 s), at 8 it closes (see the tests)
+#: reported). Not for the settle and impact stages: at 0.5 the quick impact's energy balance was off
+#: by 23 % (dt 3.3e-6 s); they count the contacts the stones carry instead (below)
 STONE_CONTACTS_PER_VERTEX = 0.5
+#: the settle and impact stages' time step estimate instead counts, for every stone, this many times
+#: the largest number of contacts any stone carries in the packed fill (measured at the start of the
+#: settle stage), each of the stiffest kind at the stone's largest lever arm: the packing does not
+#: change its neighbours under the impact, and the headroom covers contacts added by it
+STONE_CONTACT_HEADROOM = 2.0
+#: ... but never fewer contacts per stone than this
+MIN_STONE_CONTACTS = 8
 MAX_FILL_BATCHES = 12
 #: the released scene (basket, fill, ground) may start with at most this fraction of the boulder's
 #: kinetic energy stored in contacts; more means overlapping parts, and the run is refused
@@ -363,7 +370,8 @@ def run_fill(s: GabionSetup, progress: bool = False, save: str | None = None) ->
         sb = SceneBuilder(gravity=(0.0, 0.0, -9.81), local_damping=s.fill_damping)
         mats = _materials(sb, s, fill=True)
         _add_ground(sb, s, mats, net)
-        sb.add_wire_net(net, mats["wire"], fixed_nodes=np.ones(net.n_nodes, bool))
+        # the basket is held during deposition: its wires are a contact surface only, no bonds
+        sb.add_wire_net(net, mats["wire"], fixed_nodes=np.ones(net.n_nodes, bool), bonds=False)
         _hopper(sb, s, mats, max(top - s.height, 0.0) + 0.5)
         _add_stones(sb, stones[:placed], mats, *poses)
         _add_stones(sb, stones[placed:placed + n_new], mats, c_new, q_new)
@@ -477,9 +485,10 @@ def _group_kinetic(model, state, nodes) -> float:
 
 def deformation_after(result: dict, t_after: float) -> float:
     """Front-face deformation [m] ``t_after`` seconds after the first contact, linearly interpolated
-    in the sampled series of a :func:`run_gabion` result."""
+    in the sampled series of a :func:`run_gabion` result (the run ends within half a step of
+    ``impact_time`` after contact: up to one step past the last sample counts as the last sample)."""
     t = np.asarray(result["series"]["time"]) - result["contact_time"]
-    if not t[0] <= t_after <= t[-1]:
+    if not t[0] <= t_after <= t[-1] + result["dt"]:
         raise ValueError(f"{t_after} s after contact is outside the sampled series ({t[0]:.4g} to {t[-1]:.4g} s)")
     return float(np.interp(t_after, t, result["series"]["deformation"]))
 
@@ -492,7 +501,14 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     t_wall = time.perf_counter()
     # stage 2: release the basket, close the lid, settle
     m_s, st_s, info_s = _impact_parts(s, fill, with_boulder=False)
-    sim = Simulation(m_s, st_s, dt="auto")
+    sim = Simulation(m_s, st_s.copy(), dt="auto")
+    # the stones' time step estimate from the contacts they carry in the packing
+    n_st = info_s["n_stones"]
+    carried = sim.touching_contacts_per_particle()[:n_st]
+    stone_contacts = float(max(STONE_CONTACT_HEADROOM * carried.max(initial=0), MIN_STONE_CONTACTS))
+    rigid_contacts = np.full(m_s.n_particles, np.nan)
+    rigid_contacts[:n_st] = stone_contacts
+    sim = Simulation(m_s, st_s, dt="auto", rigid_contacts=rigid_contacts)
     u_start = sim.energies()["contact_elastic"]
     if u_start > START_ENERGY_LIMIT * 0.5 * s.boulder_mass * s.boulder_speed ** 2:
         deepest = float(sim.contacts.overlap[:sim.contacts.n_cand].max())
@@ -500,7 +516,8 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                          f"energy (deepest overlap {deepest:.3g} m), more than {100 * START_ENERGY_LIMIT:g} % "
                          f"of the boulder's kinetic energy: the parts overlap; refill with these parameters")
     _progress(f"gabion settle: basket {info_s['net'].n_nodes} nodes / {len(info_s['basket_bonds'])} wires, "
-              f"{fill['n_stones']} stones, dt = {sim.dt:.3g} s, {s.settle_time} s", progress)
+              f"{fill['n_stones']} stones (at most {int(carried.max(initial=0))} contacts on a stone; the "
+              f"time step counts {stone_contacts:g}), dt = {sim.dt:.3g} s, {s.settle_time} s", progress)
     t_settle = time.perf_counter()
     if s.settle_time > 0:
         sim.run(duration=s.settle_time, chunk=2000, progress=progress)
@@ -515,7 +532,9 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     nb0 = m_s.n_bonds
     for name in ("bond_broken", "bond_plastic_elongation", "bond_plastic_path", "bond_axial_force"):
         getattr(state, name)[:nb0] = getattr(settled, name)
-    sim = Simulation(model, state, dt=s.dt, force_dt=force_dt)
+    rigid_contacts = np.full(model.n_particles, np.nan)
+    rigid_contacts[:n_st] = stone_contacts          # the boulder keeps the per-vertex rule
+    sim = Simulation(model, state, dt=s.dt, force_dt=force_dt, rigid_contacts=rigid_contacts)
     boulder_nodes = model.particle_node_indices(info["boulder"])
     bm = int(model.particle_centroid_node[info["boulder"]])
     stone_nodes = np.concatenate([model.particle_node_indices(k) for k in range(info["n_stones"])]) \
@@ -600,6 +619,8 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
         "scene": "gabion", "setup": {k: (dataclasses.asdict(v) if isinstance(v, WireMaterial) else v)
                                      for k, v in dataclasses.asdict(s).items()},
         "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit, "steps": st.step,
+        "dt_limit": str(sim.critical), "max_stone_contacts_in_fill": int(carried.max(initial=0)),
+        "stone_contacts_in_dt_estimate": stone_contacts,
         "n_nodes": model.n_nodes, "n_bonds": model.n_bonds, "basket_nodes": int(len(wire_nodes)),
         "basket_wires": int(len(bonds)), "front_nodes": int(len(front)),
         "n_stones": info["n_stones"], "stone_mass": fill["stone_mass"], "porosity": fill["porosity"],
