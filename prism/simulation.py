@@ -180,15 +180,20 @@ class Simulation:
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force
-        evaluation (a contact between two particles counts for both)."""
+        evaluation (a contact between two particles counts for both; read from the candidates'
+        body columns and touching flags, which a refresh keeps in step)."""
         m = self.model
         out = np.zeros(m.n_particles, dtype=np.int64)
         c = self.contacts
         if c is None or not m.n_particles:
             return out
+        nb = c.topology.node_body
+        body_particle = np.full(c.topology.n_bodies, -1, dtype=np.int64)
+        on = nb >= 0
+        body_particle[nb[on]] = m.node_particle[on]
         t = c.touching()
-        for side in (0, 3):
-            p = m.node_particle[c.nodes[t, side]]
+        for col in (3, 4):
+            p = body_particle[c.cand[t, col]]
             np.add.at(out, p[p >= 0], 1)
         return out
 
