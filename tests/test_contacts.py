@@ -471,6 +471,20 @@ def test_contact_surface_with_a_step_at_a_junction_is_refused():
         sb.build()
 
 
+#: feature type (0 vertex, 1 edge, 2 face) of each side of the pair kinds VV, VE, EV, VF, FV, EE
+_SIDE_A = np.array([0, 0, 1, 0, 2, 1])
+_SIDE_B = np.array([0, 1, 0, 2, 0, 1])
+
+
+def _feature_reach(t, d, ftype, f):
+    """Largest displacement ``d`` of the nodes of each feature (type ``ftype``, index ``f``)."""
+    out = np.zeros(len(f))
+    for k, nodes in enumerate((t.vert_node[:, None], t.edge_nodes, t.face_nodes)):
+        m = ftype == k
+        out[m] = d[nodes[f[m]]].max(axis=1)
+    return out
+
+
 def test_skipping_far_candidates_changes_nothing():
     """The narrowphase skips a candidate while its gap at the last refresh exceeds its nodes'
     displacement since (it cannot touch): the trajectory is bit for bit the one without the skip,
@@ -492,14 +506,10 @@ def test_skipping_far_candidates_changes_nothing():
         for _ in range(50):
             sim.run(n_steps=200)
             if skip and eng.n_cand:
-                t = eng.topology
                 d = np.linalg.norm(sim.state.pos - eng.ref_pos, axis=1)
-                reach = np.zeros(eng.n_cand)
-                for k, (kind, fa, fb) in enumerate(eng.cand[:eng.n_cand, :3]):
-                    for side, f in ((("v", "v", "e", "v", "f", "e")[kind], fa), (("v", "e", "v", "f", "v", "e")[kind], fb)):
-                        nodes = {"v": lambda f: [t.vert_node[f]], "e": lambda f: t.edge_nodes[f],
-                                 "f": lambda f: t.face_nodes[f]}[side](f)
-                        reach[k] += d[nodes].max()
+                kind, fa, fb = eng.cand[:eng.n_cand, :3].T
+                reach = (_feature_reach(eng.topology, d, _SIDE_A[kind], fa)
+                         + _feature_reach(eng.topology, d, _SIDE_B[kind], fb))
                 skipped.append(np.mean(eng.gap0[:eng.n_cand] > reach))
         assert eng.refreshes > 3
         runs.append((sim.state.pos.copy(), sim.state.angmom.copy(), sim.energies()["dissipated"]))
