@@ -16,7 +16,7 @@ import numpy as np
 from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
                                  compute_forces, gravity_potential, kinetic_energies)
-from .integrate.timestep import DEFAULT_SAFETY, critical_time_step
+from .integrate.timestep import DEFAULT_SAFETY, critical_time_step, rigid_contact_compliance
 from .model import Model
 from .state import State
 
@@ -68,9 +68,12 @@ class Simulation:
         step estimate (see RIGID_CONTACTS_PER_VERTEX; a scene that knows its bodies touch through few
         contacts may lower it). ``rigid_contacts`` replaces that rule by a number of contacts per
         rigid particle (one number, or one per particle with NaN for "use the per-vertex rule"), each
-        of its stiffest kind at the particle's largest lever arm (farthest surface node + its radius):
-        for a scene that measured how many contacts its bodies carry, e.g. with
-        :meth:`touching_contacts_per_particle` on a settled packing, plus headroom."""
+        of its stiffest kind, at the worst point and direction of its surface with translation and
+        rotation coupled (:func:`prism.integrate.timestep.rigid_contact_compliance`): for a scene
+        that measured how many contacts its bodies carry, e.g. with
+        :meth:`touching_contacts_per_particle` on a settled packing, plus headroom. (The per-vertex
+        rule keeps separate translational and rotational rows, each vertex's contacts at its arm
+        ``|offset| + radius`` over the smallest moment.)"""
         if not (np.isfinite(rigid_contacts_per_vertex) and rigid_contacts_per_vertex > 0):
             raise ValueError(f"rigid_contacts_per_vertex must be positive, got {rigid_contacts_per_vertex!r}")
         per_particle = None
@@ -91,7 +94,7 @@ class Simulation:
                                    group_mask=group_mask, vel=state.vel)
             if contacts is True or engine.topology.n_bodies >= 2:
                 self.contacts = engine
-        extra_t = extra_r = None
+        extra_t = extra_r = body_rows = None
         if self.contacts is not None:
             # contact stiffness estimate: up to CONTACTS_PER_NODE contacts of the stiffest kind on a node;
             # friction acts at the node radius, so it also loads the node's rotation
@@ -110,22 +113,26 @@ class Simulation:
                 if per_particle is not None:
                     c_body = per_particle[model.node_particle[masters]]
                     counted = ~np.isnan(c_body)
-                    # the master's row: c contacts of the body's stiffest kind at its largest arm
+                    # the master's row: c contacts of the body's stiffest kind, each at the worst
+                    # point and direction of its surface, translation and rotation coupled
                     k_body = np.zeros(model.n_nodes)
-                    arm_body = np.zeros(model.n_nodes)
-                    np.maximum.at(k_body, masters, k[slaves] / CONTACTS_PER_NODE)
-                    np.maximum.at(arm_body, masters, arm)
-                    mm = np.unique(masters[counted])
+                    g_body = np.zeros(model.n_nodes)
+                    s_c, m_c = slaves[counted], masters[counted]
+                    g = rigid_contact_compliance(model.node_body_offset[s_c], model.node_radius[s_c],
+                                                 model.node_inertia[m_c], model.node_mass[m_c])
+                    np.maximum.at(k_body, m_c, k[s_c] / CONTACTS_PER_NODE)
+                    np.maximum.at(g_body, m_c, g)
+                    mm = np.unique(m_c)
                     cb = per_particle[model.node_particle[mm]]
-                    extra_t[mm] += 2.0 * cb * k_body[mm]
-                    extra_r[mm] += 2.0 * cb * k_body[mm] * arm_body[mm] ** 2
+                    body_rows = np.zeros(model.n_nodes)
+                    body_rows[mm] = 2.0 * cb * k_body[mm] * g_body[mm]
                 rule = ~counted
                 kr = k[slaves[rule]] * (rigid_contacts_per_vertex / CONTACTS_PER_NODE)
                 np.add.at(extra_t, masters[rule], 2.0 * kr)
                 np.add.at(extra_r, masters[rule], 2.0 * kr * arm[rule] ** 2)
                 extra_t[slaves] = 0.0
                 extra_r[slaves] = 0.0
-        self.critical = critical_time_step(model, extra_t, extra_r)
+        self.critical = critical_time_step(model, extra_t, extra_r, body_rows)
         if isinstance(dt, str):
             if dt != "auto":
                 raise ValueError(f"dt must be a number of seconds or 'auto', got {dt!r}")

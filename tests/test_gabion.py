@@ -96,6 +96,29 @@ def test_cli_quick_json_from_saved_fill(quick_fill, tmp_path):
     assert h.returncode == 0 and "--save-fill" in h.stdout
 
 
+def test_impact_from_a_saved_settled_state_is_the_same_run(quick_fill, tmp_path):
+    """An impact restarted from a saved settled state (``save_settled`` / :func:`load_settled`) is bit
+    for bit the run that settles first; a state settled with other parameters, or without the fill
+    it was settled from, is refused."""
+    s = dataclasses.replace(QUICK, impact_time=1e-3)
+    path = tmp_path / "settled.h5"
+    first = run_gabion(s, fill=quick_fill[0], save_settled=str(path))
+    settled = gabion.load_settled(str(path), s, quick_fill[0])
+    again = run_gabion(s, fill=quick_fill[0], settled=settled)
+    assert again["settle_loaded"] and not first["settle_loaded"]
+    assert again["steps"] == first["steps"] and again["dt"] == first["dt"]
+    for k in ("deformation", "boulder_x", "contact_force", "balance"):
+        np.testing.assert_array_equal(again["series"][k], first["series"][k])
+    assert again["max_stone_contacts_in_fill"] == first["max_stone_contacts_in_fill"]
+    with pytest.raises(ValueError, match="other parameters"):
+        gabion.load_settled(str(path), dataclasses.replace(s, settle_damping=0.3), quick_fill[0])
+    with pytest.raises(ValueError, match="not a settled"):
+        gabion.load_settled(str(quick_fill[1]), s, quick_fill[0])
+    p = subprocess.run([sys.executable, "-m", "prism.scenes.gabion", "--quick", "--settled", str(path)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 2 and "--fill" in p.stderr
+
+
 def test_every_command_line_option_reaches_the_setup():
     """Each scene option parses and lands in the GabionSetup field it names (no stale option)."""
     a = gabion.parser().parse_args(["--quick", "--mesh", "hexagonal", "--seed", "7", "--fill-settle-time", "0.05",

@@ -122,7 +122,9 @@ def _two_cubes_on_ground():
 
 def test_rigid_contacts_per_body_sets_the_time_step():
     """``rigid_contacts=C``: a rigid particle's row of the critical estimate is C contacts of its
-    stiffest kind at its largest lever arm; checked against the bound computed by hand."""
+    stiffest kind at the worst point of its surface, translation and rotation coupled; checked against
+    the bound computed by hand (a cube's moments are equal: the worst lever arm is its farthest
+    node's distance plus the node radius)."""
     model, state = _two_cubes_on_ground()
     sim = Simulation(model, state.copy(), dt="auto", rigid_contacts=12.0)
     kn = 1e8 * 0.01                        # 2·E r·E r/(E r + E r), one material and radius
@@ -130,9 +132,9 @@ def test_rigid_contacts_per_body_sets_the_time_step():
     c = model.particle_centroid_node
     arm = np.linalg.norm(model.node_body_offset[model.particle_node_indices(0)], axis=1).max() + 0.01
     m, I = model.node_mass[c[0]], model.node_inertia[c[0]].min()
-    rows = max(2 * 12 * k / m, 2 * 12 * k * arm ** 2 / I)
+    rows = 2 * 12 * k * (1 / m + arm ** 2 / I)
     assert sim.critical.dt_crit == pytest.approx(2 / np.sqrt(rows), rel=1e-12)
-    assert sim.critical.node in c and sim.critical.dof == "rotation"
+    assert sim.critical.node in c and sim.critical.dof == "rigid body"
     # NaN for a particle keeps the per-vertex rule there; all NaN is the default estimate
     default = Simulation(model, state.copy(), dt="auto").critical.dt_crit
     assert Simulation(model, state.copy(), dt="auto", rigid_contacts=[np.nan, np.nan]).critical.dt_crit == default
@@ -156,3 +158,38 @@ def test_touching_contacts_are_counted_per_particle():
     n_between = len(t) - n_ground
     assert n_ground >= 4 and n_between >= 4          # both flat faces: a manifold of corner contacts
     assert counts.tolist() == [n_ground + n_between, n_between]
+
+
+def test_rigid_contact_compliance_bounds_every_surface_point_and_direction():
+    """The compliance bound 1/M + max (p×d)ᵀI⁻¹(p×d) of a rigid body's rounded surface nodes, against
+    dense sampling of points on the node spheres and inside the body's hull and of directions: never
+    exceeded, and reached to 1e-3 on the node spheres (the bound is tight for a point node)."""
+    from prism.integrate.timestep import rigid_contact_compliance
+    rng = np.random.default_rng(3)
+    inertia = np.array([0.02, 0.5, 0.9])            # an elongated body: its long axis is x
+    mass = 3.0
+    verts = rng.normal(size=(12, 3)) * np.array([0.6, 0.15, 0.1])
+    radius = 0.02
+    g = rigid_contact_compliance(verts, np.full(12, radius), np.tile(inertia, (12, 1)), np.full(12, mass))
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+
+    def sampled(p):          # max over the sampled directions, for each point p
+        pd = np.cross(p[:, None, :], d[None, :, :])
+        return 1 / mass + np.einsum("pdk,k,pdk->pd", pd, 1 / inertia, pd).max(axis=1)
+
+    e = rng.normal(size=(300, 3))
+    e /= np.linalg.norm(e, axis=1)[:, None]
+    for k in range(12):
+        on_sphere = sampled(verts[k] + radius * e)
+        assert on_sphere.max() <= g[k] * (1 + 1e-12)
+        assert sampled(verts[k:k + 1])[0] <= g[k]
+    point = rigid_contact_compliance(verts, np.zeros(12), np.tile(inertia, (12, 1)), np.full(12, mass))
+    np.testing.assert_allclose(sampled(verts), point, rtol=1e-3)
+    # inside the hull (convex combinations of the rounded nodes): below the largest node value
+    w = rng.dirichlet(np.ones(12), size=2000)
+    inner = w @ verts + radius * e[rng.integers(0, 300, 2000)]
+    assert sampled(inner).max() <= g.max()
+    # the long axis: rotation about x is not charged the far vertices' lever arm
+    arm = np.linalg.norm(verts, axis=1) + radius
+    assert g.max() < 1 / mass + arm.max() ** 2 / inertia.min()

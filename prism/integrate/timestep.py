@@ -10,6 +10,13 @@ are bounded by ``kt = max(kn, ks)`` (translation–translation), ``kθ = max(kr,
 (rotation–rotation, the shear force acting at the midpoint adds ``ks·L²/4``) and ``ks·L/2``
 (translation–rotation coupling). A node row gets its own block over its own mass plus each coupled
 block over ``√(mass_i · mass_j)``; fixed degrees of freedom are eliminated.
+
+A rigid body's contacts can also be given as one row per body (``extra_body_rows``, rad²/s², added to
+the body's node row): a spring of stiffness k acting at a point p of the body (relative to its centre
+of mass) along a unit direction d loads the body's six degrees of freedom by
+``k · (1/M + (p×d)ᵀ I⁻¹ (p×d))`` (translation and rotation coupled; I⁻¹ in the body frame).
+:func:`rigid_contact_compliance` bounds the bracket over every point of a rounded surface node and
+every direction.
 """
 from __future__ import annotations
 
@@ -19,7 +26,7 @@ import numpy as np
 
 from ..model import FIX_ROTATION, FIX_TRANSLATION, Model
 
-__all__ = ["CriticalStep", "critical_time_step", "DEFAULT_SAFETY"]
+__all__ = ["CriticalStep", "critical_time_step", "rigid_contact_compliance", "DEFAULT_SAFETY"]
 
 #: ``dt="auto"`` uses DEFAULT_SAFETY × the critical estimate
 DEFAULT_SAFETY = 0.8
@@ -29,7 +36,7 @@ DEFAULT_SAFETY = 0.8
 class CriticalStep:
     dt_crit: float        #: critical time step estimate [s] (a lower bound of the true one)
     node: int             #: the node whose row limits it (-1: nothing limits it)
-    dof: str              #: "translation" or "rotation"
+    dof: str              #: "translation", "rotation" or "rigid body" (a rigid body's contact row)
     omega_max: float      #: bound on the highest angular frequency [rad/s]
 
     def __str__(self):
@@ -69,14 +76,41 @@ def _rows(model: Model, extra_translational=None, extra_rotational=None):
     return row_t, row_r
 
 
+def rigid_contact_compliance(offset, radius, inertia, mass) -> np.ndarray:
+    """Bound on ``1/M + (p×d)ᵀ I⁻¹ (p×d)`` [1/kg] over the points p of a rigid body's surface node
+    (a sphere of ``radius`` centred at ``offset`` in the body's principal frame, relative to its
+    centre of mass) and all unit directions d; ``inertia`` the body's principal moments, ``mass`` its
+    mass (arrays over nodes: (n, 3), (n,), (n, 3), (n,)).
+
+    With A = I⁻¹ and p = v + r·e (|e| ≤ 1): ``max_d (p×d)ᵀA(p×d) = ‖A^½ [p]×‖²`` and, the norm being
+    subadditive, ``‖A^½ [p]×‖ ≤ ‖A^½ [v]×‖ + r·√(max A)``. The bound is convex in p, so over a body
+    (the convex hull of its rounded nodes) its maximum is at one of the nodes: the largest value over
+    a body's surface nodes bounds every contact on its vertices, edges and faces. Rotation about a
+    long axis is not charged the lever arm of the far vertices, as ``arm²/I_min`` would be.
+    """
+    v = np.asarray(offset, dtype=np.float64)
+    a = 1.0 / np.asarray(inertia, dtype=np.float64)
+    x = np.zeros(v.shape[:-1] + (3, 3))
+    x[..., 0, 1], x[..., 0, 2], x[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    x[..., 1, 0], x[..., 2, 0], x[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    s = np.einsum("...ki,...k,...kj->...ij", x, a, x)
+    lam = np.linalg.eigvalsh(s)[..., -1]
+    h = (np.sqrt(np.maximum(lam, 0.0)) + np.asarray(radius) * np.sqrt(a.max(axis=-1))) ** 2
+    return 1.0 / np.asarray(mass, dtype=np.float64) + h
+
+
 def critical_time_step(model: Model, extra_translational_stiffness=None,
-                       extra_rotational_stiffness=None) -> CriticalStep:
+                       extra_rotational_stiffness=None, extra_body_rows=None) -> CriticalStep:
     """Critical time step estimate of the model (bonds; plus optional per-node Gershgorin row sums
-    from contacts: translational [N/m] and rotational [N m/rad])."""
+    from contacts: translational [N/m] and rotational [N m/rad]; and per-node rows of rigid bodies'
+    contacts [rad²/s²], added to the node's larger row)."""
     row_t, row_r = _rows(model, extra_translational_stiffness, extra_rotational_stiffness)
     rows = np.maximum(row_t, row_r)
+    body = np.zeros(model.n_nodes) if extra_body_rows is None else np.asarray(extra_body_rows, np.float64)
+    rows = rows + body
     if not np.any(rows > 0):
         return CriticalStep(np.inf, -1, "none", 0.0)
     k = int(np.argmax(rows))
     omega = float(np.sqrt(rows[k]))
-    return CriticalStep(2.0 / omega, k, "translation" if row_t[k] >= row_r[k] else "rotation", omega)
+    dof = "rigid body" if body[k] > 0 else ("translation" if row_t[k] >= row_r[k] else "rotation")
+    return CriticalStep(2.0 / omega, k, dof, omega)

@@ -61,7 +61,8 @@ from ..scene import SceneBuilder
 from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
 from ._cli import emit, scene_parser
 
-__all__ = ["GabionSetup", "QUICK", "PAPER", "run_gabion", "run_fill", "main"]
+__all__ = ["GabionSetup", "QUICK", "PAPER", "run_gabion", "run_fill", "load_fill", "run_settle",
+           "load_settled", "main"]
 
 PAPER = {"max_horizontal_deformation_m": 0.154, "time_after_impact_s": 0.05, "dt": 1e-7}
 
@@ -72,9 +73,12 @@ PAPER = {"max_horizontal_deformation_m": 0.154, "time_after_impact_s": 0.05, "dt
 #: by 23 % (dt 3.3e-6 s); they count the contacts the stones carry instead (below)
 STONE_CONTACTS_PER_VERTEX = 0.5
 #: the settle and impact stages' time step estimate instead counts, for every stone, this many times
-#: the largest number of contacts any stone carries in the packed fill (measured at the start of the
-#: settle stage), each of the stiffest kind at the stone's largest lever arm: the packing does not
-#: change its neighbours under the impact, and the headroom covers contacts added by it
+#: the number of contacts it carries in the packed fill (measured at the start of the settle stage),
+#: each of the stiffest kind at the worst point of the stone's surface
+#: (:func:`prism.integrate.timestep.rigid_contact_compliance`): the packing does not change its
+#: neighbours under the impact, and the headroom covers contacts added by it. The impact stage
+#: reports the most contacts a stone carried against the number counted for it
+#: (``stone_contact_use_max``: above 1 the count was exceeded somewhere)
 STONE_CONTACT_HEADROOM = 2.0
 #: ... but never fewer contacts per stone than this
 MIN_STONE_CONTACTS = 8
@@ -155,6 +159,15 @@ class GabionSetup:
                 "rock_radius", "seed", "fill_batch_height", "fill_settle_time", "fill_young",
                 "fill_restitution", "fill_damping", "fill_friction_deg")
         return {k: getattr(self, k) for k in keys}
+
+    def settle_key(self) -> dict:
+        """The parameters a saved settled state depends on: the fill's, the materials' and the settle
+        stage's (a loaded settled state must match them)."""
+        keys = ("wire_young", "wire_density", "rock_young", "ground_young", "ground_radius", "friction_deg",
+                "settle_time", "settle_damping")
+        out = dict(self.fill_key(), **{k: getattr(self, k) for k in keys})
+        out["wire"] = dataclasses.asdict(self.wire) if self.wire is not None else None
+        return out
 
 
 #: coarse version for tests and CI: welded square mesh with 0.1 m cells, fewer and larger stones,
@@ -493,19 +506,19 @@ def deformation_after(result: dict, t_after: float) -> float:
     return float(np.interp(t_after, t, result["series"]["deformation"]))
 
 
-def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output: str | None = None,
-               frame_every: int = 500, progress: bool = False, force_dt: bool = False) -> dict:
-    """All three stages (or settle and impact from a given ``fill``); returns the results (SI units)."""
-    if fill is None:
-        fill = run_fill(s, progress=progress)
+def run_settle(s: GabionSetup, fill: dict, progress: bool = False, save: str | None = None) -> dict:
+    """Stage 2: release the basket (free elastic–plastic wires), close the lid and let the filled
+    basket settle on the ground for ``settle_time``; returns the settled scene (``model``, ``state``,
+    ``info``), the contacts each stone carried at the release (``carried``) and the number its time
+    step row counts (``stone_contacts``). ``save``: write the settled state to this HDF5 file, from
+    which :func:`load_settled` restarts impact runs (a paper-dt run need not settle again)."""
     t_wall = time.perf_counter()
-    # stage 2: release the basket, close the lid, settle
     m_s, st_s, info_s = _impact_parts(s, fill, with_boulder=False)
     sim = Simulation(m_s, st_s.copy(), dt="auto")
     # the stones' time step estimate from the contacts they carry in the packing
     n_st = info_s["n_stones"]
     carried = sim.touching_contacts_per_particle()[:n_st]
-    stone_contacts = float(max(STONE_CONTACT_HEADROOM * carried.max(initial=0), MIN_STONE_CONTACTS))
+    stone_contacts = np.maximum(STONE_CONTACT_HEADROOM * carried, MIN_STONE_CONTACTS).astype(np.float64)
     rigid_contacts = np.full(m_s.n_particles, np.nan)
     rigid_contacts[:n_st] = stone_contacts
     sim = Simulation(m_s, st_s, dt="auto", rigid_contacts=rigid_contacts)
@@ -517,21 +530,70 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                          f"of the boulder's kinetic energy: the parts overlap; refill with these parameters")
     _progress(f"gabion settle: basket {info_s['net'].n_nodes} nodes / {len(info_s['basket_bonds'])} wires, "
               f"{fill['n_stones']} stones (at most {int(carried.max(initial=0))} contacts on a stone; the "
-              f"time step counts {stone_contacts:g}), dt = {sim.dt:.3g} s, {s.settle_time} s", progress)
-    t_settle = time.perf_counter()
+              f"time step counts {STONE_CONTACT_HEADROOM:g} x each stone's, at least {MIN_STONE_CONTACTS}), "
+              f"dt = {sim.dt:.3g} s, {s.settle_time} s", progress)
     if s.settle_time > 0:
         sim.run(duration=s.settle_time, chunk=2000, progress=progress)
-    settle_wall = time.perf_counter() - t_settle
-    settled = sim.state
+    if save:
+        from ..io import TrajectoryWriter
+        with TrajectoryWriter(save, m_s, dt=sim.dt, frame_every=1, scene="gabion-settled",
+                              parameters={"gabion_settle": s.settle_key(), "carried": carried.tolist()}) as w:
+            w.write_frame(sim.state, sim.energies())
+    return {"model": m_s, "state": sim.state, "info": info_s, "carried": carried,
+            "stone_contacts": stone_contacts, "dt": sim.dt, "wall_time_s": time.perf_counter() - t_wall,
+            "saved": save, "loaded": False}
+
+
+def load_settled(path: str, s: GabionSetup, fill: dict) -> dict:
+    """The settled scene of a file written by ``run_settle(save=...)`` for the same parameters
+    (:meth:`GabionSetup.settle_key`) and ``fill``; the same keys as :func:`run_settle`."""
+    from ..io import load_state, read_trajectory
+    traj = read_trajectory(path)
+    saved = traj.parameters.get("gabion_settle")
+    if saved is None:
+        raise ValueError(f"{path}: not a settled gabion file")
+    want = json.loads(json.dumps(s.settle_key()))
+    if saved != want:
+        diff = {k: (saved.get(k), want[k]) for k in want if saved.get(k) != want[k]}
+        raise ValueError(f"{path}: the settled state was made with other parameters (saved, wanted): {diff}")
+    m_s, _, info_s = _impact_parts(s, fill, with_boulder=False)
+    state = load_state(path)
+    if state.pos.shape != (m_s.n_nodes, 3) or state.bond_broken.shape != (m_s.n_bonds,):
+        raise ValueError(f"{path}: the settled state does not match this fill ({len(state.pos)} nodes saved, "
+                         f"{m_s.n_nodes} built)")
+    carried = np.asarray(traj.parameters["carried"], dtype=np.int64)
+    if len(carried) != info_s["n_stones"]:
+        raise ValueError(f"{path}: {len(carried)} stones saved, the fill has {info_s['n_stones']}")
+    stone_contacts = np.maximum(STONE_CONTACT_HEADROOM * carried, MIN_STONE_CONTACTS).astype(np.float64)
+    return {"model": m_s, "state": state, "info": info_s, "carried": carried, "stone_contacts": stone_contacts,
+            "dt": float(traj.attrs["dt"]), "wall_time_s": 0.0, "saved": path, "loaded": True}
+
+
+def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output: str | None = None,
+               frame_every: int = 500, progress: bool = False, force_dt: bool = False,
+               settled: dict | None = None, save_settled: str | None = None) -> dict:
+    """All three stages, or settle and impact from a given ``fill``, or the impact alone from a
+    ``settled`` scene (:func:`run_settle`, :func:`load_settled`; its fill must be the given one);
+    ``save_settled``: save the settled state (see :func:`run_settle`). Returns the results (SI units)."""
+    if fill is None:
+        fill = run_fill(s, progress=progress)
+    t_wall = time.perf_counter()
+    if settled is None:
+        settled = run_settle(s, fill, progress=progress, save=save_settled)
+    m_s, info_s = settled["model"], settled["info"]
+    carried, stone_contacts = settled["carried"], settled["stone_contacts"]
+    n_st = info_s["n_stones"]
+    settle_wall = settled["wall_time_s"]
+    settled_state = settled["state"]
     # stage 3: impact
-    front_x = float(settled.pos[info_s["front_nodes"], 0].min())
+    front_x = float(settled_state.pos[info_s["front_nodes"], 0].min())
     model, state, info = _impact_parts(s, fill, with_boulder=True, front_x=front_x)
     n0 = m_s.n_nodes
     for name in ("pos", "vel", "quat", "angmom"):
-        getattr(state, name)[:n0] = getattr(settled, name)
+        getattr(state, name)[:n0] = getattr(settled_state, name)
     nb0 = m_s.n_bonds
     for name in ("bond_broken", "bond_plastic_elongation", "bond_plastic_path", "bond_axial_force"):
-        getattr(state, name)[:nb0] = getattr(settled, name)
+        getattr(state, name)[:nb0] = getattr(settled_state, name)
     rigid_contacts = np.full(model.n_particles, np.nan)
     rigid_contacts[:n_st] = stone_contacts          # the boulder keeps the per-vertex rule
     sim = Simulation(model, state, dt=s.dt, force_dt=force_dt, rigid_contacts=rigid_contacts)
@@ -558,6 +620,7 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                               "boulder_kinetic", "wire_elastic", "plastic_work", "balance")}
     t_contact = None
     t_end = None
+    peak_carried = np.zeros(n_st, dtype=np.int64)      # most contacts each stone carried in the impact
     _progress(f"gabion impact: {model.n_nodes} nodes, {model.n_bonds} bonds, dt = {sim.dt:.3g} s "
               f"(critical estimate {sim.critical.dt_crit:.3g} s), {s.impact_time} s after contact", progress)
     t_imp = t_report = time.perf_counter()
@@ -578,6 +641,7 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                 t_contact = st.time
                 t_end = t_contact + s.impact_time
             e = sim.energies()
+            peak_carried = np.maximum(peak_carried, sim.touching_contacts_per_particle()[:n_st])
             series["time"].append(st.time)
             series["deformation"].append(float((st.pos[front, 0] - x_front0).max()))
             series["boulder_x"].append(float(st.pos[bm, 0]))
@@ -620,7 +684,10 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                                      for k, v in dataclasses.asdict(s).items()},
         "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit, "steps": st.step,
         "dt_limit": str(sim.critical), "max_stone_contacts_in_fill": int(carried.max(initial=0)),
-        "stone_contacts_in_dt_estimate": stone_contacts,
+        "stone_contacts_in_dt_estimate_max": float(stone_contacts.max(initial=0.0)),
+        "stone_contacts_in_dt_estimate_min": float(stone_contacts.min()) if n_st else 0.0,
+        "max_stone_contacts_in_impact": int(peak_carried.max(initial=0)),
+        "stone_contact_use_max": float((peak_carried / stone_contacts).max(initial=0.0)),
         "n_nodes": model.n_nodes, "n_bonds": model.n_bonds, "basket_nodes": int(len(wire_nodes)),
         "basket_wires": int(len(bonds)), "front_nodes": int(len(front)),
         "n_stones": info["n_stones"], "stone_mass": fill["stone_mass"], "porosity": fill["porosity"],
@@ -636,7 +703,8 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
         "broken_wires": int(broken.sum()), "yielded_wires": int((st.bond_plastic_path[bonds] > 0).sum()),
         "energy": energy, "series": series,
         "wall_time_s": time.perf_counter() - t_wall + fill["wall_time_s"], "fill_wall_time_s": fill["wall_time_s"],
-        "settle_wall_time_s": settle_wall, "impact_wall_time_s": impact_wall,
+        "settle_wall_time_s": settle_wall, "settle_loaded": bool(settled["loaded"]),
+        "settle_dt": settled["dt"], "impact_wall_time_s": impact_wall,
         "impact_steps_per_second": st.step / impact_wall, "paper": PAPER, "output": output,
     }
     return res
@@ -699,6 +767,10 @@ def parser():
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--fill", metavar="FILE.h5", default=None, help="load the packed fill from this file")
     ap.add_argument("--save-fill", metavar="FILE.h5", default=None, help="save the packed fill here")
+    ap.add_argument("--settled", metavar="FILE.h5", default=None,
+                    help="start the impact from this settled state (needs the --fill it was settled from)")
+    ap.add_argument("--save-settled", metavar="FILE.h5", default=None,
+                    help="save the settled state (after the basket's release) here")
     ap.add_argument("--fill-settle-time", type=float, default=None,
                     help="extra settling time of each deposition batch after its fall [s]")
     ap.add_argument("--impact-time", type=float, default=None, help="duration after first contact [s]")
@@ -720,9 +792,14 @@ def main(argv=None) -> int:
             return 2
     try:
         s = setup_from_args(a)
+        if a.settled and not a.fill:
+            raise ValueError("--settled needs the --fill file the state was settled from")
+        if a.settled and a.save_settled:
+            raise ValueError("--settled and --save-settled: give one of them")
         fill = load_fill(a.fill, s) if a.fill else run_fill(s, progress=progress, save=a.save_fill)
+        settled = load_settled(a.settled, s, fill) if a.settled else None
         r = run_gabion(s, fill=fill, output=a.output, frame_every=a.frame_every, progress=progress,
-                       force_dt=a.force_dt)
+                       force_dt=a.force_dt, settled=settled, save_settled=a.save_settled)
     except (TimeStepTooLarge, SimulationUnstable, ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -732,7 +809,9 @@ def main(argv=None) -> int:
         f"  basket {r['setup']['mesh']} mesh: {r['basket_nodes']} wire nodes, {r['basket_wires']} wires; "
         f"{r['n_stones']} stones ({r['stone_mass']:.0f} kg, porosity {r['porosity']:.3f} rounded, {r['porosity_hull']:.3f} hulls); "
         f"boulder {r['boulder_mass']:.1f} kg",
-        f"  dt = {r['dt']:.3g} s (critical estimate {r['dt_critical_estimate']:.3g} s), {r['steps']} impact steps",
+        f"  dt = {r['dt']:.3g} s (critical estimate {r['dt_critical_estimate']:.3g} s), {r['steps']} impact steps; "
+        f"a stone carried at most {r['max_stone_contacts_in_impact']} contacts, "
+        f"{100 * r['stone_contact_use_max']:.0f} % of the number its time step row counts",
         f"  front-face deformation {r['setup']['impact_time']:.3g} s after contact: "
         f"{r['deformation_at_end']:.4f} m, maximum {r['max_deformation']:.4f} m "
         f"(paper: {PAPER['max_horizontal_deformation_m']} m at 0.05 s)",
@@ -745,8 +824,9 @@ def main(argv=None) -> int:
         f"wire KE {en['wire_kinetic_change']:+.1f} J, gravity {en['gravity_potential_change']:+.1f} J, "
         f"contact elastic {en['contact_elastic_change']:+.1f} J; balance error "
         f"{en['balance_error']:.3g} J ({100 * en['balance_error_relative']:.3f} % of the boulder's)",
-        f"  wall time {r['wall_time_s']:.1f} s (fill {r['fill_wall_time_s']:.1f}, settle "
-        f"{r['settle_wall_time_s']:.1f}, impact {r['impact_wall_time_s']:.1f} s at "
+        f"  wall time {r['wall_time_s']:.1f} s (fill {r['fill_wall_time_s']:.1f}"
+        f"{' loaded' if r['fill'].get('loaded') else ''}, settle {r['settle_wall_time_s']:.1f}"
+        f"{' loaded' if r['settle_loaded'] else ''}, impact {r['impact_wall_time_s']:.1f} s at "
         f"{r['impact_steps_per_second']:,.0f} steps/s)",
     ]
     emit(r, a.json, lines)
