@@ -1,10 +1,13 @@
 """The full gabion scene (paper section 3): element counts, steps per second, wall time, and the
 front-face deformation at the paper's dt = 1e-7 s and at the automatic dt, with their difference.
 
-    python benchmarks/gabion_full.py [--fill FILE.h5] [--save-fill FILE.h5] [--skip-paper-dt]
+    python benchmarks/gabion_full.py [--fill FILE.h5] [--save-fill FILE.h5] [--settled FILE.h5]
+                                     [--save-settled FILE.h5] [--skip-paper-dt]
 
-One fill (deposition, timed) serves both impact runs; each run settles the released basket at the
-automatic dt and then runs the impact stage at the given dt until 0.05 s after the first contact.
+One fill (deposition, timed) and one settle stage (the released basket settling at the automatic dt,
+timed) serve both impact runs, which start from the same settled state and run the impact stage at
+the given dt until 0.05 s after the first contact. Wall times are reported per stage: the impact
+alone is what a run restarted from a saved settled state (``--settled``) costs.
 Issue 5's targets: dt = 1e-7 s in under 20 minutes, the automatic dt in under 1 minute with the
 deformation within 2 % of the dt = 1e-7 s answer. Numba compilation is excluded (a warm-up quick
 impact runs first).
@@ -23,14 +26,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import table, write  # noqa: E402
 
-from prism.scenes.gabion import (PAPER, QUICK, GabionSetup, deformation_after, load_fill, run_fill,  # noqa: E402
-                                 run_gabion)
+from prism.scenes.gabion import (PAPER, QUICK, GabionSetup, deformation_after, load_fill,  # noqa: E402
+                                 load_settled, run_fill, run_gabion, run_settle)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fill", default=None, help="load the packed fill from this file")
     ap.add_argument("--save-fill", default=None, help="save the packed fill here")
+    ap.add_argument("--settled", default=None, help="load the settled state from this file (needs --fill)")
+    ap.add_argument("--save-settled", default=None, help="save the settled state here")
     ap.add_argument("--skip-paper-dt", action="store_true", help="only the automatic dt")
     ap.add_argument("--json", default=None, help="output JSON path (default benchmarks/results/gabion_full.json)")
     a = ap.parse_args(argv)
@@ -40,17 +45,26 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     fill = load_fill(a.fill, s) if a.fill else run_fill(s, progress=True, save=a.save_fill)
     fill_wall = time.perf_counter() - t0
+    if a.settled and not a.fill:
+        ap.error("--settled needs --fill")
+    settled = load_settled(a.settled, s, fill) if a.settled else run_settle(s, fill, progress=True,
+                                                                             save=a.save_settled)
+    settle_wall = settled["wall_time_s"]
     rows = []
     for dt in (("auto",) if a.skip_paper_dt else ("auto", PAPER["dt"])):
-        r = run_gabion(dataclasses.replace(s, dt=dt), fill=fill, progress=True)
+        r = run_gabion(dataclasses.replace(s, dt=dt), fill=fill, progress=True, settled=settled)
         rows.append({
             "dt": r["dt"], "dt_label": "auto" if dt == "auto" else "paper", "impact_steps": r["steps"],
             "dt_critical_estimate": r["dt_critical_estimate"], "dt_limit": r["dt_limit"],
             "max_stone_contacts_in_fill": r["max_stone_contacts_in_fill"],
-            "stone_contacts_in_dt_estimate": r["stone_contacts_in_dt_estimate"],
+            "stone_contacts_in_dt_estimate_max": r["stone_contacts_in_dt_estimate_max"],
+            "stone_contacts_in_dt_estimate_min": r["stone_contacts_in_dt_estimate_min"],
+            "max_stone_contacts_in_impact": r["max_stone_contacts_in_impact"],
+            "stone_contact_use_max": r["stone_contact_use_max"],
             "impact_steps_per_s": r["impact_steps_per_second"], "impact_wall_s": r["impact_wall_time_s"],
-            "settle_wall_s": r["settle_wall_time_s"], "fill_wall_s": fill_wall,
-            "total_wall_s": fill_wall + r["settle_wall_time_s"] + r["impact_wall_time_s"],
+            "settle_dt": r["settle_dt"], "settle_wall_s": settle_wall, "fill_wall_s": fill_wall,
+            "settle_and_impact_wall_s": settle_wall + r["impact_wall_time_s"],
+            "total_wall_s": fill_wall + settle_wall + r["impact_wall_time_s"],
             "deformation_0.05s": deformation_after(r, 0.05), "max_deformation": r["max_deformation"],
             "penetration": r["penetration"], "rebound_velocity": r["rebound_velocity"],
             "peak_contact_force": r["peak_contact_force"], "broken_wires": r["broken_wires"],
@@ -60,16 +74,18 @@ def main(argv=None) -> int:
     counts = {k: r[k] for k in ("n_nodes", "n_bonds", "basket_nodes", "basket_wires", "front_nodes", "n_stones",
                                 "stone_mass", "porosity", "porosity_hull")}
     out = {"counts": counts, "rows": rows, "paper_deformation_m": PAPER["max_horizontal_deformation_m"],
-           "fill_loaded": bool(a.fill), "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "fill_loaded": bool(a.fill), "settle_loaded": bool(a.settled), "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "compile_excluded": True}
     if len(rows) == 2:
         d_auto, d_ref = rows[0]["deformation_0.05s"], rows[1]["deformation_0.05s"]
         out["deformation_difference_relative"] = abs(d_auto - d_ref) / d_ref
     print(f"full gabion: {counts['basket_nodes']} wire nodes, {counts['basket_wires']} wires, "
           f"{counts['n_stones']} stones ({counts['stone_mass']:.0f} kg, porosity {counts['porosity']:.3f}), "
-          f"{counts['n_nodes']} nodes in all; fill {fill_wall:.1f} s")
+          f"{counts['n_nodes']} nodes in all; fill {fill_wall:.1f} s, settle {settle_wall:.1f} s "
+          f"(dt {settled['dt']:.3g} s)")
     print(table(rows, [("dt_label", "dt", "s"), ("dt", "dt [s]", ".3g"), ("impact_steps", "impact steps", "d"),
                        ("impact_steps_per_s", "steps/s", ",.0f"), ("impact_wall_s", "impact wall [s]", ".1f"),
+                       ("settle_and_impact_wall_s", "settle+impact [s]", ".1f"),
                        ("total_wall_s", "fill+settle+impact [s]", ".1f"),
                        ("deformation_0.05s", "deformation at 0.05 s [m]", ".4f"),
                        ("max_deformation", "max [m]", ".4f"), ("peak_contact_force", "peak force [N]", ".3g"),
