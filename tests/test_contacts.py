@@ -517,3 +517,35 @@ def test_skipping_far_candidates_changes_nothing():
             assert np.mean(skipped) > 0.2
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
     assert runs[0][2] == runs[1][2] > 0
+
+
+@pytest.mark.xfail(strict=True, reason="edge lying on a face across the face's boundary edge: the "
+                   "edge-edge contact at the boundary ends when the edge's tilt changes sign (its "
+                   "closest point to the boundary line passes over the face); the manifold needs patch "
+                   "ends (open defect, seen in the full gabion impact as a 5.4 J loss)")
+def test_edge_lying_on_a_face_across_its_boundary_keeps_the_contact_energy_continuous():
+    """A roof-shaped rock lies on its ridge across the box's top edge (one end over the top face, the
+    other overhanging), tilted through parallel about the crossing point at constant penetration
+    there. The touching patch (the ridge over the top face) is represented by its two ends — the
+    vertex–face contact of the end over the face and the edge–edge contact at the box edge — and its
+    contact energy must change smoothly with the tilt: no step larger than 3 × the median step."""
+    r, delta = 0.02, 1e-4
+    zr = 0.5 + 2 * r - delta
+    base = np.array([[-0.3, 0, 0], [0.1, 0, 0], [-0.3, -0.1, 0.15], [-0.3, 0.1, 0.15],
+                     [0.1, -0.1, 0.15], [0.1, 0.1, 0.15]])
+    energies, kinds = [], set()
+    for th in np.linspace(-2e-4, 2e-4, 41):
+        c, s = np.cos(th), np.sin(th)
+        rot = np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]])      # tilt in the x–z plane
+        pts = base @ rot.T + [0.5, 0.0, zr]
+        sb = SceneBuilder()
+        m = sb.add_material(ROCK)
+        sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, r)
+        sb.add_particle(build_particle(pts, 2500.0, r), m, rigid=True)
+        model, state = sb.build()
+        sim = Simulation(model, state, dt="auto")
+        kinds |= {k for k, _, _ in touching(sim)}
+        energies.append(sim.energies()["contact_elastic"])
+    assert "edge-edge" in kinds and ("vertex-face" in kinds or "face-vertex" in kinds)
+    steps = np.abs(np.diff(energies))
+    assert steps.max() <= 3 * np.median(steps), (steps.max(), np.median(steps))
