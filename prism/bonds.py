@@ -119,7 +119,12 @@ def wire_bond_parameters(wire, radius, kn, length):
     return wire.yield_stress * area, area * young * et / (young - et), wire.rupture_strain
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)   # no reference counting: see contact.law
+#: floating-point licence of the bond kernel: fused multiply–adds and reciprocals (no assumption
+#: that values are finite, no reassociation); about 1.5× faster on the gabion's 2,444 wires
+BOND_FASTMATH = {"contract", "arcp"}
+
+
+@njit(cache=True, error_model="numpy", _nrt=False, fastmath=BOND_FASTMATH)   # no NRT: see contact.law
 def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                 force, torque, energy, time, break_log, yield_force, hardening, rupture_strain,
                 u_p, kappa, axial, acc):
