@@ -81,9 +81,10 @@ def random_rock_points(seed, n_points: int = 24, sieve: float | None = 0.15, mas
     return scale_to_sieve_diameter(pts, sieve)
 
 
-def sieve_diameter(points) -> float:
-    """Side [m] of the smallest square aperture the hull passes along its longest principal axis."""
-    mp = mass_properties(points, 1.0)
+def sieve_diameter(points, mp=None) -> float:
+    """Side [m] of the smallest square aperture the hull passes along its longest principal axis
+    (``mp``: the cloud's :func:`mass_properties`, if already computed)."""
+    mp = mass_properties(points, 1.0) if mp is None else mp
     v = mp.vertices - mp.centroid
     # longest extent: smallest principal moment's axis
     axis = mp.principal_axes[:, 0]
@@ -101,7 +102,10 @@ def sieve_diameter(points) -> float:
         return max(np.ptp(x), np.ptp(y))
 
     thetas = np.linspace(0.0, 0.5 * np.pi, 361)
-    vals = np.array([side(t) for t in thetas])
+    c, s = np.cos(thetas), np.sin(thetas)           # the grid at once, the same arithmetic as side()
+    x = xy[:, 0, None] * c + xy[:, 1, None] * s
+    y = -xy[:, 0, None] * s + xy[:, 1, None] * c
+    vals = np.maximum(np.ptp(x, axis=0), np.ptp(y, axis=0))
     k = int(np.argmin(vals))
     lo, hi = thetas[max(k - 1, 0)], thetas[min(k + 1, len(thetas) - 1)]
     res = minimize_scalar(side, bounds=(lo, hi), method="bounded", options={"xatol": 1e-10})
@@ -120,7 +124,7 @@ def scale_to_sieve_diameter(points, sieve: float) -> np.ndarray:
     """Scale a cloud about its hull centroid to the given sieve diameter [m]."""
     sieve = _check_positive("sieve diameter", sieve)
     mp = mass_properties(points, 1.0)
-    s = sieve / sieve_diameter(points)
+    s = sieve / sieve_diameter(points, mp)
     return (np.asarray(points, float) - mp.centroid) * s + mp.centroid
 
 
