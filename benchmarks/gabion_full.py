@@ -2,12 +2,14 @@
 front-face deformation at the paper's dt = 1e-7 s and at the automatic dt, with their difference.
 
     python benchmarks/gabion_full.py [--fill FILE.h5] [--save-fill FILE.h5] [--settled FILE.h5]
-                                     [--save-settled FILE.h5] [--skip-paper-dt]
+                                     [--save-settled FILE.h5] [--skip-paper-dt] [--perturbed N]
 
 One fill (deposition, timed) and one settle stage (the released basket settling at the automatic dt,
 timed) serve both impact runs, which start from the same settled state and run the impact stage at
 the given dt until 0.05 s after the first contact. Wall times are reported per stage: the impact
-alone is what a run restarted from a saved settled state (``--settled``) costs.
+alone is what a run restarted from a saved settled state (``--settled``) costs. ``--perturbed N``
+adds N automatic-dt impacts whose boulder speed differs by k·1e-12 (relative): their spread is the
+round-off sensitivity of the chaotic granular impact, the noise floor of the dt comparison.
 Issue 5's targets: dt = 1e-7 s in under 20 minutes, the automatic dt in under 1 minute with the
 deformation within 2 % of the dt = 1e-7 s answer. Numba compilation is excluded (a warm-up quick
 impact runs first).
@@ -37,6 +39,9 @@ def main(argv=None) -> int:
     ap.add_argument("--settled", default=None, help="load the settled state from this file (needs --fill)")
     ap.add_argument("--save-settled", default=None, help="save the settled state here")
     ap.add_argument("--skip-paper-dt", action="store_true", help="only the automatic dt")
+    ap.add_argument("--perturbed", type=int, default=0, metavar="N",
+                    help="also N automatic-dt impacts with the boulder speed changed by k·1e-12 relative "
+                         "(k = 1..N): the round-off sensitivity of the deformation")
     ap.add_argument("--json", default=None, help="output JSON path (default benchmarks/results/gabion_full.json)")
     a = ap.parse_args(argv)
     s = GabionSetup()
@@ -71,11 +76,23 @@ def main(argv=None) -> int:
             "yielded_wires": r["yielded_wires"], "balance_error_relative": r["energy"]["balance_error_relative"],
             "energy": r["energy"],
         })
+    ensemble = []
+    for k in range(1, a.perturbed + 1):
+        sk = dataclasses.replace(s, boulder_speed=s.boulder_speed * (1.0 + k * 1e-12))
+        rk = run_gabion(sk, fill=fill, progress=True, settled=settled)
+        ensemble.append({"k": k, "boulder_speed": sk.boulder_speed, "deformation_0.05s": deformation_after(rk, 0.05),
+                         "balance_error_relative": rk["energy"]["balance_error_relative"],
+                         "impact_wall_s": rk["impact_wall_time_s"], "impact_steps_per_s": rk["impact_steps_per_second"]})
     counts = {k: r[k] for k in ("n_nodes", "n_bonds", "basket_nodes", "basket_wires", "front_nodes", "n_stones",
                                 "stone_mass", "porosity", "porosity_hull")}
     out = {"counts": counts, "rows": rows, "paper_deformation_m": PAPER["max_horizontal_deformation_m"],
            "fill_loaded": bool(a.fill), "settle_loaded": bool(a.settled), "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "compile_excluded": True}
+    if ensemble:
+        d = np.array([rows[0]["deformation_0.05s"]] + [e["deformation_0.05s"] for e in ensemble])
+        out["auto_perturbed"] = {"runs": ensemble, "deformations_0.05s": d.tolist(), "mean": float(d.mean()),
+                                 "spread_relative": float(np.ptp(d) / d.mean()),
+                                 "std_relative": float(d.std(ddof=1) / d.mean())}
     if len(rows) == 2:
         d_auto, d_ref = rows[0]["deformation_0.05s"], rows[1]["deformation_0.05s"]
         out["deformation_difference_relative"] = abs(d_auto - d_ref) / d_ref
@@ -93,6 +110,12 @@ def main(argv=None) -> int:
     if "deformation_difference_relative" in out:
         print(f"deformation, auto dt against dt = 1e-7 s: {100 * out['deformation_difference_relative']:.2f} % "
               f"(target 2 %); paper {PAPER['max_horizontal_deformation_m']} m")
+    if ensemble:
+        ap_ = out["auto_perturbed"]
+        print(f"automatic dt, boulder speed perturbed by k·1e-12 (k = 0..{a.perturbed}): deformations "
+              + ", ".join(f"{x:.4f}" for x in ap_["deformations_0.05s"])
+              + f" m; mean {ap_['mean']:.4f} m, spread {100 * ap_['spread_relative']:.2f} %, "
+              f"std {100 * ap_['std_relative']:.2f} %")
     print(f"written {write('gabion_full', out, a.json)}")
     return 0
 

@@ -17,7 +17,7 @@ from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
                                  compute_forces, gravity_potential, kinetic_energies)
 from .integrate.timestep import DEFAULT_SAFETY, critical_time_step, rigid_contact_compliance
-from .model import Model
+from .model import FIX_ROTATION, FIX_TRANSLATION, Model
 from .state import State
 
 __all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "CONTACTS_PER_NODE",
@@ -126,6 +126,8 @@ class Simulation:
                     cb = per_particle[model.node_particle[mm]]
                     body_rows = np.zeros(model.n_nodes)
                     body_rows[mm] = 2.0 * cb * k_body[mm] * g_body[mm]
+                    held = (model.node_fixed & FIX_TRANSLATION != 0) & (model.node_fixed & FIX_ROTATION != 0)
+                    body_rows[held] = 0.0           # a held body does not vibrate
                 rule = ~counted
                 kr = k[slaves[rule]] * (rigid_contacts_per_vertex / CONTACTS_PER_NODE)
                 np.add.at(extra_t, masters[rule], 2.0 * kr)

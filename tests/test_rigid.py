@@ -1,4 +1,6 @@
 """Rigid PRISM particles: one body per rock, same contacts as deformable ones."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -144,6 +146,11 @@ def test_rigid_contacts_per_body_sets_the_time_step():
     for bad in (0.0, -1.0, np.inf, [1.0, 2.0, 3.0]):
         with pytest.raises(ValueError):
             Simulation(model, state.copy(), dt="auto", rigid_contacts=bad)
+    # a held body does not vibrate: its row does not count
+    from prism.model import FIX_ROTATION, FIX_TRANSLATION
+    held = dataclasses.replace(model, node_fixed=model.node_fixed.copy())
+    held.node_fixed[c[1]] = FIX_TRANSLATION | FIX_ROTATION
+    assert Simulation(held, state.copy(), dt="auto", rigid_contacts=[np.nan, 12.0]).critical.node == c[0]
 
 
 def test_touching_contacts_are_counted_per_particle():

@@ -13,7 +13,8 @@ on a pfacet ground. Three stages:
    reloaded (``--fill``): the stones are regenerated from the seed, their poses read from the file.
 2. **settle** — the wires are released (elastic–plastic steel, :data:`prism.model.GABION_WIRE`), the
    lid is closed, and the filled basket settles on the ground under gravity for ``settle_time``
-   (local damping ``settle_damping``).
+   (local damping ``settle_damping``). The settled state can be saved (``--save-settled``) and
+   impact runs restarted from it (``--fill F --settled S``, :func:`load_settled`).
 3. **impact** — the boulder (a rigid PRISM rock of ``boulder_mass``; ``boulder_rigid=False`` for a
    deformable one) starts ``boulder_gap`` in front of the front face at mid-height, moving along +x at
    ``boulder_speed``; no damping other than friction and wire plasticity. The run lasts until
