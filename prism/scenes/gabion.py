@@ -63,7 +63,7 @@ from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
 from ._cli import emit, scene_parser
 
 __all__ = ["GabionSetup", "QUICK", "PAPER", "run_gabion", "run_fill", "load_fill", "run_settle",
-           "load_settled", "main"]
+           "load_settled", "impact_simulation", "main"]
 
 PAPER = {"max_horizontal_deformation_m": 0.154, "time_after_impact_s": 0.05, "dt": 1e-7}
 
@@ -570,6 +570,25 @@ def load_settled(path: str, s: GabionSetup, fill: dict) -> dict:
             "dt": float(traj.attrs["dt"]), "wall_time_s": 0.0, "saved": path, "loaded": True}
 
 
+def impact_simulation(s: GabionSetup, fill: dict, settled: dict, force_dt: bool = False):
+    """The impact stage's scene at its start: the settled basket and fill (``settled``, from
+    :func:`run_settle` or :func:`load_settled`) with the boulder ``boulder_gap`` in front of the
+    settled front face; returns ``(model, simulation, info)`` (the stones' time step rows count the
+    contacts they carried at the release; the boulder keeps the per-vertex rule)."""
+    m_s, info_s, settled_state = settled["model"], settled["info"], settled["state"]
+    front_x = float(settled_state.pos[info_s["front_nodes"], 0].min())
+    model, state, info = _impact_parts(s, fill, with_boulder=True, front_x=front_x)
+    n0 = m_s.n_nodes
+    for name in ("pos", "vel", "quat", "angmom"):
+        getattr(state, name)[:n0] = getattr(settled_state, name)
+    nb0 = m_s.n_bonds
+    for name in ("bond_broken", "bond_plastic_elongation", "bond_plastic_path", "bond_axial_force"):
+        getattr(state, name)[:nb0] = getattr(settled_state, name)
+    rigid_contacts = np.full(model.n_particles, np.nan)
+    rigid_contacts[:info_s["n_stones"]] = settled["stone_contacts"]
+    return model, Simulation(model, state, dt=s.dt, force_dt=force_dt, rigid_contacts=rigid_contacts), info
+
+
 def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output: str | None = None,
                frame_every: int = 500, progress: bool = False, force_dt: bool = False,
                settled: dict | None = None, save_settled: str | None = None) -> dict:
@@ -581,23 +600,13 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     t_wall = time.perf_counter()
     if settled is None:
         settled = run_settle(s, fill, progress=progress, save=save_settled)
-    m_s, info_s = settled["model"], settled["info"]
+    info_s = settled["info"]
     carried, stone_contacts = settled["carried"], settled["stone_contacts"]
     n_st = info_s["n_stones"]
     settle_wall = settled["wall_time_s"]
-    settled_state = settled["state"]
     # stage 3: impact
-    front_x = float(settled_state.pos[info_s["front_nodes"], 0].min())
-    model, state, info = _impact_parts(s, fill, with_boulder=True, front_x=front_x)
-    n0 = m_s.n_nodes
-    for name in ("pos", "vel", "quat", "angmom"):
-        getattr(state, name)[:n0] = getattr(settled_state, name)
-    nb0 = m_s.n_bonds
-    for name in ("bond_broken", "bond_plastic_elongation", "bond_plastic_path", "bond_axial_force"):
-        getattr(state, name)[:nb0] = getattr(settled_state, name)
-    rigid_contacts = np.full(model.n_particles, np.nan)
-    rigid_contacts[:n_st] = stone_contacts          # the boulder keeps the per-vertex rule
-    sim = Simulation(model, state, dt=s.dt, force_dt=force_dt, rigid_contacts=rigid_contacts)
+    model, sim, info = impact_simulation(s, fill, settled, force_dt=force_dt)
+    state = sim.state
     boulder_nodes = model.particle_node_indices(info["boulder"])
     bm = int(model.particle_centroid_node[info["boulder"]])
     stone_nodes = np.concatenate([model.particle_node_indices(k) for k in range(info["n_stones"])]) \
