@@ -120,7 +120,7 @@ def wire_bond_parameters(wire, radius, kn, length):
 
 
 #: floating-point licence of the bond kernel: fused multiply–adds and reciprocals (no assumption
-#: that values are finite, no reassociation); about 1.5× faster on the gabion's 2,444 wires
+#: that values are finite, no reassociation): 1.3–1.5× faster (benchmarks/bond_kernel.py)
 BOND_FASTMATH = {"contract", "arcp"}
 
 

@@ -415,17 +415,22 @@ def run_fill(s: GabionSetup, progress: bool = False, save: str | None = None) ->
     return res
 
 
+def _check_saved_parameters(path, traj, name: str, key: dict, kind: str, what: str) -> None:
+    """Refuse a saved stage whose parameters (``traj.parameters[name]``) differ from ``key``."""
+    saved = traj.parameters.get(name)
+    if saved is None:
+        raise ValueError(f"{path}: not {kind}")
+    want = json.loads(json.dumps(key))
+    if saved != want:
+        diff = {k: (saved.get(k), want[k]) for k in want if saved.get(k) != want[k]}
+        raise ValueError(f"{path}: {what} was made with other parameters (saved, wanted): {diff}")
+
+
 def load_fill(path: str, s: GabionSetup) -> dict:
     """The fill result of a file written by ``run_fill(save=...)`` for the same fill parameters."""
     from ..io import load_model, load_state, read_trajectory
     traj = read_trajectory(path)
-    saved = traj.parameters.get("gabion_fill")
-    if saved is None:
-        raise ValueError(f"{path}: not a gabion fill file")
-    want = json.loads(json.dumps(s.fill_key()))
-    if saved != want:
-        diff = {k: (saved.get(k), want[k]) for k in want if saved.get(k) != want[k]}
-        raise ValueError(f"{path}: the saved fill was made with other parameters (saved, wanted): {diff}")
+    _check_saved_parameters(path, traj, "gabion_fill", s.fill_key(), "a gabion fill file", "the saved fill")
     model, state = load_model(path), load_state(path)
     res = _fill_result(s, make_stones(s)[:int(traj.parameters["n_placed"])], model, state)
     res.update(dt=float(traj.attrs["dt"]), steps=int(state.step), wall_time_s=0.0, saved=path, loaded=True)
@@ -507,6 +512,11 @@ def deformation_after(result: dict, t_after: float) -> float:
     return float(np.interp(t_after, t, result["series"]["deformation"]))
 
 
+def _counted_stone_contacts(carried) -> np.ndarray:
+    """Contacts each stone's time step row counts, from the contacts it carried at the release."""
+    return np.maximum(STONE_CONTACT_HEADROOM * np.asarray(carried), MIN_STONE_CONTACTS).astype(np.float64)
+
+
 def run_settle(s: GabionSetup, fill: dict, progress: bool = False, save: str | None = None) -> dict:
     """Stage 2: release the basket (free elastic–plastic wires), close the lid and let the filled
     basket settle on the ground for ``settle_time``; returns the settled scene (``model``, ``state``,
@@ -519,7 +529,7 @@ def run_settle(s: GabionSetup, fill: dict, progress: bool = False, save: str | N
     # the stones' time step estimate from the contacts they carry in the packing
     n_st = info_s["n_stones"]
     carried = sim.touching_contacts_per_particle()[:n_st]
-    stone_contacts = np.maximum(STONE_CONTACT_HEADROOM * carried, MIN_STONE_CONTACTS).astype(np.float64)
+    stone_contacts = _counted_stone_contacts(carried)
     rigid_contacts = np.full(m_s.n_particles, np.nan)
     rigid_contacts[:n_st] = stone_contacts
     sim = Simulation(m_s, st_s, dt="auto", rigid_contacts=rigid_contacts)
@@ -550,13 +560,8 @@ def load_settled(path: str, s: GabionSetup, fill: dict) -> dict:
     (:meth:`GabionSetup.settle_key`) and ``fill``; the same keys as :func:`run_settle`."""
     from ..io import load_state, read_trajectory
     traj = read_trajectory(path)
-    saved = traj.parameters.get("gabion_settle")
-    if saved is None:
-        raise ValueError(f"{path}: not a settled gabion file")
-    want = json.loads(json.dumps(s.settle_key()))
-    if saved != want:
-        diff = {k: (saved.get(k), want[k]) for k in want if saved.get(k) != want[k]}
-        raise ValueError(f"{path}: the settled state was made with other parameters (saved, wanted): {diff}")
+    _check_saved_parameters(path, traj, "gabion_settle", s.settle_key(), "a settled gabion file",
+                            "the settled state")
     m_s, _, info_s = _impact_parts(s, fill, with_boulder=False)
     state = load_state(path)
     if state.pos.shape != (m_s.n_nodes, 3) or state.bond_broken.shape != (m_s.n_bonds,):
@@ -565,7 +570,7 @@ def load_settled(path: str, s: GabionSetup, fill: dict) -> dict:
     carried = np.asarray(traj.parameters["carried"], dtype=np.int64)
     if len(carried) != info_s["n_stones"]:
         raise ValueError(f"{path}: {len(carried)} stones saved, the fill has {info_s['n_stones']}")
-    stone_contacts = np.maximum(STONE_CONTACT_HEADROOM * carried, MIN_STONE_CONTACTS).astype(np.float64)
+    stone_contacts = _counted_stone_contacts(carried)
     return {"model": m_s, "state": state, "info": info_s, "carried": carried, "stone_contacts": stone_contacts,
             "dt": float(traj.attrs["dt"]), "wall_time_s": 0.0, "saved": path, "loaded": True}
 
