@@ -3,13 +3,16 @@ front-face deformation at the paper's dt = 1e-7 s and at the automatic dt, with 
 
     python benchmarks/gabion_full.py [--fill FILE.h5] [--save-fill FILE.h5] [--settled FILE.h5]
                                      [--save-settled FILE.h5] [--skip-paper-dt] [--perturbed N]
+                                     [--perturbed-dt {auto,paper}]
 
 One fill (deposition, timed) and one settle stage (the released basket settling at the automatic dt,
 timed) serve both impact runs, which start from the same settled state and run the impact stage at
 the given dt until 0.05 s after the first contact. Wall times are reported per stage: the impact
 alone is what a run restarted from a saved settled state (``--settled``) costs. ``--perturbed N``
 adds N automatic-dt impacts whose boulder speed differs by k·1e-12 (relative): their spread is the
-round-off sensitivity of the chaotic granular impact, the noise floor of the dt comparison.
+round-off sensitivity of the chaotic granular impact, the noise floor of the dt comparison;
+``--perturbed-dt paper`` runs them at dt = 1e-7 s instead (about 10 minutes each), the ensemble of
+the reference answer.
 Issue 5's targets: dt = 1e-7 s in under 20 minutes, the automatic dt in under 1 minute with the
 deformation within 2 % of the dt = 1e-7 s answer. Numba compilation is excluded (a warm-up quick
 impact runs first).
@@ -42,6 +45,8 @@ def main(argv=None) -> int:
     ap.add_argument("--perturbed", type=int, default=0, metavar="N",
                     help="also N automatic-dt impacts with the boulder speed changed by k·1e-12 relative "
                          "(k = 1..N): the round-off sensitivity of the deformation")
+    ap.add_argument("--perturbed-dt", choices=("auto", "paper"), default="auto",
+                    help="time step of the perturbed runs (default auto)")
     ap.add_argument("--json", default=None, help="output JSON path (default benchmarks/results/gabion_full.json)")
     a = ap.parse_args(argv)
     s = GabionSetup()
@@ -77,8 +82,9 @@ def main(argv=None) -> int:
             "energy": r["energy"],
         })
     ensemble = []
+    dt_pert = "auto" if a.perturbed_dt == "auto" else PAPER["dt"]
     for k in range(1, a.perturbed + 1):
-        sk = dataclasses.replace(s, boulder_speed=s.boulder_speed * (1.0 + k * 1e-12))
+        sk = dataclasses.replace(s, boulder_speed=s.boulder_speed * (1.0 + k * 1e-12), dt=dt_pert)
         rk = run_gabion(sk, fill=fill, progress=True, settled=settled)
         ensemble.append({"k": k, "boulder_speed": sk.boulder_speed, "deformation_0.05s": deformation_after(rk, 0.05),
                          "balance_error_relative": rk["energy"]["balance_error_relative"],
@@ -89,10 +95,14 @@ def main(argv=None) -> int:
            "fill_loaded": bool(a.fill), "settle_loaded": bool(a.settled), "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "compile_excluded": True}
     if ensemble:
-        d = np.array([rows[0]["deformation_0.05s"]] + [e["deformation_0.05s"] for e in ensemble])
-        out["auto_perturbed"] = {"runs": ensemble, "deformations_0.05s": d.tolist(), "mean": float(d.mean()),
-                                 "spread_relative": float(np.ptp(d) / d.mean()),
-                                 "std_relative": float(d.std(ddof=1) / d.mean())}
+        # the unperturbed run at the same dt (k = 0) joins the ensemble when it was run
+        base = [r["deformation_0.05s"] for r in rows if r["dt_label"] == a.perturbed_dt]
+        d = np.array(base + [e["deformation_0.05s"] for e in ensemble])
+        out[f"{a.perturbed_dt}_perturbed"] = {
+            "dt": float(rk["dt"]), "includes_unperturbed_run": bool(base), "runs": ensemble,
+            "deformations_0.05s": d.tolist(), "mean": float(d.mean()),
+            "spread_relative": float(np.ptp(d) / d.mean()),
+            "std_relative": float(d.std(ddof=1) / d.mean()) if len(d) > 1 else None}
     if len(rows) == 2:
         d_auto, d_ref = rows[0]["deformation_0.05s"], rows[1]["deformation_0.05s"]
         out["deformation_difference_relative"] = abs(d_auto - d_ref) / d_ref
@@ -111,11 +121,12 @@ def main(argv=None) -> int:
         print(f"deformation, auto dt against dt = 1e-7 s: {100 * out['deformation_difference_relative']:.2f} % "
               f"(target 2 %); paper {PAPER['max_horizontal_deformation_m']} m")
     if ensemble:
-        ap_ = out["auto_perturbed"]
-        print(f"automatic dt, boulder speed perturbed by k·1e-12 (k = 0..{a.perturbed}): deformations "
+        ap_ = out[f"{a.perturbed_dt}_perturbed"]
+        k0 = 0 if ap_["includes_unperturbed_run"] else 1
+        std = "" if ap_["std_relative"] is None else f", std {100 * ap_['std_relative']:.2f} %"
+        print(f"{a.perturbed_dt} dt, boulder speed perturbed by k·1e-12 (k = {k0}..{a.perturbed}): deformations "
               + ", ".join(f"{x:.4f}" for x in ap_["deformations_0.05s"])
-              + f" m; mean {ap_['mean']:.4f} m, spread {100 * ap_['spread_relative']:.2f} %, "
-              f"std {100 * ap_['std_relative']:.2f} %")
+              + f" m; mean {ap_['mean']:.4f} m, spread {100 * ap_['spread_relative']:.2f} %{std}")
     print(f"written {write('gabion_full', out, a.json)}")
     return 0
 

@@ -106,6 +106,50 @@ def test_feature_candidates_match_brute_force():
     assert near <= got
 
 
+def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
+    """Rocks dropped onto a sagging welded mesh (one body of several hundred features, searched
+    through its grid of feature boxes): the candidate list equals, row for row and in order, the
+    one found by scanning every feature of the net, and the grid is really used."""
+    from prism.contact.broadphase import feature_candidates
+    from prism.geometry import welded_square_panel
+
+    sb = SceneBuilder(gravity=(0, 0, -9.81))
+    rock = sb.add_material(Material("rock", young=1e9, density=2500.0))
+    steel = sb.add_material(Material("steel", young=2e11, density=7900.0))
+    net = welded_square_panel(0.6, 0.6, 0.05)
+    xy = net.nodes[:, :2]
+    border = np.flatnonzero((np.abs(xy) < 1e-9).any(axis=1) | (np.abs(xy - 0.6) < 1e-9).any(axis=1))
+    sb.add_wire_net(net, steel, fixed_nodes=border)
+    rng = np.random.default_rng(4)
+    for k in range(6):
+        pts = random_rock_points(int(rng.integers(1 << 30)), n_points=14, sieve=0.12)
+        z = 0.01 + net.segment_radius.max() + 2e-3 - pts[:, 2].min()      # 2 mm above the wires
+        sb.add_particle(build_particle(pts, 2500.0, 0.01, vertex_mass_fraction=0.1), rock,
+                        position=(0.12 + 0.18 * (k % 3), 0.18 + 0.24 * (k // 3), z), rigid=True)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt="auto")
+    sim.run(duration=0.04)
+    c, t = sim.contacts, sim.contacts.topology
+    assert len(c.grid_bodies) == 1 and c.refreshes > 2
+    c.refresh(sim.state.pos)
+    grids = c._feature_grids()
+
+    def candidates(body_grid):
+        cand, gap0 = np.zeros_like(c.cand), np.zeros(len(c.cand))
+        n = feature_candidates(c.pairs, c.n_pairs, c.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
+                               t.body_edge, t.body_face_ptr, t.body_face, c.vbox, c.ebox, c.fbox, c.scratch, cand,
+                               sim.state.pos, c.node_radius, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes,
+                               c.margin, gap0, body_grid, *grids, c.stamp, c.query, c.ubox)
+        return cand[:n], gap0[:n]
+
+    with_grid, gap_grid = candidates(c.body_grid)
+    scanned, gap_scan = candidates(np.full_like(c.body_grid, -1))
+    assert ((scanned[:, 3:] == c.grid_bodies[0]).any(axis=1)).sum() > 20     # rock–net candidates
+    np.testing.assert_array_equal(with_grid, scanned)
+    np.testing.assert_array_equal(gap_grid, gap_scan)
+    np.testing.assert_array_equal(with_grid, c.cand[:c.n_cand])
+
+
 # ----------------------------------------------------------------------------- one contact per touching point
 def test_refresh_carries_history_of_every_surviving_candidate():
     """After a refresh at moved positions, every candidate that existed before keeps its shear force,
@@ -212,7 +256,7 @@ def test_rock_vertex_sliding_over_edge_keeps_force_constant():
         R = 0.04 - 1e-5
         target = np.array([0.0, 0.5, 0.5]) + R * np.array([0, np.sin(th), np.cos(th)])
         q = quat_from_axis_angle([1, 0, 0], -th)     # the rock's axis along the normal n(th)
-        first = sb.add_particle(part, m, quaternion=q, position=target)
+        sb.add_particle(part, m, quaternion=q, position=target)
         model, state = sb.build()
         shift = target - state.pos[8 + lowest]
         state.pos[8:] += shift
@@ -443,7 +487,6 @@ def test_friction_force_continuous_from_face_over_the_edge():
         fn.append(np.linalg.norm(normal))
         ft.append(-(f @ tan))
     fn, ft = np.array(fn), np.array(ft)
-    kn = fn.mean() / 1e-4
     assert np.ptp(fn) < 1e-3 * fn.mean()
     sliding = ft > 0.999 * mu * fn
     assert sliding[len(ft) // 10:].all()          # at the Coulomb limit after the first build-up

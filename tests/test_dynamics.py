@@ -4,7 +4,7 @@ import pytest
 from scipy.special import ellipk
 
 from prism.bonds import default_bond_stiffness
-from prism.geometry import build_particle, cube_points, random_rock_points
+from prism.geometry import build_particle, random_rock_points
 from prism.geometry.rotation import quat_from_axis_angle, quat_mul, quat_to_matrix
 from prism.model import Material
 from prism.scene import SceneBuilder
@@ -263,7 +263,8 @@ def test_energy_error_is_second_order_and_bounded():
 def test_mass_scaled_bonds_allow_a_larger_step():
     part = build_particle(random_rock_points(1, sieve=0.2), 2500.0, 0.02)
     dts = {}
-    for mode in ("material", "mass_scaled"):
+    kn_material = None
+    for mode in ("material", "mass_scaled"):     # "material" first: its stiffnesses are the reference
         sb = SceneBuilder()
         mat = sb.add_material(Material("rock", young=1e11, density=2500.0))
         sb.add_particle(part, mat, bond_stiffness=mode)

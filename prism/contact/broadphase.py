@@ -7,9 +7,12 @@ overlapping on all three axes go on. Pairs inside one body never occur; pairs of
 are skipped (ground–ground).
 
 Level 2: for a body pair, only the features of A whose box (also enlarged by half the margin)
-overlaps B's box, and those of B overlapping A's box, are paired, and only when their own boxes
-overlap and a cheap lower bound of their gap is below the margin: so candidates stay close to the
-real contacts.
+overlaps B's box, then those of B overlapping the union of those features' boxes, then those of A
+overlapping the union of B's (each step exact: a pair of overlapping feature boxes survives it),
+are paired, and only when their own boxes overlap and a cheap lower bound of their gap is below the
+margin: so candidates stay close to the real contacts. A body with ``GRID_MIN_FEATURES`` or more
+features (a wire net, a large ground) is searched through a uniform grid of its feature boxes
+built at each refresh (:func:`build_feature_grid`), with the same result in the same order.
 
 The caller refreshes the candidates as soon as *any* node has moved more than half the margin since
 the last refresh (Yade checks only an element's first node and misses contacts of elements rotating
@@ -18,12 +21,15 @@ they could have touched.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-from .narrowphase import EE, EV, FV, VE, VF, VV, core_gap
+from .narrowphase import EV, FV, VE, VF, VV, core_gap
 
-__all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "max_displacement2"]
+__all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "build_feature_grid", "max_displacement2",
+           "GRID_MIN_FEATURES"]
 
 _NJ = dict(cache=True, error_model="numpy")
 _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see prism.contact.law
@@ -138,48 +144,257 @@ def sweep_and_prune(bbox, order, body_fixed, group, group_mask, pairs):
     return m if m <= cap else -m
 
 
+#: bodies with at least this many surface features get a uniform grid of their feature boxes at
+#: every refresh (a wire net or a large ground): pairing them with a stone then visits the cells the
+#: stone's box covers, not every feature of the net
+GRID_MIN_FEATURES = 256
+
+
 @njit(**_NJ)
-def _select(ptr, lst, fbox, bdy, other_box, other, out):
+def build_feature_grid(bdy, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr, body_face,
+                       vbox, ebox, fbox, bbox):
+    """Uniform grid of body ``bdy``'s feature boxes: ``(geom, dims, cell_ptr, items)``.
+
+    ``geom`` = (origin x, y, z, 1/h, box max x, y, z): the origin is the body box's min corner; ``dims`` = (nx, ny, nz); the items of cell
+    ``(i, j, k)`` (flat index ``(i·ny + j)·nz + k``) are ``items[cell_ptr[c]:cell_ptr[c + 1]]``,
+    each ``type·2^40 + feature`` (type 0 vertex, 1 edge, 2 face), in increasing feature order per
+    type. The cell size h is at least the largest feature box extent, so a feature spans at most two
+    cells per axis; it grows (× 1.25) until there are at most 8 cells per feature."""
+    n_feat = 0
+    h = 0.0
+    for ptr, lst, fb in ((body_vert_ptr, body_vert, vbox), (body_edge_ptr, body_edge, ebox),
+                         (body_face_ptr, body_face, fbox)):
+        n_feat += ptr[bdy + 1] - ptr[bdy]
+        for j in range(ptr[bdy], ptr[bdy + 1]):
+            x = lst[j]
+            for k in range(3):
+                h = max(h, fb[x, 3 + k] - fb[x, k])
+    geom = np.empty(7)
+    dims = np.ones(3, dtype=np.int64)
+    for k in range(3):
+        geom[k] = bbox[bdy, k]
+        geom[4 + k] = bbox[bdy, 3 + k]
+    h = max(h, 1e-300)
+    while True:
+        for k in range(3):
+            dims[k] = max(1, int(math.ceil((bbox[bdy, 3 + k] - bbox[bdy, k]) / h)))
+        if dims[0] * dims[1] * dims[2] <= 8 * max(n_feat, 1):
+            break
+        h *= 1.25
+    geom[3] = 1.0 / h
+    n_cells = dims[0] * dims[1] * dims[2]
+    count = np.zeros(n_cells + 1, dtype=np.int64)
+    items = np.empty(0, dtype=np.int64)
+    for t, (ptr, lst, fb) in enumerate(((body_vert_ptr, body_vert, vbox), (body_edge_ptr, body_edge, ebox),
+                                        (body_face_ptr, body_face, fbox))):
+        _grid_visit(bdy, t, ptr, lst, fb, geom, dims, count, items, False)
+    for c in range(n_cells):
+        count[c + 1] += count[c]
+    items = np.empty(count[n_cells], dtype=np.int64)
+    fill = count.copy()
+    for t, (ptr, lst, fb) in enumerate(((body_vert_ptr, body_vert, vbox), (body_edge_ptr, body_edge, ebox),
+                                        (body_face_ptr, body_face, fbox))):
+        _grid_visit(bdy, t, ptr, lst, fb, geom, dims, fill, items, True)
+    return geom, dims, count, items
+
+
+@njit(inline="always", **_NJ)
+def _grid_visit(bdy, t, ptr, lst, fb, geom, dims, count, items, write):
+    """Count (``write`` False: ``count[c + 1]``) or place (``items[count[c]]``, advancing it) the
+    features of one type of body ``bdy`` in every cell their boxes cover."""
+    for j in range(ptr[bdy], ptr[bdy + 1]):
+        x = lst[j]
+        i0, i1, j0, j1, k0, k1 = _cell_range(geom, dims, fb[x, 0], fb[x, 1], fb[x, 2], fb[x, 3], fb[x, 4], fb[x, 5])
+        for ci in range(i0, i1 + 1):
+            for cj in range(j0, j1 + 1):
+                for ck in range(k0, k1 + 1):
+                    c = (ci * dims[1] + cj) * dims[2] + ck
+                    if write:
+                        items[count[c]] = (t << 40) + x
+                        count[c] += 1
+                    else:
+                        count[c + 1] += 1
+
+
+@njit(inline="always", **_NJ)
+def _cell_range(geom, dims, x0, y0, z0, x1, y1, z1):
+    """Cell index ranges (clamped to the grid) covering the box (x0, y0, z0)–(x1, y1, z1)."""
+    inv = geom[3]
+    i0 = min(max(int(math.floor((x0 - geom[0]) * inv)), 0), dims[0] - 1)
+    i1 = min(max(int(math.floor((x1 - geom[0]) * inv)), 0), dims[0] - 1)
+    j0 = min(max(int(math.floor((y0 - geom[1]) * inv)), 0), dims[1] - 1)
+    j1 = min(max(int(math.floor((y1 - geom[1]) * inv)), 0), dims[1] - 1)
+    k0 = min(max(int(math.floor((z0 - geom[2]) * inv)), 0), dims[2] - 1)
+    k1 = min(max(int(math.floor((z1 - geom[2]) * inv)), 0), dims[2] - 1)
+    return i0, i1, j0, j1, k0, k1
+
+
+@njit(inline="always", **_NJ)
+def _box_overlap(a, i, box):
+    return (a[i, 0] <= box[3] and box[0] <= a[i, 3] and a[i, 1] <= box[4] and box[1] <= a[i, 4]
+            and a[i, 2] <= box[5] and box[2] <= a[i, 5])
+
+
+@njit(inline="always", **_NJ)
+def _select(ptr, lst, fbox, bdy, box, out):
+    """Features of body ``bdy`` (one type) whose boxes overlap ``box``, in list order."""
     n = 0
     for j in range(ptr[bdy], ptr[bdy + 1]):
         x = lst[j]
-        if _overlap(fbox, x, other_box, other):
+        if _box_overlap(fbox, x, box):
             out[n] = x
             n += 1
     return n
 
 
+@njit(inline="always", **_NJ)
+def _sort_ints(a, n):
+    """Insertion sort of a[:n] (the lists are short and nearly sorted)."""
+    for i in range(1, n):
+        k = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > k:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = k
+
+
+@njit(inline="always", **_NJ)
+def _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox, stamp, query,
+                 out_v, out_e, out_f):
+    """The grid version of :func:`_select` for the three feature types at once: the same features
+    in the same (increasing) order. ``stamp`` (one row per type, one entry per feature) marks the
+    features already seen by query ``query``."""
+    geom = grid_geom[g]
+    dims = grid_dims[g, 0:3]
+    off = grid_dims[g, 3]
+    nv = 0
+    ne = 0
+    nf = 0
+    if (box[3] < geom[0] or box[4] < geom[1] or box[5] < geom[2] or box[0] > geom[4] or box[1] > geom[5]
+            or box[2] > geom[6]):
+        return 0, 0, 0          # the query misses the body's box, so every feature box
+    i0, i1, j0, j1, k0, k1 = _cell_range(geom, dims, box[0], box[1], box[2], box[3], box[4], box[5])
+    for ci in range(i0, i1 + 1):
+        for cj in range(j0, j1 + 1):
+            for ck in range(k0, k1 + 1):
+                c = off + (ci * dims[1] + cj) * dims[2] + ck
+                for it in range(cell_ptr[c], cell_ptr[c + 1]):
+                    code = items[it]
+                    t = code >> 40
+                    x = code - (t << 40)
+                    if stamp[t, x] == query:
+                        continue
+                    stamp[t, x] = query
+                    if t == 0:
+                        if _box_overlap(vbox, x, box):
+                            out_v[nv] = x
+                            nv += 1
+                    elif t == 1:
+                        if _box_overlap(ebox, x, box):
+                            out_e[ne] = x
+                            ne += 1
+                    elif _box_overlap(fbox, x, box):
+                        out_f[nf] = x
+                        nf += 1
+    _sort_ints(out_v, nv)
+    _sort_ints(out_e, ne)
+    _sort_ints(out_f, nf)
+    return nv, ne, nf
+
+
+@njit(inline="always", **_NJ)
+def _select_all(bdy, box, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr, body_face,
+                vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items, stamp, query, out_v, out_e,
+                out_f):
+    g = body_grid[bdy]
+    if g >= 0:
+        query[0] += 1
+        return _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox, stamp, query[0],
+                            out_v, out_e, out_f)
+    return (_select(body_vert_ptr, body_vert, vbox, bdy, box, out_v),
+            _select(body_edge_ptr, body_edge, ebox, bdy, box, out_e),
+            _select(body_face_ptr, body_face, fbox, bdy, box, out_f))
+
+
+@njit(inline="always", **_NJ)
+def _union_box(lv, nv, le, ne, lf, nf, vbox, ebox, fbox, out):
+    """Bounding box of the boxes of the listed features (empty: lo > hi)."""
+    for k in range(3):
+        out[k] = np.inf
+        out[3 + k] = -np.inf
+    for lst, n, fb in ((lv, nv, vbox), (le, ne, ebox), (lf, nf, fbox)):
+        for i in range(n):
+            x = lst[i]
+            for k in range(3):
+                if fb[x, k] < out[k]:
+                    out[k] = fb[x, k]
+                if fb[x, 3 + k] > out[3 + k]:
+                    out[3 + k] = fb[x, 3 + k]
+
+
+@njit(inline="always", **_NJ)
+def _keep_overlapping(lst, n, fbox, box):
+    """Keep (in order) the listed features whose boxes overlap ``box``; returns the new count."""
+    m = 0
+    for i in range(n):
+        x = lst[i]
+        if _box_overlap(fbox, x, box):
+            lst[m] = x
+            m += 1
+    return m
+
+
 @njit(**_NJ_NO_NRT)
 def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
                        body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand,
-                       pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0):
+                       pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0,
+                       body_grid, grid_geom, grid_dims, cell_ptr, items, stamp, query, ubox):
     """Candidate feature pairs of the body pairs: rows (kind, feature of A, feature of B, A, B).
 
     A pair is kept when the features' enlarged boxes overlap and the lower bound of their gap
     (:func:`prism.contact.narrowphase.core_gap`) is below the margin; ``gap0`` receives that gap
     (the narrowphase skips the pair while the nodes' displacements since cannot have closed it).
 
-    ``scratch`` is an int64 work array at least as long as the largest body's feature count × 6.
+    The features paired are narrowed in three exact steps: A's features overlapping B's box, then
+    B's features overlapping the union U_A of those features' boxes, then A's overlapping the union
+    U_B of B's — a pair of overlapping feature boxes survives every step, so the candidates (and
+    their order) are those of pairing all features of A and B. Bodies with a grid (``body_grid`` ≥
+    0, :func:`build_feature_grid`) are searched through it.
+
+    ``scratch`` is an int64 work array at least as long as the largest body's feature count × 6;
+    ``stamp`` (3 × max feature count, int64), ``query`` (1,) and ``ubox`` (2, 6) are work arrays.
     Returns the number of candidates written, or −(needed) if ``cand`` is too short.
     """
     m = 0
     cap = cand.shape[0]
     nsc = scratch.shape[0] // 6
+    va = scratch[0:nsc]
+    ea = scratch[nsc:2 * nsc]
+    fa = scratch[2 * nsc:3 * nsc]
+    vb = scratch[3 * nsc:4 * nsc]
+    eb = scratch[4 * nsc:5 * nsc]
+    fb = scratch[5 * nsc:6 * nsc]
+    ua = ubox[0]
+    ub = ubox[1]
     for p in range(n_pairs):
         A = pairs[p, 0]
         B = pairs[p, 1]
-        va = scratch[0:nsc]
-        ea = scratch[nsc:2 * nsc]
-        fa = scratch[2 * nsc:3 * nsc]
-        vb = scratch[3 * nsc:4 * nsc]
-        eb = scratch[4 * nsc:5 * nsc]
-        fb = scratch[5 * nsc:6 * nsc]
-        nva = _select(body_vert_ptr, body_vert, vbox, A, bbox, B, va)
-        nea = _select(body_edge_ptr, body_edge, ebox, A, bbox, B, ea)
-        nfa = _select(body_face_ptr, body_face, fbox, A, bbox, B, fa)
-        nvb = _select(body_vert_ptr, body_vert, vbox, B, bbox, A, vb)
-        neb = _select(body_edge_ptr, body_edge, ebox, B, bbox, A, eb)
-        nfb = _select(body_face_ptr, body_face, fbox, B, bbox, A, fb)
+        nva, nea, nfa = _select_all(A, bbox[B], body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,
+                                    body_face, vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items,
+                                    stamp, query, va, ea, fa)
+        if nva + nea + nfa == 0:
+            continue
+        _union_box(va, nva, ea, nea, fa, nfa, vbox, ebox, fbox, ua)
+        nvb, neb, nfb = _select_all(B, ua, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,
+                                    body_face, vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items,
+                                    stamp, query, vb, eb, fb)
+        if nvb + neb + nfb == 0:
+            continue
+        _union_box(vb, nvb, eb, neb, fb, nfb, vbox, ebox, fbox, ub)
+        nva = _keep_overlapping(va, nva, vbox, ub)
+        nea = _keep_overlapping(ea, nea, ebox, ub)
+        nfa = _keep_overlapping(fa, nfa, fbox, ub)
         for kind in range(6):
             if kind == VV:
                 la, na, boxa, lb, nb, boxb = va, nva, vbox, vb, nvb, vbox

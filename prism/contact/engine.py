@@ -13,7 +13,8 @@ import numpy as np
 from numba import njit
 
 from ..model import FIX_TRANSLATION, Model
-from .broadphase import body_boxes, feature_boxes, feature_candidates, sweep_and_prune
+from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
+                         sweep_and_prune)
 from .law import contact_physics
 from .topology import build_contact_topology
 
@@ -138,11 +139,21 @@ class ContactEngine:
                        np.diff(t.body_face_ptr).max(initial=0), 1)
         self.scratch = np.zeros(6 * per_body, dtype=np.int64)
         self.n_features = max(t.n_vertices, t.n_edges, t.n_faces) + 1
+        # bodies with many features (a wire net, a large ground) are searched through a grid of their
+        # feature boxes rebuilt at every refresh (broadphase.build_feature_grid)
+        n_feat = np.diff(t.body_vert_ptr) + np.diff(t.body_edge_ptr) + np.diff(t.body_face_ptr)
+        self.grid_bodies = np.flatnonzero(n_feat >= GRID_MIN_FEATURES).astype(np.int64)
+        self.body_grid = np.full(nb, -1, dtype=np.int64)
+        self.body_grid[self.grid_bodies] = np.arange(len(self.grid_bodies))
+        self.stamp = np.zeros((3, self.n_features if len(self.grid_bodies) else 1), dtype=np.int64)
+        self.query = np.zeros(1, dtype=np.int64)
+        self.ubox = np.zeros((2, 6))
         self._alloc(256)
         self.n_cand = 0
         self.n_pairs = 0
         self.ref_pos = pos.copy()
-        self.node_disp = np.zeros(len(pos))     # per-step work array: |x − x(last refresh)|
+        self.node_disp = np.zeros(len(pos))     # per-step work arrays: |x − x(last refresh)| per node,
+        self.body_disp = np.zeros(max(nb, 1))   # and its largest value per body
         self.refreshes = 0
         self.refresh(pos)
 
@@ -180,6 +191,7 @@ class ContactEngine:
                 break
             self.pairs = np.zeros((2 * -m, 2), dtype=np.int64)
         self.n_pairs = m
+        grid_geom, grid_dims, cell_ptr, items = self._feature_grids()
         old = (self.cand, self.n_cand, self.shear, self.active, self.point)
         cap = len(self.cand)
         new_cand = np.zeros((cap, 5), dtype=np.int64)
@@ -188,7 +200,9 @@ class ContactEngine:
             n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
                                    t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
                                    self.fbox, self.scratch, new_cand, pos, self.node_radius, t.vert_node,
-                                   t.edge_nodes, t.edge_radius, t.face_nodes, self.margin, new_gap0)
+                                   t.edge_nodes, t.edge_radius, t.face_nodes, self.margin, new_gap0,
+                                   self.body_grid, grid_geom, grid_dims, cell_ptr, items, self.stamp, self.query,
+                                   self.ubox)
             if n >= 0:
                 break
             cap = 2 * -n
@@ -209,6 +223,28 @@ class ContactEngine:
         self.ref_pos[:] = pos
         self.refreshes += 1
 
+    def _feature_grids(self):
+        """The grids of the bodies in ``grid_bodies`` at the current boxes, concatenated:
+        (geom (G, 7), dims (G, 4): nx, ny, nz and the offset of the grid's cells in ``cell_ptr``,
+        cell_ptr, items)."""
+        t = self.topology
+        G = len(self.grid_bodies)
+        geom = np.zeros((max(G, 1), 7))
+        dims = np.zeros((max(G, 1), 4), dtype=np.int64)
+        ptrs, lists, n_cells, n_items = [], [], 0, 0
+        for g, b in enumerate(self.grid_bodies):
+            geom[g], dims[g, :3], ptr, items = build_feature_grid(
+                b, t.body_vert_ptr, t.body_vert, t.body_edge_ptr, t.body_edge, t.body_face_ptr, t.body_face,
+                self.vbox, self.ebox, self.fbox, self.bbox)
+            dims[g, 3] = n_cells
+            ptrs.append(ptr[:-1] + n_items)
+            lists.append(items)
+            n_cells += len(ptr) - 1
+            n_items += len(items)
+        ptrs.append(np.array([n_items], dtype=np.int64))
+        return (geom, dims, np.concatenate(ptrs),
+                np.concatenate(lists) if lists else np.zeros(0, dtype=np.int64))
+
     # ------------------------------------------------------------------ for the time loop
     def kernel_args(self):
         """The arrays the compiled loop needs, in the order of leapfrog.contact_args."""
@@ -218,7 +254,7 @@ class ContactEngine:
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
-                self.gap0, self.node_disp)
+                self.gap0, self.node_disp, t.node_body, self.body_disp)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

@@ -155,7 +155,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    edge_inward, face_normal,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
-                   force, torque, acc):
+                   force, torque, acc, node_body, body_disp):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -165,15 +165,27 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     largest displacement since of any node of its two features is skipped without its geometry:
     every point of a connection or pfacet core is a convex combination of its nodes, so it has
     moved at most as far as the farthest of them, and the gap cannot have closed. ``node_disp`` is
-    a work array (one entry per node).
+    a work array (one entry per node), ``body_disp`` one per body (``node_body``: each node's body,
+    -1 for none): the largest displacement of a body's nodes bounds that of any of its features,
+    so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
+    its features' nodes (the same decisions as the feature test, which runs when this one fails).
     """
     # pass 1: geometry of every candidate (the region tests read this step's surface frames)
     surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inward, face_normal)
+    for b in range(body_disp.shape[0]):
+        body_disp[b] = 0.0
     for i in range(pos.shape[0]):
-        node_disp[i] = math.sqrt((pos[i, 0] - ref_pos[i, 0]) ** 2 + (pos[i, 1] - ref_pos[i, 1]) ** 2
-                                 + (pos[i, 2] - ref_pos[i, 2]) ** 2)
+        d = math.sqrt((pos[i, 0] - ref_pos[i, 0]) ** 2 + (pos[i, 1] - ref_pos[i, 1]) ** 2
+                      + (pos[i, 2] - ref_pos[i, 2]) ** 2)
+        node_disp[i] = d
+        b = node_body[i]
+        if b >= 0 and d > body_disp[b]:
+            body_disp[b] = d
     n_touch = 0
     for c in range(n_cand):
+        if c_gap0[c] > (body_disp[cand[c, 3]] + body_disp[cand[c, 4]]) * (1.0 + 1e-9) + 1e-15:
+            c_overlap[c] = 0.0
+            continue
         kind = cand[c, 0]
         reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
                  + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))

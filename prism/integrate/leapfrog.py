@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from ..bonds import bond_forces
@@ -78,7 +77,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[13], cargs[14], cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
                                cargs[21], cargs[22], cargs[23], cargs[31], cargs[32], cargs[24], cargs[25],
                                node_master, dt, friction,
-                               force, torque, acc)
+                               force, torque, acc, cargs[33], cargs[34])
         energy[4] = e
         energy[5] = nt
     # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
@@ -100,8 +99,9 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel):
-    """Surface nodes of rigid particles follow their master: position, orientation, velocity.
+def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, positions):
+    """Surface nodes of rigid particles follow their master: position and orientation (only if
+    ``positions``: after a kick they have not changed) and velocity.
 
     The master's angular velocity is computed once for a run of consecutive slaves of one master
     (the scene builder adds a particle's nodes together), not once per slave."""
@@ -118,14 +118,15 @@ def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel):
                                     bz / inertia[m, 2])
             last = m
         ox, oy, oz = rotate_xyz(q[0], q[1], q[2], q[3], offset[i, 0], offset[i, 1], offset[i, 2])
-        pos[i, 0] = pos[m, 0] + ox
-        pos[i, 1] = pos[m, 1] + oy
-        pos[i, 2] = pos[m, 2] + oz
-        r = qrel[i]
-        quat[i, 0] = q[0] * r[0] - q[1] * r[1] - q[2] * r[2] - q[3] * r[3]
-        quat[i, 1] = q[0] * r[1] + q[1] * r[0] + q[2] * r[3] - q[3] * r[2]
-        quat[i, 2] = q[0] * r[2] - q[1] * r[3] + q[2] * r[0] + q[3] * r[1]
-        quat[i, 3] = q[0] * r[3] + q[1] * r[2] - q[2] * r[1] + q[3] * r[0]
+        if positions:
+            pos[i, 0] = pos[m, 0] + ox
+            pos[i, 1] = pos[m, 1] + oy
+            pos[i, 2] = pos[m, 2] + oz
+            r = qrel[i]
+            quat[i, 0] = q[0] * r[0] - q[1] * r[1] - q[2] * r[2] - q[3] * r[3]
+            quat[i, 1] = q[0] * r[1] + q[1] * r[0] + q[2] * r[3] - q[3] * r[2]
+            quat[i, 2] = q[0] * r[2] - q[1] * r[3] + q[2] * r[0] + q[3] * r[1]
+            quat[i, 3] = q[0] * r[3] + q[1] * r[2] - q[2] * r[1] + q[3] * r[0]
         vel[i, 0] = vel[m, 0] + wy * oz - wz * oy
         vel[i, 1] = vel[m, 1] + wz * ox - wx * oz
         vel[i, 2] = vel[m, 2] + wx * oy - wy * ox
@@ -133,12 +134,18 @@ def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _moved_beyond(pos, vel, ref, dt, limit):
-    """True if some node, after one more drift, could be further than ``limit`` from ``ref``."""
+    """True if some node, after one more drift, could be further than ``limit`` from ``ref``.
+
+    The test is ``|x − ref| + |v|·dt > limit``; a node with both terms below 0.49·limit cannot pass
+    it (whatever the rounding), so its square roots are skipped."""
+    safe = (0.49 * limit) ** 2
+    dt2 = dt * dt
     for i in range(pos.shape[0]):
-        d = math.sqrt((pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2
-                      + (pos[i, 2] - ref[i, 2]) ** 2)
-        v = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
-        if d + v * dt > limit:
+        d2 = (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2 + (pos[i, 2] - ref[i, 2]) ** 2
+        v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
+        if d2 <= safe and v2 * dt2 <= safe:
+            continue
+        if math.sqrt(d2) + math.sqrt(v2) * dt > limit:
             return True
     return False
 
@@ -404,14 +411,14 @@ def advance(n_steps, dt, t0, step0,
         _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
               force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
         _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
-        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel)
+        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, True)
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
                        n_cand, cargs, dt, friction, acc, node_master, plastic)
         _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
               force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
-        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel)
+        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
         # cheap per-step finiteness check on one accumulated scalar
         chk = 0.0
         for i in range(pos.shape[0]):
