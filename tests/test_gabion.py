@@ -50,6 +50,31 @@ def test_fill_is_reproducible_and_reloads(quick_fill):
         load_fill(str(path), GabionSetup(mesh="square", opening=0.1, seed=1))
 
 
+def test_loaded_fill_builds_the_stones_from_their_saved_clouds(quick_fill, tmp_path):
+    """The fill file keeps the placed stones' point clouds; loading builds exactly the particles the
+    fill used (node positions, masses, inertia bit for bit), and a file without the clouds (an older
+    one) regenerates the same stones from the seed."""
+    import shutil
+
+    import h5py
+
+    f, path = quick_fill
+    loaded = load_fill(str(path), QUICK)
+    old = tmp_path / "old_fill.h5"
+    shutil.copy(path, old)
+    with h5py.File(old, "a") as h:
+        assert len(h["gabion_stones/offsets"]) - 1 >= loaded["n_generated"] > 0
+        del h["gabion_stones"]
+    regenerated = load_fill(str(old), QUICK)
+    assert len(loaded["stones"]) == len(f["stones"]) == len(regenerated["stones"])
+    for a, b, c in zip(loaded["stones"], f["stones"], regenerated["stones"]):
+        for x in (b, c):
+            np.testing.assert_array_equal(a.node_positions, x.node_positions)
+            np.testing.assert_array_equal(a.node_mass, x.node_mass)
+            np.testing.assert_array_equal(a.mass_properties.inertia, x.mass_properties.inertia)
+    assert loaded["porosity"] == f["porosity"] == regenerated["porosity"]
+
+
 def test_quick_impact_is_physically_plausible(quick_impact):
     """The boulder is stopped by the basket: the front face bulges inward by centimetres (less than the
     boulder's own travel plus the basket depth), the boulder loses most of its kinetic energy, wires

@@ -155,8 +155,9 @@ def build_feature_grid(bdy, body_vert_ptr, body_vert, body_edge_ptr, body_edge, 
                        vbox, ebox, fbox, bbox):
     """Uniform grid of body ``bdy``'s feature boxes: ``(geom, dims, cell_ptr, items)``.
 
-    ``geom`` = (origin x, y, z, 1/h, box max x, y, z): the origin is the body box's min corner; ``dims`` = (nx, ny, nz); the items of cell
-    ``(i, j, k)`` (flat index ``(i·ny + j)·nz + k``) are ``items[cell_ptr[c]:cell_ptr[c + 1]]``,
+    ``geom`` = (origin x, y, z, 1/h, box max x, y, z), the origin being the body box's min corner;
+    ``dims`` = (nx, ny, nz); the items of cell ``(i, j, k)`` (flat index ``(i·ny + j)·nz + k``) are
+    ``items[cell_ptr[c]:cell_ptr[c + 1]]``,
     each ``type·2^40 + feature`` (type 0 vertex, 1 edge, 2 face), in increasing feature order per
     type. The cell size h is at least the largest feature box extent, so a feature spans at most two
     cells per axis; it grows (× 1.25) until there are at most 8 cells per feature."""

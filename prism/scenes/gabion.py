@@ -201,6 +201,16 @@ def make_stones(s: GabionSetup) -> list:
     The sieve diameter is that of the rounded stone (what a sieve or the mesh sees): the hull is
     generated with ``d − 2·rock_radius``. Stones are generated until their rounded volume reaches
     ``(1 − fill_porosity)·L·W·H`` (or ``n_stones``)."""
+    return [p for p, _ in _make_stones_and_points(s)]
+
+
+def _stone(s: GabionSetup, points):
+    """A gravel stone's rigid PRISM particle from its point cloud (the one rule for every stage)."""
+    return build_particle(points, s.rock_density, s.rock_radius, vertex_mass_fraction=0.1)
+
+
+def _make_stones_and_points(s: GabionSetup) -> list:
+    """:func:`make_stones` with each stone's point cloud: [(particle, points)], largest first."""
     target = (1.0 - s.fill_porosity) * s.length * s.depth * s.height
     stones, rounded, volume = [], [], 0.0
     k = 0
@@ -208,8 +218,8 @@ def make_stones(s: GabionSetup) -> list:
         skin = 2.0 * s.rock_radius
         pts = gravel_points(1, seed=(s.seed, k), d_min=s.stone_d_min - skin, d_max=s.stone_d_max - skin,
                             n_points=s.stone_points)[0]
-        p = build_particle(pts, s.rock_density, s.rock_radius, vertex_mass_fraction=0.1)
-        stones.append(p)
+        p = _stone(s, pts)
+        stones.append((p, pts))
         rounded.append(rounded_volume(p.mass_properties.vertices, s.rock_radius))
         volume += rounded[-1]
         k += 1
@@ -367,7 +377,8 @@ def run_fill(s: GabionSetup, progress: bool = False, save: str | None = None) ->
     basket (a dense packing, as hand-placed gabion fill is).
     """
     t_wall = time.perf_counter()
-    stones = make_stones(s)
+    generated = _make_stones_and_points(s)
+    stones = [p for p, _ in generated]
     rng = np.random.default_rng((s.seed, 1))
     net = _basket(s, lid=False)
     placed = 0
@@ -408,6 +419,7 @@ def run_fill(s: GabionSetup, progress: bool = False, save: str | None = None) ->
         with TrajectoryWriter(save, model, dt=sim.dt, frame_every=1, scene="gabion-fill",
                               parameters={"gabion_fill": s.fill_key(), "n_placed": placed}) as w:
             w.write_frame(state, sim.energies())
+        _save_stone_points(save, [pts for _, pts in generated[:placed]])
     res = _fill_result(s, stones, model, state)
     res.update(dt=sim.dt, steps=steps, batches=batch, wall_time_s=time.perf_counter() - t_wall, saved=save)
     _progress(f"gabion fill done: {res['n_stones']} stones kept ({res['n_removed_above_rim']} above the "
@@ -432,9 +444,38 @@ def load_fill(path: str, s: GabionSetup) -> dict:
     traj = read_trajectory(path)
     _check_saved_parameters(path, traj, "gabion_fill", s.fill_key(), "a gabion fill file", "the saved fill")
     model, state = load_model(path), load_state(path)
-    res = _fill_result(s, make_stones(s)[:int(traj.parameters["n_placed"])], model, state)
+    n_placed = int(traj.parameters["n_placed"])
+    clouds = _load_stone_points(path)
+    stones = ([_stone(s, pts) for pts in clouds[:n_placed]] if clouds is not None and len(clouds) >= n_placed
+              else make_stones(s)[:n_placed])     # older files: regenerate from the seed
+    res = _fill_result(s, stones, model, state)
     res.update(dt=float(traj.attrs["dt"]), steps=int(state.step), wall_time_s=0.0, saved=path, loaded=True)
     return res
+
+
+def _save_stone_points(path: str, clouds) -> None:
+    """The placed stones' point clouds beside the fill frame (group ``gabion_stones``: ``points``
+    (N, 3) and ``offsets`` (n + 1,)), so that loading builds the same particles without
+    regenerating every stone from the seed."""
+    import h5py
+    offsets = np.concatenate([[0], np.cumsum([len(c) for c in clouds])]).astype(np.int64)
+    with h5py.File(path, "a") as f:
+        g = f.require_group("gabion_stones")
+        for name in ("points", "offsets"):
+            if name in g:
+                del g[name]
+        g["points"] = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+        g["offsets"] = offsets
+
+
+def _load_stone_points(path: str):
+    """The clouds written by :func:`_save_stone_points`, or None (a file without them)."""
+    import h5py
+    with h5py.File(path, "r") as f:
+        if "gabion_stones" not in f:
+            return None
+        pts, off = f["gabion_stones/points"][...], f["gabion_stones/offsets"][...]
+    return [pts[off[i]:off[i + 1]] for i in range(len(off) - 1)]
 
 
 def _fill_result(s: GabionSetup, stones, model, state) -> dict:
