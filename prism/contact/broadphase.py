@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .narrowphase import EV, FV, VE, VF, VV, core_gap
+from .narrowphase import EE, EV, FV, VE, VF, VV, core_gap
 
 __all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "build_feature_grid", "max_displacement2",
            "GRID_MIN_FEATURES"]
@@ -346,6 +346,35 @@ def _keep_overlapping(lst, n, fbox, box):
     return m
 
 
+@njit(inline="always", **_NJ)
+def _edge_gap_bound(fa, fb, pos, edge_nodes, edge_radius):
+    """A cheap lower bound of the core gap of edges fa and fb (below the true one by a rounding
+    allowance): the larger of their separation along the line joining their midpoints and the
+    distance between their lines (used only when they are not nearly parallel, where the cross
+    product would lose its accuracy). It spares most edge pairs whose thick boxes overlap the exact
+    segment–segment distance."""
+    a0 = edge_nodes[fa, 0]
+    a1 = edge_nodes[fa, 1]
+    b0 = edge_nodes[fb, 0]
+    b1 = edge_nodes[fb, 1]
+    ux, uy, uz = pos[a1, 0] - pos[a0, 0], pos[a1, 1] - pos[a0, 1], pos[a1, 2] - pos[a0, 2]
+    vx, vy, vz = pos[b1, 0] - pos[b0, 0], pos[b1, 1] - pos[b0, 1], pos[b1, 2] - pos[b0, 2]
+    dx = 0.5 * ((pos[b0, 0] + pos[b1, 0]) - (pos[a0, 0] + pos[a1, 0]))
+    dy = 0.5 * ((pos[b0, 1] + pos[b1, 1]) - (pos[a0, 1] + pos[a1, 1]))
+    dz = 0.5 * ((pos[b0, 2] + pos[b1, 2]) - (pos[a0, 2] + pos[a1, 2]))
+    lu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    lv = math.sqrt(vx * vx + vy * vy + vz * vz)
+    dd = math.sqrt(dx * dx + dy * dy + dz * dz)
+    best = -np.inf
+    if dd > 0.0:
+        best = dd - 0.5 * (abs(ux * dx + uy * dy + uz * dz) + abs(vx * dx + vy * dy + vz * dz)) / dd
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if nn > 1e-3 * lu * lv:
+        best = max(best, abs(dx * nx + dy * ny + dz * nz) / nn)
+    return best - 1e-9 * (dd + lu + lv) - edge_radius[fa] - edge_radius[fb]
+
+
 @njit(**_NJ_NO_NRT)
 def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
                        body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand,
@@ -354,7 +383,8 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
     """Candidate feature pairs of the body pairs: rows (kind, feature of A, feature of B, A, B).
 
     A pair is kept when the features' enlarged boxes overlap and the lower bound of their gap
-    (:func:`prism.contact.narrowphase.core_gap`) is below the margin; ``gap0`` receives that gap
+    (:func:`prism.contact.narrowphase.core_gap`) is below the margin (edge pairs whose cheaper bound
+    :func:`_edge_gap_bound` already reaches the margin are not computed); ``gap0`` receives that gap
     (the narrowphase skips the pair while the nodes' displacements since cannot have closed it).
 
     The features paired are narrowed in three exact steps: A's features overlapping B's box, then
@@ -415,6 +445,8 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
                     y = lb[j]
                     if not _overlap(boxa, x, boxb, y):
                         continue
+                    if kind == EE and _edge_gap_bound(x, y, pos, edge_nodes, edge_radius) >= margin:
+                        continue            # the exact gap is larger still
                     g = core_gap(kind, x, y, pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes)
                     if g < margin:
                         if m < cap:
