@@ -80,6 +80,16 @@ def feature_boxes(pos, node_radius, vert_node, edge_nodes, edge_radius, face_nod
             fbox[f, 3 + k] = max(pos[a, k], pos[b, k], pos[c, k]) + r
 
 
+@njit(inline="always", **_NJ)
+def _grow_by_box(out, fb, x):
+    """Grow the box ``out`` (min xyz, max xyz) to contain feature box ``fb[x]``."""
+    for k in range(3):
+        if fb[x, k] < out[k]:
+            out[k] = fb[x, k]
+        if fb[x, 3 + k] > out[3 + k]:
+            out[3 + k] = fb[x, 3 + k]
+
+
 @njit(**_NJ)
 def body_boxes(n_bodies, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr, body_face,
                vbox, ebox, fbox, bbox):
@@ -90,12 +100,7 @@ def body_boxes(n_bodies, body_vert_ptr, body_vert, body_edge_ptr, body_edge, bod
         for ptr, lst, fb in ((body_vert_ptr, body_vert, vbox), (body_edge_ptr, body_edge, ebox),
                              (body_face_ptr, body_face, fbox)):
             for j in range(ptr[bdy], ptr[bdy + 1]):
-                x = lst[j]
-                for k in range(3):
-                    if fb[x, k] < bbox[bdy, k]:
-                        bbox[bdy, k] = fb[x, k]
-                    if fb[x, 3 + k] > bbox[bdy, 3 + k]:
-                        bbox[bdy, 3 + k] = fb[x, 3 + k]
+                _grow_by_box(bbox[bdy], fb, lst[j])
 
 
 @njit(inline="always", **_NJ)
@@ -237,11 +242,12 @@ def _box_overlap(a, i, box):
 
 
 @njit(inline="always", **_NJ)
-def _select(ptr, lst, fbox, bdy, box, out):
-    """Features of body ``bdy`` (one type) whose boxes overlap ``box``, in list order."""
+def _filter(src, lo, hi, fbox, box, out):
+    """``src[lo:hi]``'s features whose boxes overlap ``box``, in order, into ``out``; returns their
+    count. ``out`` may be ``src`` itself with ``lo`` = 0 (in-place: writes never pass the reads)."""
     n = 0
-    for j in range(ptr[bdy], ptr[bdy + 1]):
-        x = lst[j]
+    for j in range(lo, hi):
+        x = src[j]
         if _box_overlap(fbox, x, box):
             out[n] = x
             n += 1
@@ -263,7 +269,7 @@ def _sort_ints(a, n):
 @njit(inline="always", **_NJ)
 def _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox, stamp, query,
                  out_v, out_e, out_f):
-    """The grid version of :func:`_select` for the three feature types at once: the same features
+    """The grid version of :func:`_filter` over a body's lists, for the three feature types at once: the same features
     in the same (increasing) order. ``stamp`` (one row per type, one entry per feature) marks the
     features already seen by query ``query``."""
     geom = grid_geom[g]
@@ -313,9 +319,9 @@ def _select_all(bdy, box, body_vert_ptr, body_vert, body_edge_ptr, body_edge, bo
         query[0] += 1
         return _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox, stamp, query[0],
                             out_v, out_e, out_f)
-    return (_select(body_vert_ptr, body_vert, vbox, bdy, box, out_v),
-            _select(body_edge_ptr, body_edge, ebox, bdy, box, out_e),
-            _select(body_face_ptr, body_face, fbox, bdy, box, out_f))
+    return (_filter(body_vert, body_vert_ptr[bdy], body_vert_ptr[bdy + 1], vbox, box, out_v),
+            _filter(body_edge, body_edge_ptr[bdy], body_edge_ptr[bdy + 1], ebox, box, out_e),
+            _filter(body_face, body_face_ptr[bdy], body_face_ptr[bdy + 1], fbox, box, out_f))
 
 
 @njit(inline="always", **_NJ)
@@ -326,24 +332,7 @@ def _union_box(lv, nv, le, ne, lf, nf, vbox, ebox, fbox, out):
         out[3 + k] = -np.inf
     for lst, n, fb in ((lv, nv, vbox), (le, ne, ebox), (lf, nf, fbox)):
         for i in range(n):
-            x = lst[i]
-            for k in range(3):
-                if fb[x, k] < out[k]:
-                    out[k] = fb[x, k]
-                if fb[x, 3 + k] > out[3 + k]:
-                    out[3 + k] = fb[x, 3 + k]
-
-
-@njit(inline="always", **_NJ)
-def _keep_overlapping(lst, n, fbox, box):
-    """Keep (in order) the listed features whose boxes overlap ``box``; returns the new count."""
-    m = 0
-    for i in range(n):
-        x = lst[i]
-        if _box_overlap(fbox, x, box):
-            lst[m] = x
-            m += 1
-    return m
+            _grow_by_box(out, fb, lst[i])
 
 
 @njit(inline="always", **_NJ)
@@ -423,9 +412,9 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
         if nvb + neb + nfb == 0:
             continue
         _union_box(vb, nvb, eb, neb, fb, nfb, vbox, ebox, fbox, ub)
-        nva = _keep_overlapping(va, nva, vbox, ub)
-        nea = _keep_overlapping(ea, nea, ebox, ub)
-        nfa = _keep_overlapping(fa, nfa, fbox, ub)
+        nva = _filter(va, 0, nva, vbox, ub, va)
+        nea = _filter(ea, 0, nea, ebox, ub, ea)
+        nfa = _filter(fa, 0, nfa, fbox, ub, fa)
         for kind in range(6):
             if kind == VV:
                 la, na, boxa, lb, nb, boxb = va, nva, vbox, vb, nvb, vbox
