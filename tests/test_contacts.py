@@ -562,16 +562,15 @@ def test_skipping_far_candidates_changes_nothing():
     assert runs[0][2] == runs[1][2] > 0
 
 
-@pytest.mark.xfail(strict=True, reason="edge lying on a face across the face's boundary edge: the "
-                   "edge-edge contact at the boundary ends when the edge's tilt changes sign (its "
-                   "closest point to the boundary line passes over the face); the manifold needs patch "
-                   "ends (open defect, seen in the full gabion impact as a 5.4 J loss)")
 def test_edge_lying_on_a_face_across_its_boundary_keeps_the_contact_energy_continuous():
     """A roof-shaped rock lies on its ridge across the box's top edge (one end over the top face, the
     other overhanging), tilted through parallel about the crossing point at constant penetration
     there. The touching patch (the ridge over the top face) is represented by its two ends — the
     vertex–face contact of the end over the face and the edge–edge contact at the box edge — and its
-    contact energy must change smoothly with the tilt: no step larger than 3 × the median step."""
+    contact energy must change smoothly with the tilt: no step larger than 3 × the median step.
+    (Before the edges were clipped to each other's wedges, the edge–edge contact ended where the
+    tilt changed sign — its closest point passed over the face — and the energy dropped by ½kδ²,
+    seen in the full gabion impact as a 5.4 J loss.)"""
     r, delta = 0.02, 1e-4
     zr = 0.5 + 2 * r - delta
     base = np.array([[-0.3, 0, 0], [0.1, 0, 0], [-0.3, -0.1, 0.15], [-0.3, 0.1, 0.15],
@@ -592,3 +591,94 @@ def test_edge_lying_on_a_face_across_its_boundary_keeps_the_contact_energy_conti
     assert "edge-edge" in kinds and ("vertex-face" in kinds or "face-vertex" in kinds)
     steps = np.abs(np.diff(energies))
     assert steps.max() <= 3 * np.median(steps), (steps.max(), np.median(steps))
+
+
+ROOF = np.array([[-0.3, 0, 0], [0.1, 0, 0], [-0.3, -0.1, 0.15], [-0.3, 0.1, 0.15], [0.1, -0.1, 0.15],
+                 [0.1, 0.1, 0.15]])
+
+
+def _rock_on_box(points, position, quat, r=0.02):
+    """A rigid rock (points, placed with its centroid at ``position`` and turned by ``quat``) on a
+    fixed 1 m box centred at the origin; the simulation at that state (forces evaluated)."""
+    sb = SceneBuilder()
+    m = sb.add_material(ROCK)
+    sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, r)
+    sb.add_particle(build_particle(points, 2500.0, r), m, position=position, quaternion=quat, rigid=True)
+    model, state = sb.build()
+    return Simulation(model, state, dt="auto")
+
+
+def _quat_mul(p, q):
+    w1, x1, y1, z1 = p
+    w2, x2, y2, z2 = q
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _clip_configs():
+    """(name, points, centroid position, quaternion, clipped) of rigid rocks whose contacts with the box
+    include edge–edge contacts at clip points: the roof's ridge across the box's top edge, tilted
+    both ways (its end over the top face the deeper or the shallower one), and a cube lying on the
+    box's top corner, turned 30° about z so that its bottom rim crosses both top rim edges, tilted
+    about four horizontal axes (each crossing is then the patch's deeper or shallower corner; the
+    four give both edges clipped, only B's, only A's, and none)."""
+    r, delta = 0.02, 1e-4
+    roof_c = build_particle(ROOF, 2500.0, r).node_positions[-1]
+    out = []
+    for th in (-1e-4, 1e-4):
+        q = quat_from_axis_angle((0.0, 1.0, 0.0), -th)
+        pos = np.array([0.5, 0.0, 0.5 + 2 * r - delta]) + quat_rotate(q, roof_c)
+        out.append((f"roof tilt {th:+.0e}", ROOF, pos, q, th > 0))      # th < 0: a plain crossing
+    cube = cube_points(0.2)
+    qz = quat_from_axis_angle((0.0, 0.0, 1.0), np.radians(30))
+    for ax in ((1, 0, 0), (0, 1, 0), (-1, 0, 0), (1, 1, 0)):
+        q = _quat_mul(quat_from_axis_angle(np.array(ax, float) / np.linalg.norm(ax), 2e-4), qz)
+        out.append((f"cube tilt {ax}", cube, np.array([0.47, 0.47, 0.5 + 0.1 + 2 * r - delta]), q, True))
+    return out
+
+
+def quat_rotate(q, v):
+    from prism.geometry.rotation import quat_to_matrix
+    return quat_to_matrix(np.asarray(q, float)) @ np.asarray(v, float)
+
+
+@pytest.mark.parametrize("name, points, pos, quat, clip", _clip_configs(), ids=[c[0] for c in _clip_configs()])
+def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(name, points, pos, quat, clip):
+    """The force and moment on the rigid rock equal minus the derivatives of the contact energy
+    with respect to its translation and rotation (central differences, step 1e-8 m / 1e-8 rad,
+    against overlaps of ~1e-4 m), with edge–edge contacts at clip points among its contacts; and
+    the forces on all nodes (rock and box) sum to zero with zero total moment about the origin.
+    Measured: 4e-9–3.3e-8 relative with the clip terms; without them (force kδ along n only) the
+    force misses its part kδ·σ along the boundary plane's normal, 4e-5–1e-4 of |F| here (σ is of
+    the order of the tilt, 1e-4–2e-4 rad), so the bound 1e-7 fails."""
+    sim = _rock_on_box(points, pos, quat)
+    c = sim.contacts
+    t = c.touching()
+    kinds = [PAIR_NAMES[k] for k in c.cand[t, 0]]
+    clipped = t[c.geo[t, 7] == 1.0]
+    assert "edge-edge" in kinds and (len(clipped) > 0) == clip, kinds
+    masters = np.unique(sim.model.node_master[sim.model.node_master >= 0])
+    assert len(masters) == 1
+    master = masters[0]
+    F = sim.force[master].copy()
+    tau = sim.torque[master].copy()
+    eps = 1e-8
+
+    def energy(dpos=np.zeros(3), axis=None):
+        q = quat if axis is None else _quat_mul(quat_from_axis_angle(axis, eps), quat)
+        q2 = quat if axis is None else _quat_mul(quat_from_axis_angle(axis, -eps), quat)
+        ep = _rock_on_box(points, pos + dpos, q).energies()["contact_elastic"]
+        em = _rock_on_box(points, pos - dpos, q2).energies()["contact_elastic"]
+        return (ep - em) / (2 * eps)
+
+    grad_x = np.array([energy(dpos=eps * np.eye(3)[k]) for k in range(3)])
+    grad_r = np.array([energy(axis=np.eye(3)[k]) for k in range(3)])
+    scale = np.abs(F).max()
+    lever = np.abs(tau).max() + 0.1 * scale
+    assert np.abs(F + grad_x).max() < 1e-7 * scale, (F, -grad_x)
+    assert np.abs(tau + grad_r).max() < 1e-7 * lever, (tau, -grad_r)
+    # momentum: the box's (fixed) nodes get the reaction; total force and moment vanish
+    pos_all = sim.state.pos
+    assert np.abs(sim.force.sum(axis=0)).max() < 1e-9 * scale
+    moment = np.cross(pos_all, sim.force).sum(axis=0) + sim.torque.sum(axis=0)
+    assert np.abs(moment).max() < 1e-9 * scale

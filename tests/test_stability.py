@@ -175,10 +175,11 @@ def test_unstable_dt_is_reported_and_no_garbage_reaches_the_state(factor, caught
 
 
 # ----------------------------------------------------------------------------- 2. 50 m/s impacts
-DEFORMABLE_IMPACT_GAINS = ("deformable rocks gain energy at 50 m/s (contacts of the deformed, no longer "
-                           "convex cubes appear and vanish at non-zero overlap): max balance +25 % of "
-                           "the kinetic energy edge-on (+23.5 % at dt/16: not a time-step error), "
-                           "+1.34 % vertex-on (+0.93 % at dt/16)")
+DEFORMABLE_IMPACT_GAINS = ("deformable rocks gain energy at 50 m/s vertex-on (contacts of the deformed, no "
+                           "longer convex cubes appear and vanish at non-zero overlap): max balance "
+                           "+1.34 % of the kinetic energy (+0.93 % at dt/16). Edge-on it was +25 % "
+                           "until the edge–edge contacts were clipped to each other's wedges (now "
+                           "+0.15 %, 2026-12-17)")
 
 
 def rock_on_rock(lead, rigid, speed=50.0):
@@ -194,15 +195,16 @@ def rock_on_rock(lead, rigid, speed=50.0):
     return sb.build()
 
 
-@pytest.mark.parametrize("rigid", [True, pytest.param(False, marks=pytest.mark.xfail(
-    strict=True, reason=DEFORMABLE_IMPACT_GAINS))], ids=["rigid", "deformable"])
-@pytest.mark.parametrize("lead", ["edge", "vertex"])
+@pytest.mark.parametrize("lead, rigid", [
+    ("edge", True), ("vertex", True), ("edge", False),
+    pytest.param("vertex", False, marks=pytest.mark.xfail(strict=True, reason=DEFORMABLE_IMPACT_GAINS))],
+    ids=["edge-rigid", "vertex-rigid", "edge-deformable", "vertex-deformable"])
 def test_50ms_rock_on_rock_no_tunnelling_no_energy_gain_exact_momentum(lead, rigid):
     """Rock on rock at 50 m/s, dt auto: the cores never cross (core clearance > 0, sampled every
-    step; measured ≥ 5 mm rigid, 1.6 mm deformable), the projectile ends behind the target and
-    slower, linear momentum to 1e-10 relative (measured ≤ 6e-16 rigid, 1.4e-15 deformable) and the
-    energy balance never above +1 % of the kinetic energy (measured rigid +0.27 % edge-on, +0.017 %
-    vertex-on)."""
+    step; measured ≥ 4.9 mm rigid, 0.8 mm deformable), the projectile ends behind the target and
+    slower, linear momentum to 1e-10 relative (measured ≤ 6.8e-16 rigid, 1.4e-15 deformable) and
+    the energy balance never above +1 % of the kinetic energy (measured 2026-12-17: rigid +0.034 %
+    edge-on, +0.017 % vertex-on; deformable edge-on +0.15 %, vertex-on +1.34 %: xfail)."""
     model, state = rock_on_rock(lead, rigid)
     sim = Simulation(model, state, dt="auto")
     a, b = model.particle_node_indices(0), model.particle_node_indices(1)
@@ -330,17 +332,14 @@ def test_degenerate_rock_builds_and_drops_stably(name, rigid):
 
 
 # ----------------------------------------------------------------------------- 4. contrasts
-MASS_RATIO_GAIN = ("deformable light cube (2 g) on a deformable 20 kg cube at 5 m/s: energy balance "
-                   "+13.5 % of the kinetic energy (contacts of the chattering light vertex nodes "
-                   "appear at non-zero overlap); rigid: +0.58 %")
-
-
-@pytest.mark.parametrize("rigid", [True, pytest.param(False, marks=pytest.mark.xfail(
-    strict=True, reason=MASS_RATIO_GAIN))], ids=["rigid", "deformable"])
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
 def test_mass_ratio_1e4_collision_is_stable_at_auto_dt(rigid):
     """A 2 g cube (density 0.25 kg/m³) at 5 m/s, turned 0.3 rad and spinning, hits a 20 kg cube of
     the same size (mass ratio 1e4), dt auto: it bounces back, linear and angular momentum to 1e-12
-    relative (measured 3.5e-16 and 2.6e-13 rigid), energy balance within 1 % of the kinetic energy."""
+    relative (measured 1.0e-15 / 1.2e-13 rigid, 2.4e-14 / 3.1e-14 deformable), energy balance within
+    1 % of the kinetic energy (measured 2026-12-17: rigid 0.052 %, deformable 0.084 %; the
+    deformable pair gained 13.5 % — an xfail — until the edge–edge contacts were clipped to each
+    other's wedges, rigid 0.58 %)."""
     sb = SceneBuilder()
     heavy = sb.add_material(Material("heavy", young=1e9, density=2500.0))
     light = sb.add_material(Material("light", young=1e9, density=0.25))
@@ -416,9 +415,10 @@ def rest_stack(rigid, seconds=5):
     return np.array(tops), np.array(ke)
 
 
-RIGID_STACK_CREEP = ("rigid stack creeps: the top cube moves 1.8e-4 m sideways between t = 2 s and 5 s "
-                     "(3.1e-4 m from 1 s), kinetic energy falls (max 1.4e-4 J in second 2, 7.4e-6 J in "
-                     "the last); dt auto 2.82e-4 s")
+RIGID_STACK_CREEP = ("rigid stack creeps: the top cube moves 4.1e-4 m sideways between t = 2 s and 5 s "
+                     "(x = 9.94, 10.60, 10.92, 11.00, 10.96 mm at 1–5 s: slowing down), kinetic energy "
+                     "falls (max 1.2e-3 J in second 2, 1.1e-4 J in the last); dt auto 2.82e-4 s "
+                     "(measured 2026-12-17; 1.8e-4 m before the edge–edge contacts were clipped)")
 DEFORMABLE_STACK_COLLAPSE = ("deformable stack creeps and topples: top cube x = 0.019, 0.068, 0.158, 0.417 m "
                              "at t = 1, 2, 3, 4 s, fallen by 5 s; kinetic energy 0.2 J in second 2, "
                              "1.1 kJ in the last; dt auto 2.09e-4 s")
@@ -439,8 +439,14 @@ def test_stack_of_10_cubes_rests_5s_without_creep_or_jitter_growth(rigid):
 
 
 ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1) gains energy: balance "
-                      "+109 J after 1 s at dt auto (kinetic energy 194 J; the drop releases ~5 J), "
-                      "+154 J at dt/2, +146 J at dt/4; at dt/8 SimulationUnstable at t = 0.124 s")
+                      "+6.0 J after 1 s at dt auto (measured 2026-12-17; +109 J before the edge–edge "
+                      "contacts were clipped to each other's wedges). 208 steps change it by more than "
+                      "0.05 J (summing to +6.0 J, both signs, often as +/− pairs in consecutive steps): "
+                      "frictionless, the cubes slide, and where a "
+                      "crossing of two rim edges reaches a corner vertex the edge–edge contact hands "
+                      "over to that vertex's contact while the other cube's corner vertex, which "
+                      "yielded to the crossing, starts its own at finite overlap (a patch corner "
+                      "counted twice, and the reverse)")
 
 
 @pytest.mark.xfail(strict=True, reason=ELASTIC_STACK_GAIN)

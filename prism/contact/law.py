@@ -19,7 +19,14 @@ cap (Numba kernel, called every step for the current candidates):
 
 Both forces reach the nodes through the weights. The normal force acts at the closest points of the
 two cores (``Σ w_k x_k``), which lie on the line of the normal, so it needs no moments and is the exact
-gradient of ``½ kn δ²``. The shear force acts at the contact point ``c`` on both sides, so every node
+gradient of ``½ kn δ²`` — except at an edge–edge contact whose closest point is a clip point (a patch
+corner of a face–face or edge–face interface, :func:`prism.contact.narrowphase._ee_clip_terms`): the
+point slides along its edge as the bodies move, and the gradient has a part ``kn δ·e`` along the
+clipping planes' normals; the kernel adds it at the core points with the couples ``kn δ·c_A``,
+``kn δ·c_B`` that put each part where it acts (``c_geo[:, 7:17]``). Momentum is exact either way;
+for rigid bodies the force is then the exact gradient (energy conserved); on a deformable side the
+couples go to the nodes' spins, exact in force and moment but not in how the face's nodes share
+them. The shear force acts at the contact point ``c`` on both sides, so every node
 also gets the moment ``(c − x_k) × w_k Fs`` — including on pfacet faces, where Yade drops it. Total
 linear and angular momentum are therefore conserved to round-off, with or without friction. The
 contact-point velocity ``Σ w_k (v_k + ω_k × (c − x_k))`` is work-conjugate to that force distribution.
@@ -196,7 +203,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
             vert_nbr_edge, vert_wire,
             edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-            face_edge_slot, face_normal, c_nodes, c_w, c)
+            face_edge_slot, face_normal, c_nodes, c_w, c_geo, c)
         if ok:
             c_overlap[c] = ov
             n_touch += 1
@@ -329,6 +336,20 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             energy += 0.5 * kn * ov * ov
         # force on B = fn n + fs; on A the opposite. Normal part at the core points, shear at c.
         fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
+        # an edge–edge contact at a clip point: kδ·e more at the core points, and the couples kδ·c_A,
+        # kδ·c_B that put each side's force where it acts (exact gradient, see the narrowphase)
+        tax = 0.0
+        tay = 0.0
+        taz = 0.0
+        tbx = 0.0
+        tby = 0.0
+        tbz = 0.0
+        if c_geo[c, 7] != 0.0:
+            fx += fn_el * c_geo[c, 8]
+            fy += fn_el * c_geo[c, 9]
+            fz += fn_el * c_geo[c, 10]
+            tax, tay, taz = fn_el * c_geo[c, 11], fn_el * c_geo[c, 12], fn_el * c_geo[c, 13]
+            tbx, tby, tbz = fn_el * c_geo[c, 14], fn_el * c_geo[c, 15], fn_el * c_geo[c, 16]
         for k in range(3):
             i = nb[k]
             if i >= 0:
@@ -337,9 +358,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                 force[i, 1] += w * fy
                 force[i, 2] += w * fz
                 rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
-                torque[i, 0] += w * (ry * fsz - rz * fsy)
-                torque[i, 1] += w * (rz * fsx - rx * fsz)
-                torque[i, 2] += w * (rx * fsy - ry * fsx)
+                torque[i, 0] += w * (ry * fsz - rz * fsy + tbx)
+                torque[i, 1] += w * (rz * fsx - rx * fsz + tby)
+                torque[i, 2] += w * (rx * fsy - ry * fsx + tbz)
             i = na[k]
             if i >= 0:
                 w = wa[k]
@@ -347,7 +368,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                 force[i, 1] -= w * fy
                 force[i, 2] -= w * fz
                 rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
-                torque[i, 0] -= w * (ry * fsz - rz * fsy)
-                torque[i, 1] -= w * (rz * fsx - rx * fsz)
-                torque[i, 2] -= w * (rx * fsy - ry * fsx)
+                torque[i, 0] -= w * (ry * fsz - rz * fsy - tax)
+                torque[i, 1] -= w * (rz * fsx - rx * fsz - tay)
+                torque[i, 2] -= w * (rx * fsy - ry * fsx - taz)
     return energy, n_touch

@@ -11,6 +11,18 @@ Feature pair types: VV, VE, EV, VF, FV, EE (vertex, edge, face of body A first).
 face–face touching appear as the manifold of VF/FV and EE contacts at their ends; two parallel
 overlapping edges touch through the vertex–edge contacts at the two ends of their overlap.
 
+Patch corners. Where a rim edge e_B crosses a rim edge e_A in a face–face interface (or an edge lies
+on a face across the face's boundary edge), the two edges' common perpendicular is the faces'
+normal, exactly on the boundary of each edge's wedge: a tilt of either sign moves a closest point
+over the neighbouring face. The edge–edge test therefore clips each edge to the other's wedge
+first and takes the closest points of the clipped segments: a point over the face is replaced by
+the point where the edge leaves the face (the patch's end there), so the contact, its overlap and
+its force are continuous through the tilt reversal. Its force is made the exact gradient of
+``½kδ²`` by the clip terms (:func:`_ee_clip_terms`). Still open: when a patch shrinks to nothing
+(an edge's end vertex slides over a rim, so that the clip point reaches the vertex), the vertex's
+face contact and the clip contact coincide and then become one vertex–edge contact — a step of
+½kδ² (a weight by patch length would remove it).
+
 Region tests use the same floating-point expressions on both sides of every boundary (vertex | edge:
 ``(P − x_a)·(x_b − x_a)``; edge | face: ``(P − x_lo)·t`` with ``t`` the face's unit in-plane
 inward normal of the edge), so neighbouring features' tests are exact complements: a touching point
@@ -89,8 +101,7 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wi
             ed = vert_nbr_edge[k]
             if ed < 0:
                 continue                    # a flat edge: no feature, no edge–edge contact
-            ok, s, t, pax, pay, paz, pbx, pby, pbz = _ee_closest(pos, edge_nodes, edge_radius, edge_faces,
-                                                                   edge_inward, ed, e)
+            ok = _ee_closest(pos, edge_nodes, edge_radius, edge_faces, edge_inward, ed, e)[0]
             if not ok:
                 continue
         if not vert_wire[v]:
@@ -100,33 +111,99 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wi
 
 
 @njit(inline="always", **_NJ)
+def _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, e, x0, x1):
+    """Part of segment x0–x1 (nodes) inside edge e's wedge (behind both adjacent faces' in-plane
+    inward normals, the test of :func:`edge_wedge`): ``(lo, hi, slot_lo, slot_hi)``, the parameter
+    range (empty when lo > hi) and which face's boundary plane bounds it at each end (-1: the
+    segment's own end)."""
+    a = edge_nodes[e, 0]
+    lo = 0.0
+    hi = 1.0
+    slot_lo = -1
+    slot_hi = -1
+    for slot in range(2):
+        if edge_faces[e, slot] < 0:
+            continue
+        tx, ty, tz = edge_inward[e, slot, 0], edge_inward[e, slot, 1], edge_inward[e, slot, 2]
+        c0 = (pos[x0, 0] - pos[a, 0]) * tx + (pos[x0, 1] - pos[a, 1]) * ty + (pos[x0, 2] - pos[a, 2]) * tz
+        c1 = (pos[x1, 0] - pos[a, 0]) * tx + (pos[x1, 1] - pos[a, 1]) * ty + (pos[x1, 2] - pos[a, 2]) * tz
+        # inside where c0 + τ (c1 − c0) ≤ 0
+        if c0 > 0.0 and c1 > 0.0:
+            return 1.0, 0.0, -1, -1
+        if c0 > 0.0:
+            tau = c0 / (c0 - c1)
+            if tau > lo:
+                lo = tau
+                slot_lo = slot
+        elif c1 > 0.0:
+            tau = c0 / (c0 - c1)
+            if tau < hi:
+                hi = tau
+                slot_hi = slot
+    return lo, hi, slot_lo, slot_hi
+
+
+@njit(inline="always", **_NJ)
+def _seg_point(pos, i, j, s):
+    """x_i + s (x_j − x_i); the node itself at s = 0 and s = 1 (bit for bit)."""
+    if s == 0.0:
+        return pos[i, 0], pos[i, 1], pos[i, 2]
+    if s == 1.0:
+        return pos[j, 0], pos[j, 1], pos[j, 2]
+    return (pos[i, 0] + s * (pos[j, 0] - pos[i, 0]), pos[i, 1] + s * (pos[j, 1] - pos[i, 1]),
+            pos[i, 2] + s * (pos[j, 2] - pos[i, 2]))
+
+
+@njit(inline="always", **_NJ)
 def _ee_closest(pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb):
-    """Edge–edge pair (fa, fb): ``(ok, s, t, p_A, p_B)``, ok when the cores' closest points are a
-    crossing (at neither end of either edge, each in the other edge's wedge), within reach and the
-    edges not parallel."""
+    """Edge–edge pair (fa, fb): ``(ok, s, t, p_A, p_B, slot_B, slot_A)``.
+
+    The closest points of the two edges' cores, each edge first clipped to the other edge's wedge
+    (its part that lies behind both of the other edge's adjacent faces): a crossing of two rim
+    edges in a face–face interface lies exactly on the wedge boundaries (the common perpendicular
+    is the faces' normal), and a tilt of either sign must give the same one contact at that patch
+    corner, not switch it off (the clip point is the patch end: the edge leaves the face there).
+    ``slot_B`` ≥ 0 when p_B lies on the boundary plane of fa's adjacent face ``edge_faces[fa,
+    slot_B]`` (B clipped there), ``slot_A`` likewise for p_A on a plane of fb; -1 otherwise.
+    ok when the clipped closest points are a crossing (at neither end of either edge, tested with
+    the expressions of the end vertices' cone tests), within reach and the edges not parallel."""
     a0 = edge_nodes[fa, 0]
     a1 = edge_nodes[fa, 1]
     b0 = edge_nodes[fb, 0]
     b1 = edge_nodes[fb, 1]
-    s, t, pax, pay, paz, pbx, pby, pbz, d2, par = _seg_seg(
-        pos[a0, 0], pos[a0, 1], pos[a0, 2], pos[a1, 0], pos[a1, 1], pos[a1, 2],
-        pos[b0, 0], pos[b0, 1], pos[b0, 2], pos[b1, 0], pos[b1, 1], pos[b1, 2])
+    tlo, thi, tslo, tshi = _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, fa, b0, b1)
+    slo, shi, sslo, sshi = _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, fb, a0, a1)
+    if tlo > thi or slo > shi:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1, -1
+    # clipped segments (the original end nodes where not clipped, so that an unclipped pair gives
+    # the same numbers as the plain segment–segment test)
+    A0x, A0y, A0z = _seg_point(pos, a0, a1, slo)
+    A1x, A1y, A1z = _seg_point(pos, a0, a1, shi)
+    B0x, B0y, B0z = _seg_point(pos, b0, b1, tlo)
+    B1x, B1y, B1z = _seg_point(pos, b0, b1, thi)
+    sc, tc, pax, pay, paz, pbx, pby, pbz, d2, par = _seg_seg(A0x, A0y, A0z, A1x, A1y, A1z,
+                                                             B0x, B0y, B0z, B1x, B1y, B1z)
+    s = slo + sc * (shi - slo)
+    t = tlo + tc * (thi - tlo)
+    slot_b = tslo if tc == 0.0 else (tshi if tc == 1.0 else -1)
+    slot_a = sslo if sc == 0.0 else (sshi if sc == 1.0 else -1)
     ra = edge_radius[fa]
     rb = edge_radius[fb]
     ok = True
     # parallel overlapping edges touch through the vertex–edge contacts at the overlap's ends
     if par or d2 >= (ra + rb) * (ra + rb):
         ok = False
-    elif not edge_wedge(pos, edge_nodes, edge_faces, edge_inward, fa, pbx, pby, pbz):
-        ok = False
-    elif not edge_wedge(pos, edge_nodes, edge_faces, edge_inward, fb, pax, pay, paz):
+    # clipped: a closest point at an end of either edge belongs to that end's vertex (unclipped,
+    # the end tests below decide as before)
+    elif ((tlo > 0.0 or thi < 1.0 or slo > 0.0 or shi < 1.0)
+          and ((slot_b < 0 and (tc == 0.0 or tc == 1.0)) or (slot_a < 0 and (sc == 0.0 or sc == 1.0)))):
         ok = False
     # crossing edges only: the closest points lie at neither end of either edge (tested with
     # the expressions of the end vertices' cone tests)
     elif not (_end_leads_inward(pos, a0, a1, b0, b1) and _end_leads_inward(pos, a1, a0, b0, b1)
               and _end_leads_inward(pos, b0, b1, a0, a1) and _end_leads_inward(pos, b1, b0, a0, a1)):
         ok = False
-    return ok, s, t, pax, pay, paz, pbx, pby, pbz
+    return ok, s, t, pax, pay, paz, pbx, pby, pbz, slot_b, slot_a
 
 
 @njit(**_NJ)
@@ -298,9 +375,61 @@ def _miss():
 
 
 @njit(inline="always", **_NJ)
+def _ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d, c_geo, row):
+    """The terms of an edge–edge contact at a clip point that make its force the exact gradient of
+    its energy ``½kδ²``, δ = r_A + r_B − d, d = |p_B − p_A| (written to ``c_geo[row, 7:17]``).
+
+    A closest point at a clip point slides along its edge as the bodies move: p_B = q on e_B where
+    e_B crosses the boundary plane (unit normal t_A, through e_A) of a face of A. For a rigid
+    motion of B, ḋ = g₁·v_B(q) + g₂·v_B(p_A) with g₁ = n − σ_B t_A, σ_B = (n·d_B)/(t_A·d_B)
+    (d_B = x_b1 − x_b0), and, when p_A is clipped by a plane t_B of B, g₂ = −σ_A t_B,
+    σ_A = (n·d_A)/(t_B·d_A); A feels the opposite forces at the same points. The law applies
+    ``kδ·(n + e)`` with ``e = −σ_B t_A − σ_A t_B`` at the core points (the nodes' weights) and
+    the couples that move each force to its own point: ``kδ·c_A`` on A, ``c_A = −d n × (−σ_B t_A)``,
+    and ``kδ·c_B`` on B, ``c_B = −d n × (−σ_A t_B)``: total force and moment are zero (momentum
+    conserved), and for rigid bodies the force is the exact gradient (energy conserved). Both σ
+    vanish where the unclipped closest points reach the plane (n ⊥ both edges there), so the
+    force is continuous. Columns: 7 flag 1.0, 8–10 e, 11–13 c_A, 14–16 c_B."""
+    e1x = 0.0
+    e1y = 0.0
+    e1z = 0.0
+    e2x = 0.0
+    e2y = 0.0
+    e2z = 0.0
+    if slot_b >= 0:
+        b0 = edge_nodes[fb, 0]
+        b1 = edge_nodes[fb, 1]
+        tx, ty, tz = edge_inward[fa, slot_b, 0], edge_inward[fa, slot_b, 1], edge_inward[fa, slot_b, 2]
+        ux, uy, uz = pos[b1, 0] - pos[b0, 0], pos[b1, 1] - pos[b0, 1], pos[b1, 2] - pos[b0, 2]
+        den = tx * ux + ty * uy + tz * uz
+        if den != 0.0:
+            sig = (nx * ux + ny * uy + nz * uz) / den
+            e1x, e1y, e1z = -sig * tx, -sig * ty, -sig * tz
+    if slot_a >= 0:
+        a0 = edge_nodes[fa, 0]
+        a1 = edge_nodes[fa, 1]
+        tx, ty, tz = edge_inward[fb, slot_a, 0], edge_inward[fb, slot_a, 1], edge_inward[fb, slot_a, 2]
+        ux, uy, uz = pos[a1, 0] - pos[a0, 0], pos[a1, 1] - pos[a0, 1], pos[a1, 2] - pos[a0, 2]
+        den = tx * ux + ty * uy + tz * uz
+        if den != 0.0:
+            sig = (nx * ux + ny * uy + nz * uz) / den
+            e2x, e2y, e2z = -sig * tx, -sig * ty, -sig * tz
+    c_geo[row, 7] = 1.0
+    c_geo[row, 8] = e1x + e2x
+    c_geo[row, 9] = e1y + e2y
+    c_geo[row, 10] = e1z + e2z
+    c_geo[row, 11] = -d * (ny * e1z - nz * e1y)
+    c_geo[row, 12] = -d * (nz * e1x - nx * e1z)
+    c_geo[row, 13] = -d * (nx * e1y - ny * e1x)
+    c_geo[row, 14] = -d * (ny * e2z - nz * e2y)
+    c_geo[row, 15] = -d * (nz * e2x - nx * e2z)
+    c_geo[row, 16] = -d * (nx * e2y - ny * e2x)
+
+
+@njit(inline="always", **_NJ)
 def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge,
                   vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-                  face_edge_slot, face_normal, c_nodes, c_w, row):
+                  face_edge_slot, face_normal, c_nodes, c_w, c_geo, row):
     """Geometry of candidate pair ``(kind, fa, fb)``; ``edge_inward``/``face_normal`` from
     :func:`surface_frames` at the current positions.
 
@@ -310,8 +439,11 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     cheapest test that can reject a pair runs first (distance or plane height, then region tests),
     so the many candidates that do not touch cost little. For a touching pair row ``row`` of
     ``c_nodes``/``c_w`` gets the nodes and weights (slots 0–2: side A, 3–5: side B; unused slots
-    node -1, weight 0).
+    node -1, weight 0), and ``c_geo[row, 7:17]`` the clip terms of an edge–edge contact at a patch
+    corner (:func:`_ee_clip_terms`; column 7 is 1.0 when present, else 0.0).
     """
+    slot_b = -1
+    slot_a = -1
     if kind == VV:
         ia = vert_node[fa]
         ib = vert_node[fb]
@@ -386,8 +518,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             nb0, nb1, nb2, wb0, wb1, wb2 = iv, -1, -1, 1.0, 0.0, 0.0
     else:  # EE
         weight = 1.0
-        ok, s, t, pax, pay, paz, pbx, pby, pbz = _ee_closest(pos, edge_nodes, edge_radius, edge_faces,
-                                                               edge_inward, fa, fb)
+        ok, s, t, pax, pay, paz, pbx, pby, pbz, slot_b, slot_a = _ee_closest(
+            pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb)
         if not ok:
             return _miss()
         a0 = edge_nodes[fa, 0]
@@ -408,5 +540,9 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     c_w[row, 0], c_w[row, 1], c_w[row, 2] = wa0, wa1, wa2
     c_w[row, 3], c_w[row, 4], c_w[row, 5] = wb0, wb1, wb2
     nx, ny, nz = dx / d, dy / d, dz / d
+    if slot_b >= 0 or slot_a >= 0:
+        _ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d, c_geo, row)
+    else:
+        c_geo[row, 7] = 0.0
     h = ra - 0.5 * overlap          # contact point midway between the two surfaces
     return True, overlap, nx, ny, nz, pax + h * nx, pay + h * ny, paz + h * nz, weight
