@@ -158,7 +158,7 @@ def test_refresh_carries_history_of_every_surviving_candidate():
     (the invariant the linear merge relies on)."""
     model, state = random_rock_scene(n=24, seed=5, friction=0.5, spacing=0.22, speed=3.0)
     sim = Simulation(model, state, dt="auto")
-    sim.run(n_steps=400, chunk=400)
+    sim.run(n_steps=300, chunk=300)      # while the rocks are still together (245 candidates)
     c = sim.contacts
     n0 = c.n_cand
     rng = np.random.default_rng(1)
@@ -422,8 +422,14 @@ def test_cube_resting_on_ground_does_not_drift_or_jitter():
 
 
 # ----------------------------------------------------------------------------- collision scene
-def test_collision_conserves_momentum_and_is_symmetric():
-    r = run_collision(dt="auto")
+@pytest.mark.parametrize("dt", ["auto", 4e-7])
+def test_collision_conserves_momentum_and_is_symmetric(dt):
+    """The paper's two-cube collision, at the automatic dt (1.5e-6 s) and at 4e-7 s: momentum to
+    round-off, the symmetric spin, energy balance within 1e-3 of the kinetic energy (measured
+    −3.1 J and −2.4 J of 50 kJ). At 4e-7 s, clipping nearly parallel rim edges (the cubes' coinciding
+    top and bottom rims) once gained 22 kJ in two steps: the clip terms grow like 1/sine of the
+    crossing angle, hence :data:`prism.contact.narrowphase.CLIP_MIN_SINE`."""
+    r = run_collision(dt=dt)
     assert r["separated"]
     assert r["sum_u_error_relative"] < 1e-12
     assert r["angular_momentum_residual_over_I_omega_b"] < 1e-9
@@ -433,10 +439,10 @@ def test_collision_conserves_momentum_and_is_symmetric():
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the deformable collision does not converge in dt: u_b = 8.92515, 8.92296, 8.92096, 8.92139, "
-    "8.92181, 8.92264 m/s at dt = 1.6, 0.8, 0.4, 0.2, 0.1, 0.05 µs (measured 2026-12-16): the "
-    "differences do not shrink, they wander within 4.7e-4 relative (contacts of the light vertex "
-    "nodes open and close at discrete steps). Before the vertex–edge crossing rule the first three "
+    "the deformable collision does not converge in dt: u_b = 8.92502, 8.92307, 8.92377, 8.92372, "
+    "8.92526, 8.92581 m/s at dt = 1.6, 0.8, 0.4, 0.2, 0.1, 0.05 µs (measured 2026-12-17; within 4.7e-4 "
+    "before the clipped edge–edge contacts): the differences do not shrink, they wander within "
+    "3.1e-4 relative (contacts of the light vertex nodes open and close at discrete steps). Before the vertex–edge crossing rule the first three "
     "happened to lie within 2e-4, which the old form of this test took for convergence"))
 def test_collision_converges_with_dt():
     """u_b at dt = 1.6 µs down to 0.05 µs: each halving of dt changes u_b by less than the one
@@ -655,7 +661,7 @@ def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(nam
     c = sim.contacts
     t = c.touching()
     kinds = [PAIR_NAMES[k] for k in c.cand[t, 0]]
-    clipped = t[c.geo[t, 7] == 1.0]
+    clipped = t[(c.geo[t, 7] >= 0) | (c.geo[t, 8] >= 0)]
     assert "edge-edge" in kinds and (len(clipped) > 0) == clip, kinds
     masters = np.unique(sim.model.node_master[sim.model.node_master >= 0])
     assert len(masters) == 1

@@ -170,7 +170,7 @@ class ContactEngine:
         self.fn = np.zeros(cap)
         self.nodes = np.zeros((cap, 6), dtype=np.int64)
         self.weights = np.zeros((cap, 6))
-        self.geo = np.zeros((cap, 17))     # normal, contact point, weight, clip terms (narrowphase)
+        self.geo = np.zeros((cap, 9))      # normal, contact point, weight, clip slots (narrowphase)
         self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
 
     @property

@@ -20,13 +20,13 @@ cap (Numba kernel, called every step for the current candidates):
 Both forces reach the nodes through the weights. The normal force acts at the closest points of the
 two cores (``Σ w_k x_k``), which lie on the line of the normal, so it needs no moments and is the exact
 gradient of ``½ kn δ²`` — except at an edge–edge contact whose closest point is a clip point (a patch
-corner of a face–face or edge–face interface, :func:`prism.contact.narrowphase._ee_clip_terms`): the
+corner of a face–face or edge–face interface, :func:`prism.contact.narrowphase.ee_clip_terms`): the
 point slides along its edge as the bodies move, and the gradient has a part ``kn δ·e`` along the
 clipping planes' normals; the kernel adds it at the core points with the couples ``kn δ·c_A``,
-``kn δ·c_B`` that put each part where it acts (``c_geo[:, 7:17]``). Momentum is exact either way;
-for rigid bodies the force is then the exact gradient (energy conserved); on a deformable side the
-couples go to the nodes' spins, exact in force and moment but not in how the face's nodes share
-them. The shear force acts at the contact point ``c`` on both sides, so every node
+``kn δ·c_B`` that put each part where it acts (recomputed from the clip slots in ``c_geo[:, 7:9]``).
+Momentum is exact either way; for rigid bodies the force is then the exact gradient (energy
+conserved); on a deformable side the couples go to the nodes' spins, exact in force and moment but
+not in how the face's nodes share them. The shear force acts at the contact point ``c`` on both sides, so every node
 also gets the moment ``(c − x_k) × w_k Fs`` — including on pfacet faces, where Yade drops it. Total
 linear and angular momentum are therefore conserved to round-off, with or without friction. The
 contact-point velocity ``Σ w_k (v_k + ω_k × (c − x_k))`` is work-conjugate to that force distribution.
@@ -48,7 +48,7 @@ import math
 from numba import njit
 
 from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
-from .narrowphase import pair_geometry, surface_frames
+from .narrowphase import ee_clip_terms, pair_geometry, surface_frames
 
 __all__ = ["contact_forces", "contact_physics"]
 
@@ -344,12 +344,17 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         tbx = 0.0
         tby = 0.0
         tbz = 0.0
-        if c_geo[c, 7] != 0.0:
-            fx += fn_el * c_geo[c, 8]
-            fy += fn_el * c_geo[c, 9]
-            fz += fn_el * c_geo[c, 10]
-            tax, tay, taz = fn_el * c_geo[c, 11], fn_el * c_geo[c, 12], fn_el * c_geo[c, 13]
-            tbx, tby, tbz = fn_el * c_geo[c, 14], fn_el * c_geo[c, 15], fn_el * c_geo[c, 16]
+        if c_geo[c, 7] >= 0.0 or c_geo[c, 8] >= 0.0:
+            fa = cand[c, 1]
+            fb = cand[c, 2]
+            ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
+                pos, edge_nodes, edge_inward, fa, fb, int(c_geo[c, 7]), int(c_geo[c, 8]), nx, ny, nz,
+                edge_radius[fa] + edge_radius[fb] - ov)
+            fx += fn_el * ex
+            fy += fn_el * ey
+            fz += fn_el * ez
+            tax, tay, taz = fn_el * tax, fn_el * tay, fn_el * taz
+            tbx, tby, tbz = fn_el * tbx, fn_el * tby, fn_el * tbz
         for k in range(3):
             i = nb[k]
             if i >= 0:

@@ -18,7 +18,7 @@ over the neighbouring face. The edge–edge test therefore clips each edge to th
 first and takes the closest points of the clipped segments: a point over the face is replaced by
 the point where the edge leaves the face (the patch's end there), so the contact, its overlap and
 its force are continuous through the tilt reversal. Its force is made the exact gradient of
-``½kδ²`` by the clip terms (:func:`_ee_clip_terms`). Still open: when a patch shrinks to nothing
+``½kδ²`` by the clip terms (:func:`ee_clip_terms`). Still open: when a patch shrinks to nothing
 (an edge's end vertex slides over a rim, so that the clip point reaches the vertex), the vertex's
 face contact and the clip contact coincide and then become one vertex–edge contact — a step of
 ½kδ² (a weight by patch length would remove it).
@@ -53,7 +53,7 @@ from numba import njit
 
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
-__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap",
+__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
            "surface_frames", "vertex_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
@@ -110,17 +110,30 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wi
     return 1.0 - n_in
 
 
+#: an edge is clipped at the boundary plane of a face only where it crosses that plane at an angle
+#: whose sine is at least this: the clip point moves 1/sine times faster than the edge and the
+#: contact's clip terms grow like 1/sine, so a nearly parallel crossing (two rim edges lying along
+#: each other) keeps the plain wedge test instead (measured: without the bound a deformable
+#: face-on collision gained 22 kJ in two steps through two nearly parallel rim edges)
+CLIP_MIN_SINE = 0.1
+
+
 @njit(inline="always", **_NJ)
 def _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, e, x0, x1):
     """Part of segment x0–x1 (nodes) inside edge e's wedge (behind both adjacent faces' in-plane
-    inward normals, the test of :func:`edge_wedge`): ``(lo, hi, slot_lo, slot_hi)``, the parameter
-    range (empty when lo > hi) and which face's boundary plane bounds it at each end (-1: the
-    segment's own end)."""
+    inward normals, the test of :func:`edge_wedge`): ``(lo, hi, slot_lo, slot_hi, hard)``, the
+    parameter range (empty when lo > hi), which face's boundary plane bounds it at each end (-1:
+    the segment's own end), and a bit mask of the slots whose plane the segment crosses at too
+    shallow an angle to be clipped there (:data:`CLIP_MIN_SINE`): for those the closest point must
+    pass the plain wedge test."""
     a = edge_nodes[e, 0]
     lo = 0.0
     hi = 1.0
     slot_lo = -1
     slot_hi = -1
+    hard = 0
+    ux, uy, uz = pos[x1, 0] - pos[x0, 0], pos[x1, 1] - pos[x0, 1], pos[x1, 2] - pos[x0, 2]
+    length = math.sqrt(ux * ux + uy * uy + uz * uz)
     for slot in range(2):
         if edge_faces[e, slot] < 0:
             continue
@@ -129,8 +142,10 @@ def _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, e, x0, x1):
         c1 = (pos[x1, 0] - pos[a, 0]) * tx + (pos[x1, 1] - pos[a, 1]) * ty + (pos[x1, 2] - pos[a, 2]) * tz
         # inside where c0 + τ (c1 − c0) ≤ 0
         if c0 > 0.0 and c1 > 0.0:
-            return 1.0, 0.0, -1, -1
-        if c0 > 0.0:
+            return 1.0, 0.0, -1, -1, 0
+        if (c0 > 0.0 or c1 > 0.0) and abs(c1 - c0) < CLIP_MIN_SINE * length:
+            hard |= 1 << slot
+        elif c0 > 0.0:
             tau = c0 / (c0 - c1)
             if tau > lo:
                 lo = tau
@@ -140,7 +155,20 @@ def _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, e, x0, x1):
             if tau < hi:
                 hi = tau
                 slot_hi = slot
-    return lo, hi, slot_lo, slot_hi
+    return lo, hi, slot_lo, slot_hi, hard
+
+
+@njit(inline="always", **_NJ)
+def _behind(pos, edge_nodes, edge_inward, e, hard, px, py, pz):
+    """P behind the boundary planes of edge e's faces in bit mask ``hard`` (the test of
+    :func:`edge_wedge`, slot by slot)."""
+    a = edge_nodes[e, 0]
+    dx, dy, dz = px - pos[a, 0], py - pos[a, 1], pz - pos[a, 2]
+    for slot in range(2):
+        if hard & (1 << slot) and (dx * edge_inward[e, slot, 0] + dy * edge_inward[e, slot, 1]
+                                   + dz * edge_inward[e, slot, 2]) > 0.0:
+            return False
+    return True
 
 
 @njit(inline="always", **_NJ)
@@ -164,15 +192,17 @@ def _ee_closest(pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb):
     is the faces' normal), and a tilt of either sign must give the same one contact at that patch
     corner, not switch it off (the clip point is the patch end: the edge leaves the face there).
     ``slot_B`` ≥ 0 when p_B lies on the boundary plane of fa's adjacent face ``edge_faces[fa,
-    slot_B]`` (B clipped there), ``slot_A`` likewise for p_A on a plane of fb; -1 otherwise.
+    slot_B]`` (B clipped there), ``slot_A`` likewise for p_A on a plane of fb; -1 otherwise. An
+    edge crossing a plane at a shallow angle (sine below :data:`CLIP_MIN_SINE`) is not clipped
+    there; its closest point must then lie behind that plane, as in the plain wedge test.
     ok when the clipped closest points are a crossing (at neither end of either edge, tested with
     the expressions of the end vertices' cone tests), within reach and the edges not parallel."""
     a0 = edge_nodes[fa, 0]
     a1 = edge_nodes[fa, 1]
     b0 = edge_nodes[fb, 0]
     b1 = edge_nodes[fb, 1]
-    tlo, thi, tslo, tshi = _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, fa, b0, b1)
-    slo, shi, sslo, sshi = _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, fb, a0, a1)
+    tlo, thi, tslo, tshi, thard = _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, fa, b0, b1)
+    slo, shi, sslo, sshi, shard = _clip_to_wedge(pos, edge_nodes, edge_faces, edge_inward, fb, a0, a1)
     if tlo > thi or slo > shi:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1, -1
     # clipped segments (the original end nodes where not clipped, so that an unclipped pair gives
@@ -192,6 +222,10 @@ def _ee_closest(pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb):
     ok = True
     # parallel overlapping edges touch through the vertex–edge contacts at the overlap's ends
     if par or d2 >= (ra + rb) * (ra + rb):
+        ok = False
+    # planes crossed too shallowly to clip at: the plain wedge test
+    elif (thard and not _behind(pos, edge_nodes, edge_inward, fa, thard, pbx, pby, pbz)) or \
+            (shard and not _behind(pos, edge_nodes, edge_inward, fb, shard, pax, pay, paz)):
         ok = False
     # clipped: a closest point at an end of either edge belongs to that end's vertex (unclipped,
     # the end tests below decide as before)
@@ -375,9 +409,9 @@ def _miss():
 
 
 @njit(inline="always", **_NJ)
-def _ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d, c_geo, row):
+def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d):
     """The terms of an edge–edge contact at a clip point that make its force the exact gradient of
-    its energy ``½kδ²``, δ = r_A + r_B − d, d = |p_B − p_A| (written to ``c_geo[row, 7:17]``).
+    its energy ``½kδ²``, δ = r_A + r_B − d, d = |p_B − p_A|: ``(e, c_A, c_B)`` (nine numbers).
 
     A closest point at a clip point slides along its edge as the bodies move: p_B = q on e_B where
     e_B crosses the boundary plane (unit normal t_A, through e_A) of a face of A. For a rigid
@@ -389,7 +423,8 @@ def _ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny,
     and ``kδ·c_B`` on B, ``c_B = −d n × (−σ_A t_B)``: total force and moment are zero (momentum
     conserved), and for rigid bodies the force is the exact gradient (energy conserved). Both σ
     vanish where the unclipped closest points reach the plane (n ⊥ both edges there), so the
-    force is continuous. Columns: 7 flag 1.0, 8–10 e, 11–13 c_A, 14–16 c_B."""
+    force is continuous. The narrowphase stores only the two slots (``c_geo[:, 7:9]``); the law
+    calls this for the touching contacts that have one."""
     e1x = 0.0
     e1y = 0.0
     e1z = 0.0
@@ -414,16 +449,9 @@ def _ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny,
         if den != 0.0:
             sig = (nx * ux + ny * uy + nz * uz) / den
             e2x, e2y, e2z = -sig * tx, -sig * ty, -sig * tz
-    c_geo[row, 7] = 1.0
-    c_geo[row, 8] = e1x + e2x
-    c_geo[row, 9] = e1y + e2y
-    c_geo[row, 10] = e1z + e2z
-    c_geo[row, 11] = -d * (ny * e1z - nz * e1y)
-    c_geo[row, 12] = -d * (nz * e1x - nx * e1z)
-    c_geo[row, 13] = -d * (nx * e1y - ny * e1x)
-    c_geo[row, 14] = -d * (ny * e2z - nz * e2y)
-    c_geo[row, 15] = -d * (nz * e2x - nx * e2z)
-    c_geo[row, 16] = -d * (nx * e2y - ny * e2x)
+    return (e1x + e2x, e1y + e2y, e1z + e2z,
+            -d * (ny * e1z - nz * e1y), -d * (nz * e1x - nx * e1z), -d * (nx * e1y - ny * e1x),
+            -d * (ny * e2z - nz * e2y), -d * (nz * e2x - nx * e2z), -d * (nx * e2y - ny * e2x))
 
 
 @njit(inline="always", **_NJ)
@@ -439,8 +467,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     cheapest test that can reject a pair runs first (distance or plane height, then region tests),
     so the many candidates that do not touch cost little. For a touching pair row ``row`` of
     ``c_nodes``/``c_w`` gets the nodes and weights (slots 0–2: side A, 3–5: side B; unused slots
-    node -1, weight 0), and ``c_geo[row, 7:17]`` the clip terms of an edge–edge contact at a patch
-    corner (:func:`_ee_clip_terms`; column 7 is 1.0 when present, else 0.0).
+    node -1, weight 0), and ``c_geo[row, 7:9]`` the clip slots of an edge–edge contact at a patch
+    corner (``slot_B``, ``slot_A`` of :func:`_ee_closest`, -1 for none; see :func:`ee_clip_terms`).
     """
     slot_b = -1
     slot_a = -1
@@ -540,9 +568,7 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     c_w[row, 0], c_w[row, 1], c_w[row, 2] = wa0, wa1, wa2
     c_w[row, 3], c_w[row, 4], c_w[row, 5] = wb0, wb1, wb2
     nx, ny, nz = dx / d, dy / d, dz / d
-    if slot_b >= 0 or slot_a >= 0:
-        _ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d, c_geo, row)
-    else:
-        c_geo[row, 7] = 0.0
+    c_geo[row, 7] = slot_b
+    c_geo[row, 8] = slot_a
     h = ra - 0.5 * overlap          # contact point midway between the two surfaces
     return True, overlap, nx, ny, nz, pax + h * nx, pay + h * ny, paz + h * nz, weight
