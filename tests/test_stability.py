@@ -439,9 +439,9 @@ def test_stack_of_10_cubes_rests_5s_without_creep_or_jitter_growth(rigid):
 
 
 ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1) gains energy: balance "
-                      "+6.0 J after 1 s at dt auto (measured 2026-12-17; +109 J before the edge–edge "
-                      "contacts were clipped to each other's wedges). 208 steps change it by more than "
-                      "0.05 J (summing to +6.0 J, both signs, often as +/− pairs in consecutive steps): "
+                      "+2.2 J after 1 s at dt auto (measured 2026-12-17; +109 J before the edge–edge "
+                      "contacts were clipped to each other's wedges). 156 steps change it by more than "
+                      "0.05 J (summing to +2.1 J, both signs, often as +/− pairs in consecutive steps): "
                       "frictionless, the cubes slide, and where a "
                       "crossing of two rim edges reaches a corner vertex the edge–edge contact hands "
                       "over to that vertex's contact while the other cube's corner vertex, which "
