@@ -26,8 +26,9 @@ clipping planes' normals; the kernel adds it at the core points with the couples
 ``kn δ·c_B`` that put each part where it acts (recomputed from the clip slots in ``c_geo[:, 7:9]``).
 Momentum is exact either way; for rigid bodies the force is then the exact gradient (energy
 conserved); on a deformable side the couples go to the nodes' spins, exact in force and moment but
-not in how the face's nodes share them. The shear force acts at the contact point ``c`` on both sides, so every node
-also gets the moment ``(c − x_k) × w_k Fs`` — including on pfacet faces, where Yade drops it. Total
+not in how the face's nodes share them. The shear force acts at the contact point ``c`` on both
+sides, so every node also gets the moment ``(c − x_k) × w_k Fs`` — including on pfacet faces, where
+Yade drops it. Total
 linear and angular momentum are therefore conserved to round-off, with or without friction. The
 contact-point velocity ``Σ w_k (v_k + ω_k × (c − x_k))`` is work-conjugate to that force distribution.
 
