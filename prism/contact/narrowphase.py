@@ -409,6 +409,25 @@ def _miss():
 
 
 @njit(inline="always", **_NJ)
+def _slide_term(pos, edge_nodes, edge_inward, plane_edge, slot, edge, nx, ny, nz):
+    """−σ t of a closest point on ``edge`` clipped by the boundary plane (unit normal t =
+    ``edge_inward[plane_edge, slot]``) of the other body: σ = (n·d)/(t·d), d the edge's direction;
+    zero when not clipped (slot < 0)."""
+    if slot < 0:
+        return 0.0, 0.0, 0.0
+    e0 = edge_nodes[edge, 0]
+    e1 = edge_nodes[edge, 1]
+    tx, ty, tz = (edge_inward[plane_edge, slot, 0], edge_inward[plane_edge, slot, 1],
+                  edge_inward[plane_edge, slot, 2])
+    ux, uy, uz = pos[e1, 0] - pos[e0, 0], pos[e1, 1] - pos[e0, 1], pos[e1, 2] - pos[e0, 2]
+    den = tx * ux + ty * uy + tz * uz
+    if den == 0.0:
+        return 0.0, 0.0, 0.0
+    sig = (nx * ux + ny * uy + nz * uz) / den
+    return -sig * tx, -sig * ty, -sig * tz
+
+
+@njit(inline="always", **_NJ)
 def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d):
     """The terms of an edge–edge contact at a clip point that make its force the exact gradient of
     its energy ``½kδ²``, δ = r_A + r_B − d, d = |p_B − p_A|: ``(e, c_A, c_B)`` (nine numbers).
@@ -425,30 +444,8 @@ def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, 
     vanish where the unclipped closest points reach the plane (n ⊥ both edges there), so the
     force is continuous. The narrowphase stores only the two slots (``c_geo[:, 7:9]``); the law
     calls this for the touching contacts that have one."""
-    e1x = 0.0
-    e1y = 0.0
-    e1z = 0.0
-    e2x = 0.0
-    e2y = 0.0
-    e2z = 0.0
-    if slot_b >= 0:
-        b0 = edge_nodes[fb, 0]
-        b1 = edge_nodes[fb, 1]
-        tx, ty, tz = edge_inward[fa, slot_b, 0], edge_inward[fa, slot_b, 1], edge_inward[fa, slot_b, 2]
-        ux, uy, uz = pos[b1, 0] - pos[b0, 0], pos[b1, 1] - pos[b0, 1], pos[b1, 2] - pos[b0, 2]
-        den = tx * ux + ty * uy + tz * uz
-        if den != 0.0:
-            sig = (nx * ux + ny * uy + nz * uz) / den
-            e1x, e1y, e1z = -sig * tx, -sig * ty, -sig * tz
-    if slot_a >= 0:
-        a0 = edge_nodes[fa, 0]
-        a1 = edge_nodes[fa, 1]
-        tx, ty, tz = edge_inward[fb, slot_a, 0], edge_inward[fb, slot_a, 1], edge_inward[fb, slot_a, 2]
-        ux, uy, uz = pos[a1, 0] - pos[a0, 0], pos[a1, 1] - pos[a0, 1], pos[a1, 2] - pos[a0, 2]
-        den = tx * ux + ty * uy + tz * uz
-        if den != 0.0:
-            sig = (nx * ux + ny * uy + nz * uz) / den
-            e2x, e2y, e2z = -sig * tx, -sig * ty, -sig * tz
+    e1x, e1y, e1z = _slide_term(pos, edge_nodes, edge_inward, fa, slot_b, fb, nx, ny, nz)
+    e2x, e2y, e2z = _slide_term(pos, edge_nodes, edge_inward, fb, slot_a, fa, nx, ny, nz)
     return (e1x + e2x, e1y + e2y, e1z + e2z,
             -d * (ny * e1z - nz * e1y), -d * (nz * e1x - nx * e1z), -d * (nx * e1y - ny * e1x),
             -d * (ny * e2z - nz * e2y), -d * (nz * e2x - nx * e2z), -d * (nx * e2y - ny * e2x))
