@@ -6,7 +6,7 @@ import pytest
 
 from prism.contact.narrowphase import PAIR_NAMES
 from prism.geometry import build_particle, cube_points, random_rock_points
-from prism.geometry.rotation import quat_from_axis_angle, quat_from_matrix
+from prism.geometry.rotation import quat_from_axis_angle, quat_from_matrix, quat_mul, quat_rotate
 from prism.model import Material
 from prism.scene import SceneBuilder
 from prism.scenes.collision import run_collision
@@ -614,13 +614,6 @@ def _rock_on_box(points, position, quat, r=0.02):
     return Simulation(model, state, dt="auto")
 
 
-def _quat_mul(p, q):
-    w1, x1, y1, z1 = p
-    w2, x2, y2, z2 = q
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-
-
 def _clip_configs():
     """(name, points, centroid position, quaternion, clipped) of rigid rocks whose contacts with the box
     include edge–edge contacts at clip points: the roof's ridge across the box's top edge, tilted
@@ -638,14 +631,9 @@ def _clip_configs():
     cube = cube_points(0.2)
     qz = quat_from_axis_angle((0.0, 0.0, 1.0), np.radians(30))
     for ax in ((1, 0, 0), (0, 1, 0), (-1, 0, 0), (1, 1, 0)):
-        q = _quat_mul(quat_from_axis_angle(np.array(ax, float) / np.linalg.norm(ax), 2e-4), qz)
+        q = quat_mul(quat_from_axis_angle(np.array(ax, float) / np.linalg.norm(ax), 2e-4), qz)
         out.append((f"cube tilt {ax}", cube, np.array([0.47, 0.47, 0.5 + 0.1 + 2 * r - delta]), q, True))
     return out
-
-
-def quat_rotate(q, v):
-    from prism.geometry.rotation import quat_to_matrix
-    return quat_to_matrix(np.asarray(q, float)) @ np.asarray(v, float)
 
 
 @pytest.mark.parametrize("name, points, pos, quat, clip", _clip_configs(), ids=[c[0] for c in _clip_configs()])
@@ -671,8 +659,8 @@ def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(nam
     eps = 1e-8
 
     def energy(dpos=np.zeros(3), axis=None):
-        q = quat if axis is None else _quat_mul(quat_from_axis_angle(axis, eps), quat)
-        q2 = quat if axis is None else _quat_mul(quat_from_axis_angle(axis, -eps), quat)
+        q = quat if axis is None else quat_mul(quat_from_axis_angle(axis, eps), quat)
+        q2 = quat if axis is None else quat_mul(quat_from_axis_angle(axis, -eps), quat)
         ep = _rock_on_box(points, pos + dpos, q).energies()["contact_elastic"]
         em = _rock_on_box(points, pos - dpos, q2).energies()["contact_elastic"]
         return (ep - em) / (2 * eps)
