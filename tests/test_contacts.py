@@ -43,7 +43,11 @@ def test_feature_candidates_match_brute_force():
     sim = Simulation(model, state, dt="auto")
     c, t = sim.contacts, sim.contacts.topology
     hm = c.half_margin
+    pruned = {tuple(row) for row in c.cand[:c.n_cand, :3]}
+    c.region_prune = False                   # the broadphase alone (region slack: its own test)
+    c.refresh(state.pos)
     got = {tuple(row) for row in c.cand[:c.n_cand, :3]}
+    assert pruned < got
     # brute force: every feature pair of different bodies whose enlarged boxes overlap
     x, r = state.pos, model.node_radius
 
@@ -131,6 +135,7 @@ def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
     sim.run(duration=0.04)
     c, t = sim.contacts, sim.contacts.topology
     assert len(c.grid_bodies) == 1 and c.refreshes > 2
+    c.region_prune = False                   # the broadphase's own candidates
     c.refresh(sim.state.pos)
     grids = c._feature_grids()
 
@@ -549,8 +554,10 @@ def test_skipping_far_candidates_changes_nothing():
             def refresh(pos, plain=plain, eng=eng):
                 plain(pos)
                 eng.gap0[:] = -np.inf        # every candidate "could touch": full geometry
+                eng.skip0[:] = -np.inf
             eng.refresh = refresh
             eng.gap0[:] = -np.inf
+            eng.skip0[:] = -np.inf
         skipped = []
         for _ in range(50):
             sim.run(n_steps=200)
@@ -566,6 +573,57 @@ def test_skipping_far_candidates_changes_nothing():
             assert np.mean(skipped) > 0.2
     assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
     assert runs[0][2] == runs[1][2] > 0
+
+
+def cube_pile(rigid_every=2, n=12, seed=1):
+    """n 0.1 m cubes (every ``rigid_every``-th rigid, the others deformable) in columns of three,
+    0.5 mm apart and slightly shifted and turned, falling into a box of fixed pfacets."""
+    rng = np.random.default_rng(seed)
+    sb = SceneBuilder(gravity=(0, 0, -9.81), local_damping=0.1)
+    mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30),
+                                   restitution=0.5))
+    r = 0.005
+    pitch = 0.1 + 2 * r + 5e-4
+    sb.add_fixed_box((pitch, pitch, -0.025), (2 * pitch + 0.2, 2 * pitch + 0.2, 0.05), mat, r)
+    part = build_particle(cube_points(0.1), 2500.0, r, vertex_mass_fraction=0.1)
+    for k in range(n):
+        i, j, l = k % 2, (k // 2) % 2, k // 4
+        q = quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 0.02))
+        sb.add_particle(part, mat, position=np.array([i, j, l]) * pitch + [0.5 * pitch, 0.5 * pitch, 0.056]
+                        + rng.uniform(-2e-4, 2e-4, 3), quaternion=q, rigid=(k % rigid_every == 0))
+    return sb.build()
+
+
+@pytest.mark.parametrize("scene", ["cube pile", "thrown rocks"])
+def test_region_slack_drops_and_skips_only_pairs_that_cannot_touch(scene):
+    """Candidates whose region slack reaches the margin are dropped at a refresh, the others skipped
+    while their bodies' motion stays below max(gap, slack) (prism.contact.region_slack): the
+    trajectory is bit for bit the one with every candidate evaluated, and the pruning really
+    applies (far fewer candidates in the face-to-face contacts of the pile)."""
+    runs = []
+    for prune in (True, False):
+        model, state = cube_pile() if scene == "cube pile" else random_rock_scene(
+            n=24, seed=7, friction=np.radians(30), spacing=0.22)
+        sim = Simulation(model, state, dt="auto")
+        eng = sim.contacts
+        eng.region_prune = prune
+        eng.refresh(sim.state.pos)           # (in both runs: the same sequence of refreshes)
+        counts, slack_skips, touch = [], [], 0
+        for _ in range(30):
+            sim.run(n_steps=100)
+            counts.append(eng.n_cand)
+            n = eng.n_cand
+            slack_skips.append(np.mean(eng.skip0[:n] > eng.gap0[:n]) if n else 0.0)
+            touch = max(touch, sim.bond_energy[5])
+        assert eng.refreshes > 2 and touch > 10
+        runs.append((sim.state.pos.copy(), sim.state.angmom.copy(), sim.energies(), np.mean(counts),
+                     np.mean(slack_skips)))
+    (pos_p, L_p, e_p, n_p, s_p), (pos_f, L_f, e_f, n_f, s_f) = runs
+    assert np.array_equal(pos_p, pos_f) and np.array_equal(L_p, L_f)
+    assert e_p["dissipated"] == e_f["dissipated"] > 0 and e_p["contact_elastic"] == e_f["contact_elastic"]
+    assert s_f == 0.0 and s_p > 0.1
+    if scene == "cube pile":
+        assert n_p < 0.8 * n_f, (n_p, n_f)
 
 
 def test_edge_lying_on_a_face_across_its_boundary_keeps_the_contact_energy_continuous():

@@ -16,6 +16,8 @@ from ..model import FIX_TRANSLATION, Model
 from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
                          sweep_and_prune)
 from .law import contact_physics
+from .narrowphase import surface_frames
+from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
 __all__ = ["ContactEngine"]
@@ -60,9 +62,10 @@ def _feature_key(cand, c, nf):
 
 
 @njit(**_NJ)
-def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point,
-              new_shear, new_active, new_point):
-    """Copy the history of candidates present before and after a refresh (same feature pair).
+def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point, old_fn,
+              new_shear, new_active, new_point, new_fn):
+    """Copy the history (and the last normal force) of candidates present before and after a
+    refresh (same feature pair); the new arrays hold zeros for the others.
 
     Both lists come from :func:`feature_candidates`: one block per body pair, and inside a block
     the rows in increasing (kind, feature of A, feature of B) order, so the blocks are matched by
@@ -94,6 +97,7 @@ def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point,
                         new_shear[b, k] = old_shear[a, k]
                         new_point[b, k] = old_point[a, k]
                     new_active[b] = old_active[a]
+                    new_fn[b] = old_fn[a]
                     a += 1
                     b += 1
             i += 1
@@ -104,7 +108,11 @@ class ContactEngine:
     """Candidates and history of all contacts of a model (see the module docstring)."""
 
     def __init__(self, model: Model, pos: np.ndarray, margin: float | None = None, groups=None,
-                 group_mask=None, vel: np.ndarray | None = None):
+                 group_mask=None, vel: np.ndarray | None = None, region_prune: bool = True):
+        """``region_prune``: drop and skip candidates by their region slack
+        (:mod:`prism.contact.region_slack`); the results are the same without it, bit for bit, only
+        slower (there for tests and measurements)."""
+        self.region_prune = bool(region_prune)
         self.topology = t = build_contact_topology(model, pos, vel)
         radii = np.concatenate([model.node_radius[t.vert_node], t.edge_radius])
         r_min = float(radii.min()) if radii.size else 0.0
@@ -153,7 +161,7 @@ class ContactEngine:
         self.n_pairs = 0
         self.ref_pos = pos.copy()
         self.node_disp = np.zeros(len(pos))     # per-step work arrays: |x − x(last refresh)| per node,
-        self.body_disp = np.zeros(max(nb, 1))   # and its largest value per body
+        self.body_disp = np.zeros((max(nb, 1), 8))   # and per body (see contact.law.contact_forces)
         self.refreshes = 0
         self.refresh(pos)
 
@@ -172,6 +180,7 @@ class ContactEngine:
         self.weights = np.zeros((cap, 6))
         self.geo = np.zeros((cap, 9))      # normal, contact point, weight, clip slots (narrowphase)
         self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
+        self.skip0 = np.zeros(cap)         # max(gap0, region slack): the bodies' skip distance
 
     @property
     def half_margin(self) -> float:
@@ -192,7 +201,7 @@ class ContactEngine:
             self.pairs = np.zeros((2 * -m, 2), dtype=np.int64)
         self.n_pairs = m
         grid_geom, grid_dims, cell_ptr, items = self._feature_grids()
-        old = (self.cand, self.n_cand, self.shear, self.active, self.point)
+        old = (self.cand, self.n_cand, self.shear, self.active, self.point, self.fn)
         cap = len(self.cand)
         new_cand = np.zeros((cap, 5), dtype=np.int64)
         new_gap0 = np.zeros(cap)
@@ -208,14 +217,25 @@ class ContactEngine:
             cap = 2 * -n
             new_cand = np.zeros((cap, 5), dtype=np.int64)
             new_gap0 = np.zeros(cap)
+        skip0 = new_gap0.copy()
+        if self.region_prune and n:
+            surface_frames(pos, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, self.edge_inward,
+                           self.face_normal)
+            n = prune_by_region(n, new_cand, new_gap0, skip0, pos, t.vert_node, t.vert_nbr_ptr, t.vert_nbr,
+                                t.vert_wire, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, t.face_edges,
+                                t.face_flat_sign, t.face_edge_slot, self.edge_inward, self.face_normal,
+                                self.margin)
         if cap != len(self.cand):
             self._alloc(cap)
         shear = np.zeros((cap, 3))
         active = np.zeros(cap, dtype=np.uint8)
         point = np.zeros((cap, 3))
+        fn = np.zeros(cap)
         _transfer(old[0], old[1], new_cand, n, max(t.n_bodies, 1), self.n_features, old[2], old[3],
-                  old[4], shear, active, point)
+                  old[4], old[5], shear, active, point, fn)
         self.cand, self.shear, self.active, self.point, self.gap0 = new_cand, shear, active, point, new_gap0
+        self.fn = fn
+        self.skip0 = skip0
         self.n_cand = n
         _physics_all(n, new_cand, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, self.node_radius,
                      self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
@@ -254,7 +274,7 @@ class ContactEngine:
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
-                self.gap0, self.node_disp, t.node_body, self.body_disp)
+                self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

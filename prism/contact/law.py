@@ -156,6 +156,167 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
     return vx, vy, vz
 
 
+@njit(inline="always", **_NJ_NO_NRT)
+def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                        edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
+                        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c_overlap):
+    """The narrowphase of candidate c into its rows of ``c_overlap`` and ``c_geo`` (1 if touching).
+    Inlined into the candidate loop: an out-of-line call measured slower there (5.9 against 9.7 ms
+    for pass 1 of the 512 rigid settling cubes, alternating rounds)."""
+    ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
+        cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+        vert_nbr_edge, vert_wire,
+        edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
+        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c)
+    if not ok:
+        c_overlap[c] = 0.0
+        return 0
+    c_overlap[c] = ov
+    c_geo[c, 0] = nx
+    c_geo[c, 1] = ny
+    c_geo[c, 2] = nz
+    c_geo[c, 3] = cx
+    c_geo[c, 4] = cy
+    c_geo[c, 5] = cz
+    c_geo[c, 6] = wt
+    return 1
+
+
+@njit(**_NJ_NO_NRT)
+def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes, edge_radius,
+                   edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_fn, c_nodes, c_w,
+                   c_geo, inv_mass, node_master, dt, friction, force, torque, acc):
+    """Force and moments of touching candidate c (overlap ``ov``) onto its nodes; returns ``energy``
+    plus its elastic energy (added in the order of the former inline body, bit for bit). Out of
+    line (no reference counting: ``_nrt=False``), so the loop over all candidates stays small."""
+    nx, ny, nz = c_geo[c, 0], c_geo[c, 1], c_geo[c, 2]
+    cx, cy, cz = c_geo[c, 3], c_geo[c, 4], c_geo[c, 5]
+    na = c_nodes[c, 0:3]
+    nb = c_nodes[c, 3:6]
+    wa = c_w[c, 0:3]
+    wb = c_w[c, 3:6]
+    kn = c_kn[c]
+    fn_el = kn * ov
+    fn = fn_el
+    fsx = 0.0
+    fsy = 0.0
+    fsz = 0.0
+    wt = c_geo[c, 6]
+    if wt != 1.0:
+        # a wire junction's correction term (negative weight, see the module docstring): normal
+        # spring only, no damper and no friction (a negative-weight damper or slider is an
+        # active element that makes energy); a shear force it held as a plain contact (the
+        # point jumped from the node's region straight into the angle between two wires) is
+        # released, its energy counted as dissipated like that of a contact that ends
+        fn = wt * fn_el
+        energy += wt * 0.5 * kn * ov * ov
+        if c_ks[c] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
+            acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+            c_shear[c, 0] = 0.0
+            c_shear[c, 1] = 0.0
+            c_shear[c, 2] = 0.0
+    elif friction or c_cn[c] > 0.0:
+        vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
+                                        node_master)
+        vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
+                                        node_master)
+        rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
+        vn = rvx * nx + rvy * ny + rvz * nz
+        if c_cn[c] > 0.0:
+            # effective mass of the contact point: 1/m = Σ_sides Σ_k w_k² / m_k
+            im = 0.0
+            for k in range(3):
+                if na[k] >= 0:
+                    im += wa[k] * wa[k] * inv_mass[na[k]]
+                if nb[k] >= 0:
+                    im += wb[k] * wb[k] * inv_mass[nb[k]]
+            cn = 2.0 * c_cn[c] * math.sqrt(kn / im) if im > 0.0 else 0.0
+            fn = fn_el - cn * vn
+            if fn < 0.0:
+                fn = 0.0
+            acc[1] -= (fn - fn_el) * vn * dt
+        if friction and c_mu[c] > 0.0:
+            ks = c_ks[c]
+            sx, sy, sz = c_shear[c, 0], c_shear[c, 1], c_shear[c, 2]
+            s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
+            sn = sx * nx + sy * ny + sz * nz
+            sx, sy, sz = sx - sn * nx, sy - sn * ny, sz - sn * nz
+            s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if s1 > 0.0:
+                sx, sy, sz = sx * (s0 / s1), sy * (s0 / s1), sz * (s0 / s1)
+            vtx, vty, vtz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
+            px, py, pz = sx, sy, sz
+            sx -= ks * vtx * dt
+            sy -= ks * vty * dt
+            sz -= ks * vtz * dt
+            cap = c_mu[c] * fn_el
+            s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if s2 > cap:
+                f = cap / s2
+                if ks > 0.0:
+                    # slip work consistent with the leapfrog's work of the shear force:
+                    # (F_trial − F)·(F_prev + F)/(2 ks)
+                    g = 1.0 - f
+                    acc[1] += g * (sx * (px + f * sx) + sy * (py + f * sy) + sz * (pz + f * sz)) / (2.0 * ks)
+                sx, sy, sz = sx * f, sy * f, sz * f
+                s2 = cap
+            c_shear[c, 0], c_shear[c, 1], c_shear[c, 2] = sx, sy, sz
+            fsx, fsy, fsz = sx, sy, sz
+            if ks > 0.0:
+                energy += 0.5 * s2 * s2 / ks
+    # 1: a plain contact; 2: a wire junction's correction term (no shear history to hand on).
+    # The flag, not c_geo, tells pass 2 which ended contacts carry history: the flag moves with
+    # its candidate at a refresh, c_geo's rows do not (they are rewritten when a pair touches)
+    c_active[c] = 1 if wt == 1.0 else 2
+    c_point[c, 0], c_point[c, 1], c_point[c, 2] = cx, cy, cz
+    c_fn[c] = fn
+    if wt == 1.0:
+        energy += 0.5 * kn * ov * ov
+    # force on B = fn n + fs; on A the opposite. Normal part at the core points, shear at c.
+    fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
+    # an edge–edge contact at a clip point: kδ·e more at the core points, and the couples kδ·c_A,
+    # kδ·c_B that put each side's force where it acts (exact gradient, see the narrowphase)
+    tax = 0.0
+    tay = 0.0
+    taz = 0.0
+    tbx = 0.0
+    tby = 0.0
+    tbz = 0.0
+    if c_geo[c, 7] >= 0.0 or c_geo[c, 8] >= 0.0:
+        fa = cand[c, 1]
+        fb = cand[c, 2]
+        ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
+            pos, edge_nodes, edge_inward, fa, fb, int(c_geo[c, 7]), int(c_geo[c, 8]), nx, ny, nz,
+            edge_radius[fa] + edge_radius[fb] - ov)
+        fx += fn_el * ex
+        fy += fn_el * ey
+        fz += fn_el * ez
+        tax, tay, taz = fn_el * tax, fn_el * tay, fn_el * taz
+        tbx, tby, tbz = fn_el * tbx, fn_el * tby, fn_el * tbz
+    for k in range(3):
+        i = nb[k]
+        if i >= 0:
+            w = wb[k]
+            force[i, 0] += w * fx
+            force[i, 1] += w * fy
+            force[i, 2] += w * fz
+            rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
+            torque[i, 0] += w * (ry * fsz - rz * fsy + tbx)
+            torque[i, 1] += w * (rz * fsx - rx * fsz + tby)
+            torque[i, 2] += w * (rx * fsy - ry * fsx + tbz)
+        i = na[k]
+        if i >= 0:
+            w = wa[k]
+            force[i, 0] -= w * fx
+            force[i, 1] -= w * fy
+            force[i, 2] -= w * fz
+            rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
+            torque[i, 0] -= w * (ry * fsz - rz * fsy - tax)
+            torque[i, 1] -= w * (rz * fsx - rx * fsz - tay)
+            torque[i, 2] -= w * (rx * fsy - ry * fsx - taz)
+    return energy
+
+
 @njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
@@ -163,11 +324,12 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    edge_inward, face_normal,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
-                   force, torque, acc, node_body, body_disp):
+                   force, torque, acc, node_body, body_disp, c_skip0):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
-    slip) is added to ``acc[1]``. ``c_active``, ``c_shear`` and ``c_point`` carry the history.
+    slip) is added to ``acc[1]``. ``c_active`` (1 a touching contact, 2 a wire junction's
+    correction term, 0 none), ``c_shear`` and ``c_point`` carry the history.
 
     A candidate whose core gap at the last refresh (``c_gap0``, positions ``ref_pos``) exceeds the
     largest displacement since of any node of its two features is skipped without its geometry:
@@ -177,21 +339,67 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     -1 for none): the largest displacement of a body's nodes bounds that of any of its features,
     so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
     its features' nodes (the same decisions as the feature test, which runs when this one fails).
+    That body test reads ``c_skip0`` = max(gap, region slack) (:mod:`prism.contact.region_slack`):
+    while the two bodies' displacements sum to less than the slack, one of the pair's region tests
+    still fails, so most of the pairs of a face–face interface cost two loads and a comparison.
+    A second body test bounds the approach by the relative motion instead: ``body_disp[b]`` =
+    (largest displacement, common shift T (3), -, -, -, largest deviation r from T), and the nodes of
+    A and B approach by at most |T_A − T_B| + r_A + r_B (gap and slacks are translation invariant,
+    so the same skip holds); bodies moving together (a settling stack) skip far more pairs.
     """
     # pass 1: geometry of every candidate (the region tests read this step's surface frames)
     surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inward, face_normal)
     for b in range(body_disp.shape[0]):
-        body_disp[b] = 0.0
+        body_disp[b, 0] = 0.0
+        for k in range(3):
+            body_disp[b, 1 + k] = math.inf
+            body_disp[b, 4 + k] = -math.inf
+        body_disp[b, 7] = 0.0
     for i in range(pos.shape[0]):
-        d = math.sqrt((pos[i, 0] - ref_pos[i, 0]) ** 2 + (pos[i, 1] - ref_pos[i, 1]) ** 2
-                      + (pos[i, 2] - ref_pos[i, 2]) ** 2)
+        ux = pos[i, 0] - ref_pos[i, 0]
+        uy = pos[i, 1] - ref_pos[i, 1]
+        uz = pos[i, 2] - ref_pos[i, 2]
+        d = math.sqrt(ux * ux + uy * uy + uz * uz)
         node_disp[i] = d
         b = node_body[i]
-        if b >= 0 and d > body_disp[b]:
-            body_disp[b] = d
+        if b >= 0:
+            if d > body_disp[b, 0]:
+                body_disp[b, 0] = d
+            body_disp[b, 1] = min(body_disp[b, 1], ux)
+            body_disp[b, 2] = min(body_disp[b, 2], uy)
+            body_disp[b, 3] = min(body_disp[b, 3], uz)
+            body_disp[b, 4] = max(body_disp[b, 4], ux)
+            body_disp[b, 5] = max(body_disp[b, 5], uy)
+            body_disp[b, 6] = max(body_disp[b, 6], uz)
+    # each body's common shift T (middle of its displacements' box) and the largest deviation r of
+    # a node's displacement from it: nodes of A and B approach each other by at most
+    # |T_A − T_B| + r_A + r_B (a stack creeping down together: far less than d_A + d_B)
+    for b in range(body_disp.shape[0]):
+        if body_disp[b, 1] > body_disp[b, 4]:       # no nodes
+            for k in range(1, 7):
+                body_disp[b, k] = 0.0
+            continue
+        for k in range(3):
+            body_disp[b, 1 + k] = 0.5 * (body_disp[b, 1 + k] + body_disp[b, 4 + k])
+    for i in range(pos.shape[0]):
+        b = node_body[i]
+        if b >= 0:
+            r = math.sqrt((pos[i, 0] - ref_pos[i, 0] - body_disp[b, 1]) ** 2
+                          + (pos[i, 1] - ref_pos[i, 1] - body_disp[b, 2]) ** 2
+                          + (pos[i, 2] - ref_pos[i, 2] - body_disp[b, 3]) ** 2)
+            if r > body_disp[b, 7]:
+                body_disp[b, 7] = r
     n_touch = 0
     for c in range(n_cand):
-        if c_gap0[c] > (body_disp[cand[c, 3]] + body_disp[cand[c, 4]]) * (1.0 + 1e-9) + 1e-15:
+        A = cand[c, 3]
+        B = cand[c, 4]
+        s0 = c_skip0[c]
+        if s0 > (body_disp[A, 0] + body_disp[B, 0]) * (1.0 + 1e-9) + 1e-15:
+            c_overlap[c] = 0.0
+            continue
+        rel = (math.sqrt((body_disp[A, 1] - body_disp[B, 1]) ** 2 + (body_disp[A, 2] - body_disp[B, 2]) ** 2
+                         + (body_disp[A, 3] - body_disp[B, 3]) ** 2) + body_disp[A, 7] + body_disp[B, 7])
+        if s0 > rel * (1.0 + 1e-9) + 1e-15:
             c_overlap[c] = 0.0
             continue
         kind = cand[c, 0]
@@ -200,23 +408,10 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:       # (a rounding allowance)
             c_overlap[c] = 0.0
             continue
-        ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
-            cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-            vert_nbr_edge, vert_wire,
-            edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-            face_edge_slot, face_normal, c_nodes, c_w, c_geo, c)
-        if ok:
-            c_overlap[c] = ov
-            n_touch += 1
-            c_geo[c, 0] = nx
-            c_geo[c, 1] = ny
-            c_geo[c, 2] = nz
-            c_geo[c, 3] = cx
-            c_geo[c, 4] = cy
-            c_geo[c, 5] = cz
-            c_geo[c, 6] = wt
-        else:
-            c_overlap[c] = 0.0
+        n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                                       vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward,
+                                       face_nodes, face_edges, face_flat_sign, face_edge_slot, face_normal,
+                                       c_nodes, c_w, c_geo, c_overlap)
     # pass 2: friction history of contacts that moved to a neighbouring feature pair
     if friction:
         for c in range(n_cand):
@@ -230,7 +425,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                     lo -= 1
                 d = lo
                 while d < n_cand and cand[d, 3] == A and cand[d, 4] == B:
-                    if c_active[d] and c_overlap[d] <= 0.0 and c_geo[d, 6] > 0.0:
+                    if c_active[d] == 1 and c_overlap[d] <= 0.0:
                         dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
                               + (c_point[d, 2] - c_geo[c, 5]) ** 2)
                         if dd < best_d:
@@ -241,140 +436,29 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                     c_shear[c, 0] = c_shear[best, 0]
                     c_shear[c, 1] = c_shear[best, 1]
                     c_shear[c, 2] = c_shear[best, 2]
-                    c_active[best] = 0          # its history is taken
+                    c_active[best] = 0          # its history is taken (and its row cleared)
+                    c_fn[best] = 0.0
+                    c_shear[best, 0] = 0.0
+                    c_shear[best, 1] = 0.0
+                    c_shear[best, 2] = 0.0
     # pass 3: forces
     energy = 0.0
     for c in range(n_cand):
         ov = c_overlap[c]
         if ov <= 0.0:
-            if c_active[c] and friction and c_ks[c] > 0.0:
-                acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
-            c_active[c] = 0
-            c_fn[c] = 0.0
-            c_shear[c, 0] = 0.0
-            c_shear[c, 1] = 0.0
-            c_shear[c, 2] = 0.0
-            continue
-        nx, ny, nz = c_geo[c, 0], c_geo[c, 1], c_geo[c, 2]
-        cx, cy, cz = c_geo[c, 3], c_geo[c, 4], c_geo[c, 5]
-        na = c_nodes[c, 0:3]
-        nb = c_nodes[c, 3:6]
-        wa = c_w[c, 0:3]
-        wb = c_w[c, 3:6]
-        kn = c_kn[c]
-        fn_el = kn * ov
-        fn = fn_el
-        fsx = 0.0
-        fsy = 0.0
-        fsz = 0.0
-        wt = c_geo[c, 6]
-        if wt != 1.0:
-            # a wire junction's correction term (negative weight, see the module docstring): normal
-            # spring only, no damper and no friction (a negative-weight damper or slider is an
-            # active element that makes energy); a shear force it held as a plain contact (the
-            # point jumped from the node's region straight into the angle between two wires) is
-            # released, its energy counted as dissipated like that of a contact that ends
-            fn = wt * fn_el
-            energy += wt * 0.5 * kn * ov * ov
-            if c_ks[c] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
-                acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+            # a contact that ended releases its shear energy; rows that were not touching hold
+            # zeros already (the invariant that spares the stores: inactive ⇒ no shear, no force)
+            if c_active[c]:
+                if friction and c_ks[c] > 0.0:
+                    acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+                c_active[c] = 0
+                c_fn[c] = 0.0
                 c_shear[c, 0] = 0.0
                 c_shear[c, 1] = 0.0
                 c_shear[c, 2] = 0.0
-        elif friction or c_cn[c] > 0.0:
-            vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
-                                            node_master)
-            vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
-                                            node_master)
-            rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
-            vn = rvx * nx + rvy * ny + rvz * nz
-            if c_cn[c] > 0.0:
-                # effective mass of the contact point: 1/m = Σ_sides Σ_k w_k² / m_k
-                im = 0.0
-                for k in range(3):
-                    if na[k] >= 0:
-                        im += wa[k] * wa[k] * inv_mass[na[k]]
-                    if nb[k] >= 0:
-                        im += wb[k] * wb[k] * inv_mass[nb[k]]
-                cn = 2.0 * c_cn[c] * math.sqrt(kn / im) if im > 0.0 else 0.0
-                fn = fn_el - cn * vn
-                if fn < 0.0:
-                    fn = 0.0
-                acc[1] -= (fn - fn_el) * vn * dt
-            if friction and c_mu[c] > 0.0:
-                ks = c_ks[c]
-                sx, sy, sz = c_shear[c, 0], c_shear[c, 1], c_shear[c, 2]
-                s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
-                sn = sx * nx + sy * ny + sz * nz
-                sx, sy, sz = sx - sn * nx, sy - sn * ny, sz - sn * nz
-                s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
-                if s1 > 0.0:
-                    sx, sy, sz = sx * (s0 / s1), sy * (s0 / s1), sz * (s0 / s1)
-                vtx, vty, vtz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
-                px, py, pz = sx, sy, sz
-                sx -= ks * vtx * dt
-                sy -= ks * vty * dt
-                sz -= ks * vtz * dt
-                cap = c_mu[c] * fn_el
-                s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
-                if s2 > cap:
-                    f = cap / s2
-                    if ks > 0.0:
-                        # slip work consistent with the leapfrog's work of the shear force:
-                        # (F_trial − F)·(F_prev + F)/(2 ks)
-                        g = 1.0 - f
-                        acc[1] += g * (sx * (px + f * sx) + sy * (py + f * sy) + sz * (pz + f * sz)) / (2.0 * ks)
-                    sx, sy, sz = sx * f, sy * f, sz * f
-                    s2 = cap
-                c_shear[c, 0], c_shear[c, 1], c_shear[c, 2] = sx, sy, sz
-                fsx, fsy, fsz = sx, sy, sz
-                if ks > 0.0:
-                    energy += 0.5 * s2 * s2 / ks
-        c_active[c] = 1
-        c_point[c, 0], c_point[c, 1], c_point[c, 2] = cx, cy, cz
-        c_fn[c] = fn
-        if wt == 1.0:
-            energy += 0.5 * kn * ov * ov
-        # force on B = fn n + fs; on A the opposite. Normal part at the core points, shear at c.
-        fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
-        # an edge–edge contact at a clip point: kδ·e more at the core points, and the couples kδ·c_A,
-        # kδ·c_B that put each side's force where it acts (exact gradient, see the narrowphase)
-        tax = 0.0
-        tay = 0.0
-        taz = 0.0
-        tbx = 0.0
-        tby = 0.0
-        tbz = 0.0
-        if c_geo[c, 7] >= 0.0 or c_geo[c, 8] >= 0.0:
-            fa = cand[c, 1]
-            fb = cand[c, 2]
-            ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
-                pos, edge_nodes, edge_inward, fa, fb, int(c_geo[c, 7]), int(c_geo[c, 8]), nx, ny, nz,
-                edge_radius[fa] + edge_radius[fb] - ov)
-            fx += fn_el * ex
-            fy += fn_el * ey
-            fz += fn_el * ez
-            tax, tay, taz = fn_el * tax, fn_el * tay, fn_el * taz
-            tbx, tby, tbz = fn_el * tbx, fn_el * tby, fn_el * tbz
-        for k in range(3):
-            i = nb[k]
-            if i >= 0:
-                w = wb[k]
-                force[i, 0] += w * fx
-                force[i, 1] += w * fy
-                force[i, 2] += w * fz
-                rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
-                torque[i, 0] += w * (ry * fsz - rz * fsy + tbx)
-                torque[i, 1] += w * (rz * fsx - rx * fsz + tby)
-                torque[i, 2] += w * (rx * fsy - ry * fsx + tbz)
-            i = na[k]
-            if i >= 0:
-                w = wa[k]
-                force[i, 0] -= w * fx
-                force[i, 1] -= w * fy
-                force[i, 2] -= w * fz
-                rx, ry, rz = cx - pos[i, 0], cy - pos[i, 1], cz - pos[i, 2]
-                torque[i, 0] -= w * (ry * fsz - rz * fsy - tax)
-                torque[i, 1] -= w * (rz * fsx - rx * fsz - tay)
-                torque[i, 2] -= w * (rx * fsy - ry * fsx - taz)
+            continue
+        energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
+                                edge_radius, edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active,
+                                c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction, force,
+                                torque, acc)
     return energy, n_touch
