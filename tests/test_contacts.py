@@ -555,9 +555,11 @@ def test_skipping_far_candidates_changes_nothing():
                 plain(pos)
                 eng.gap0[:] = -np.inf        # every candidate "could touch": full geometry
                 eng.skip0[:] = -np.inf
+                eng.blk_min[:] = -np.inf
             eng.refresh = refresh
             eng.gap0[:] = -np.inf
             eng.skip0[:] = -np.inf
+            eng.blk_min[:] = -np.inf
         skipped = []
         for _ in range(50):
             sim.run(n_steps=200)

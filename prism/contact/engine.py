@@ -235,13 +235,31 @@ class ContactEngine:
                   old[4], old[5], shear, active, point, fn)
         self.cand, self.shear, self.active, self.point, self.gap0 = new_cand, shear, active, point, new_gap0
         self.fn = fn
+        self.overlap = np.zeros(cap)
         self.skip0 = skip0
+        self._block_table(n, max(t.n_bodies, 1))
         self.n_cand = n
         _physics_all(n, new_cand, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, self.node_radius,
                      self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
                      self.mat_restitution, t.body_mass, self.kn, self.ks, self.mu, self.cn)
         self.ref_pos[:] = pos
         self.refreshes += 1
+
+    def _block_table(self, n, nb):
+        """The candidates' body-pair blocks for the time loop: ``blk_ptr`` (first row of each block,
+        then n), ``blk_min`` (the smallest skip distance of a block: the whole block is skipped
+        while its bodies' approach bound stays below it), ``blk_live`` (work flags, 0: skipped at the
+        last step, its rows' overlaps cleared) and ``blk_active`` (rows holding a contact)."""
+        start = _blocks(self.cand, n, nb)[0]
+        self.blk_ptr = start
+        if n:
+            first = start[:-1]
+            self.blk_min = np.minimum.reduceat(self.skip0[:n], first)
+            self.blk_active = np.add.reduceat((self.active[:n] != 0).astype(np.int64), first)
+        else:
+            self.blk_min = np.zeros(0)
+            self.blk_active = np.zeros(0, dtype=np.int64)
+        self.blk_live = np.zeros(len(start) - 1, dtype=np.uint8)
 
     def _feature_grids(self):
         """The grids of the bodies in ``grid_bodies`` at the current boxes, concatenated:
@@ -274,7 +292,8 @@ class ContactEngine:
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
-                self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0)
+                self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
+                self.blk_live, self.blk_active)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

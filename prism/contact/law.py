@@ -317,6 +317,24 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
     return energy
 
 
+@njit(inline="always", **_NJ_NO_NRT)
+def _release(c, c_active, c_fn, c_shear, c_ks, friction):
+    """End candidate c's contact if it held one: returns the released shear energy (dissipated)
+    and clears the row. Rows that were not touching hold zeros already (the invariant that spares
+    the stores: inactive ⇒ no shear, no force)."""
+    if not c_active[c]:
+        return 0.0
+    e = 0.0
+    if friction and c_ks[c] > 0.0:
+        e = 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+    c_active[c] = 0
+    c_fn[c] = 0.0
+    c_shear[c, 0] = 0.0
+    c_shear[c, 1] = 0.0
+    c_shear[c, 2] = 0.0
+    return e
+
+
 @njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
@@ -324,7 +342,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    edge_inward, face_normal,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
-                   force, torque, acc, node_body, body_disp, c_skip0):
+                   force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
+                   blk_active):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -346,6 +365,10 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     (largest displacement, common shift T (3), -, -, -, largest deviation r from T), and the nodes of
     A and B approach by at most |T_A − T_B| + r_A + r_B (gap and slacks are translation invariant,
     so the same skip holds); bodies moving together (a settling stack) skip far more pairs.
+    Both bounds are per body pair, so the candidates are visited by body-pair blocks (``blk_ptr``,
+    see ContactEngine._block_table): a block whose smallest skip distance ``blk_min`` exceeds the
+    bound is skipped whole (two cubes 0.5 mm apart side by side), and pass 3 visits such a block
+    only if it held contacts at the last step (``blk_active``), to end them.
     """
     # pass 1: geometry of every candidate (the region tests read this step's surface frames)
     surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inward, face_normal)
@@ -390,48 +413,56 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             if r > body_disp[b, 7]:
                 body_disp[b, 7] = r
     n_touch = 0
-    for c in range(n_cand):
-        A = cand[c, 3]
-        B = cand[c, 4]
-        s0 = c_skip0[c]
-        if s0 > (body_disp[A, 0] + body_disp[B, 0]) * (1.0 + 1e-9) + 1e-15:
-            c_overlap[c] = 0.0
+    for k in range(blk_ptr.shape[0] - 1):
+        c0 = blk_ptr[k]
+        c1 = blk_ptr[k + 1]
+        A = cand[c0, 3]
+        B = cand[c0, 4]
+        # the bodies' approach bound: the smaller of d_A + d_B and |T_A − T_B| + r_A + r_B
+        reach_ab = min(body_disp[A, 0] + body_disp[B, 0],
+                       math.sqrt((body_disp[A, 1] - body_disp[B, 1]) ** 2 + (body_disp[A, 2] - body_disp[B, 2]) ** 2
+                                 + (body_disp[A, 3] - body_disp[B, 3]) ** 2) + body_disp[A, 7] + body_disp[B, 7])
+        lim = reach_ab * (1.0 + 1e-9) + 1e-15          # (a rounding allowance)
+        if blk_min[k] > lim:
+            # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
+            # are cleared once, when it stops being live)
+            if blk_live[k]:
+                for c in range(c0, c1):
+                    c_overlap[c] = 0.0
+                blk_live[k] = 0
             continue
-        rel = (math.sqrt((body_disp[A, 1] - body_disp[B, 1]) ** 2 + (body_disp[A, 2] - body_disp[B, 2]) ** 2
-                         + (body_disp[A, 3] - body_disp[B, 3]) ** 2) + body_disp[A, 7] + body_disp[B, 7])
-        if s0 > rel * (1.0 + 1e-9) + 1e-15:
-            c_overlap[c] = 0.0
-            continue
-        kind = cand[c, 0]
-        reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                 + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
-        if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:       # (a rounding allowance)
-            c_overlap[c] = 0.0
-            continue
-        n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                                       vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward,
-                                       face_nodes, face_edges, face_flat_sign, face_edge_slot, face_normal,
-                                       c_nodes, c_w, c_geo, c_overlap)
+        blk_live[k] = 1
+        for c in range(c0, c1):
+            if c_skip0[c] > lim:
+                c_overlap[c] = 0.0
+                continue
+            kind = cand[c, 0]
+            reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                     + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
+            if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                c_overlap[c] = 0.0
+                continue
+            n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                                           vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                           edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                                           face_normal, c_nodes, c_w, c_geo, c_overlap)
     # pass 2: friction history of contacts that moved to a neighbouring feature pair
     if friction:
-        for c in range(n_cand):
-            if c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, 6] > 0.0:
-                A = cand[c, 3]
-                B = cand[c, 4]
+        for k in range(blk_ptr.shape[0] - 1):
+            if not blk_live[k]:
+                continue
+            for c in range(blk_ptr[k], blk_ptr[k + 1]):
+                if not (c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, 6] > 0.0):
+                    continue
                 best = -1
                 best_d = (2.0 * node_radius[c_nodes[c, 0]]) ** 2
-                lo = c
-                while lo > 0 and cand[lo - 1, 3] == A and cand[lo - 1, 4] == B:
-                    lo -= 1
-                d = lo
-                while d < n_cand and cand[d, 3] == A and cand[d, 4] == B:
+                for d in range(blk_ptr[k], blk_ptr[k + 1]):
                     if c_active[d] == 1 and c_overlap[d] <= 0.0:
                         dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
                               + (c_point[d, 2] - c_geo[c, 5]) ** 2)
                         if dd < best_d:
                             best_d = dd
                             best = d
-                    d += 1
                 if best >= 0:
                     c_shear[c, 0] = c_shear[best, 0]
                     c_shear[c, 1] = c_shear[best, 1]
@@ -443,22 +474,24 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                     c_shear[best, 2] = 0.0
     # pass 3: forces
     energy = 0.0
-    for c in range(n_cand):
-        ov = c_overlap[c]
-        if ov <= 0.0:
-            # a contact that ended releases its shear energy; rows that were not touching hold
-            # zeros already (the invariant that spares the stores: inactive ⇒ no shear, no force)
-            if c_active[c]:
-                if friction and c_ks[c] > 0.0:
-                    acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
-                c_active[c] = 0
-                c_fn[c] = 0.0
-                c_shear[c, 0] = 0.0
-                c_shear[c, 1] = 0.0
-                c_shear[c, 2] = 0.0
+    for k in range(blk_ptr.shape[0] - 1):
+        if not blk_live[k]:
+            # a skipped block touches nowhere now: only contacts that held until the last step end
+            if blk_active[k]:
+                for c in range(blk_ptr[k], blk_ptr[k + 1]):
+                    acc[1] += _release(c, c_active, c_fn, c_shear, c_ks, friction)
+                blk_active[k] = 0
             continue
-        energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
-                                edge_radius, edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active,
-                                c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction, force,
-                                torque, acc)
+        held = 0
+        for c in range(blk_ptr[k], blk_ptr[k + 1]):
+            ov = c_overlap[c]
+            if ov <= 0.0:
+                acc[1] += _release(c, c_active, c_fn, c_shear, c_ks, friction)
+                continue
+            energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
+                                    edge_radius, edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active,
+                                    c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction,
+                                    force, torque, acc)
+            held += 1
+        blk_active[k] = held
     return energy, n_touch

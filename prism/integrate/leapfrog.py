@@ -77,7 +77,8 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[13], cargs[14], cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
                                cargs[21], cargs[22], cargs[23], cargs[31], cargs[32], cargs[24], cargs[25],
                                node_master, dt, friction,
-                               force, torque, acc, cargs[33], cargs[34], cargs[35])
+                               force, torque, acc, cargs[33], cargs[34], cargs[35], cargs[36], cargs[37],
+                               cargs[38], cargs[39])
         energy[4] = e
         energy[5] = nt
     # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
