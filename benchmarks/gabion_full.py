@@ -35,6 +35,16 @@ from prism.scenes.gabion import (PAPER, QUICK, GabionSetup, deformation_after, l
                                  load_settled, run_fill, run_gabion, run_settle)
 
 
+def _memory_mb() -> dict:
+    """Resident set size now and its peak so far [MB] (Linux /proc; empty elsewhere)."""
+    try:
+        with open("/proc/self/status") as f:
+            v = {ln.split(":")[0]: float(ln.split()[1]) / 1024 for ln in f if ln.startswith(("VmRSS", "VmHWM"))}
+        return {"rss_MB": v["VmRSS"], "peak_rss_MB": v["VmHWM"]}
+    except (OSError, KeyError):
+        return {}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fill", default=None, help="load the packed fill from this file")
@@ -52,6 +62,7 @@ def main(argv=None) -> int:
     s = GabionSetup()
     small = dataclasses.replace(QUICK, impact_time=1e-3, settle_time=1e-4, n_stones=4)
     run_gabion(small, fill=run_fill(small))                       # compile every kernel once
+    memory = {"after_warm_up": _memory_mb()}
     t0 = time.perf_counter()
     fill = load_fill(a.fill, s) if a.fill else run_fill(s, progress=True, save=a.save_fill)
     fill_wall = time.perf_counter() - t0
@@ -60,6 +71,7 @@ def main(argv=None) -> int:
     settled = load_settled(a.settled, s, fill) if a.settled else run_settle(s, fill, progress=True,
                                                                              save=a.save_settled)
     settle_wall = settled["wall_time_s"]
+    memory["after_fill_and_settle"] = _memory_mb()
     rows = []
     for dt in (("auto",) if a.skip_paper_dt else ("auto", PAPER["dt"])):
         r = run_gabion(dataclasses.replace(s, dt=dt), fill=fill, progress=True, settled=settled)
@@ -72,6 +84,9 @@ def main(argv=None) -> int:
             "max_stone_contacts_in_impact": r["max_stone_contacts_in_impact"],
             "stone_contact_use_max": r["stone_contact_use_max"],
             "impact_steps_per_s": r["impact_steps_per_second"], "impact_wall_s": r["impact_wall_time_s"],
+            "contact_candidates_max": r["contact_candidates_max"],
+            "contact_candidate_capacity": r["contact_candidate_capacity"],
+            "contact_refreshes": r["contact_refreshes"], "memory_after": _memory_mb(),
             "settle_dt": r["settle_dt"], "settle_wall_s": settle_wall, "fill_wall_s": fill_wall,
             "settle_and_impact_wall_s": settle_wall + r["impact_wall_time_s"],
             "total_wall_s": fill_wall + settle_wall + r["impact_wall_time_s"],
@@ -93,6 +108,7 @@ def main(argv=None) -> int:
                                 "stone_mass", "porosity", "porosity_hull")}
     out = {"counts": counts, "rows": rows, "paper_deformation_m": PAPER["max_horizontal_deformation_m"],
            "fill_loaded": bool(a.fill), "settle_loaded": bool(a.settled), "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "memory_by_stage": memory,
            "compile_excluded": True}
     if ensemble:
         # the unperturbed run at the same dt (k = 0) joins the ensemble when it was run

@@ -628,6 +628,43 @@ def test_region_slack_drops_and_skips_only_pairs_that_cannot_touch(scene):
         assert n_p < 0.8 * n_f, (n_p, n_f)
 
 
+def test_each_step_reads_surface_frames_computed_at_that_step():
+    """The law computes the surface frames only for the bodies of the blocks it visits
+    (prism.contact.law.contact_forces): after every step of a falling pile of deformable and rigid
+    cubes (flat quad faces: their diagonals are no features, but their faces' region tests read
+    the diagonals' frames), every edge with a pfacet and every pfacet of those bodies — found here
+    from the nodes, not from the engine's lists — holds the frame of the current positions, and
+    both bodies of every visited block are among them. Some bodies are left out (the saving is
+    real) and their frames are stale (so the check can fail)."""
+    from prism.contact.narrowphase import surface_frames
+    model, state = cube_pile()
+    sim = Simulation(model, state, dt="auto")
+    eng = sim.contacts
+    t = eng.topology
+    edge_body = t.node_body[t.edge_nodes[:, 0]]
+    face_body = t.node_body[t.face_nodes[:, 0]]
+    framed = t.edge_faces[:, 0] >= 0
+    assert np.any(framed & (t.edge_flat == 1))            # the cubes' diagonals
+    inward = np.zeros_like(eng.edge_inward)
+    normal = np.zeros_like(eng.face_normal)
+    skipped_bodies = stale = 0
+    for _ in range(400):
+        sim.run(n_steps=5)
+        pos = sim.state.pos
+        surface_frames(pos, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, inward, normal)
+        flagged = eng.body_frames.astype(bool)
+        e = framed & flagged[edge_body]
+        f = flagged[face_body]
+        np.testing.assert_array_equal(eng.edge_inward[e], inward[e])
+        np.testing.assert_array_equal(eng.face_normal[f], normal[f])
+        first = eng.blk_ptr[:-1]
+        visited = eng.blk_live.astype(bool)
+        assert flagged[eng.cand[first[visited], 3]].all() and flagged[eng.cand[first[visited], 4]].all()
+        skipped_bodies += int((~flagged[:t.n_bodies]).sum())
+        stale += int(np.any(eng.face_normal[~f] != normal[~f]))
+    assert skipped_bodies > 0 and stale > 0
+
+
 def test_edge_lying_on_a_face_across_its_boundary_keeps_the_contact_energy_continuous():
     """A roof-shaped rock lies on its ridge across the box's top edge (one end over the top face, the
     other overhanging), tilted through parallel about the crossing point at constant penetration

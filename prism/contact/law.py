@@ -49,7 +49,7 @@ import math
 from numba import njit
 
 from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
-from .narrowphase import ee_clip_terms, pair_geometry, surface_frames
+from .narrowphase import ee_clip_terms, pair_geometry, surface_frames_of_body
 
 __all__ = ["contact_forces", "contact_physics"]
 
@@ -335,6 +335,16 @@ def _release(c, c_active, c_fn, c_shear, c_ks, friction):
     return e
 
 
+@njit(inline="always", **_NJ_NO_NRT)
+def _block_bound(body_disp, A, B):
+    """The skip limit of body pair (A, B): the smaller of d_A + d_B and |T_A − T_B| + r_A + r_B (the
+    bodies' approach bound, see :func:`contact_forces`) with a rounding allowance."""
+    reach_ab = min(body_disp[A, 0] + body_disp[B, 0],
+                   math.sqrt((body_disp[A, 1] - body_disp[B, 1]) ** 2 + (body_disp[A, 2] - body_disp[B, 2]) ** 2
+                             + (body_disp[A, 3] - body_disp[B, 3]) ** 2) + body_disp[A, 7] + body_disp[B, 7])
+    return reach_ab * (1.0 + 1e-9) + 1e-15
+
+
 @njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
@@ -343,7 +353,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
-                   blk_active):
+                   blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -369,9 +379,15 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     see ContactEngine._block_table): a block whose smallest skip distance ``blk_min`` exceeds the
     bound is skipped whole (two cubes 0.5 mm apart side by side), and pass 3 visits such a block
     only if it held contacts at the last step (``blk_active``), to end them.
+
+    The surface frames (``edge_inward``, ``face_normal``) that the region tests and the clip terms
+    read are computed only for the bodies of the blocks that are visited (``body_frames``: a work
+    flag per body; ``body_framed_edge``/``body_face`` list each body's edges with a pfacet, flat
+    diagonals included, and its pfacets): every test of a pair
+    reads frames of its two features' own bodies only, and a skipped block reads none. In a scene
+    where most bodies are apart (the gabion's stones away from the boulder) most frames are
+    stale and never read; the ones read are those computed at this step, as before.
     """
-    # pass 1: geometry of every candidate (the region tests read this step's surface frames)
-    surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inward, face_normal)
     for b in range(body_disp.shape[0]):
         body_disp[b, 0] = 0.0
         for k in range(3):
@@ -412,17 +428,27 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                           + (pos[i, 2] - ref_pos[i, 2] - body_disp[b, 3]) ** 2)
             if r > body_disp[b, 7]:
                 body_disp[b, 7] = r
+    # which blocks are visited this step, and so which bodies need this step's surface frames
+    for b in range(body_frames.shape[0]):
+        body_frames[b] = 0
+    for k in range(blk_ptr.shape[0] - 1):
+        A = cand[blk_ptr[k], 3]
+        B = cand[blk_ptr[k], 4]
+        if not blk_min[k] > _block_bound(body_disp, A, B):
+            body_frames[A] = 1
+            body_frames[B] = 1
+    for b in range(body_frames.shape[0]):
+        if body_frames[b]:
+            surface_frames_of_body(b, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
+                                   body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal)
+    # pass 1: geometry of every candidate that cannot be skipped
     n_touch = 0
     for k in range(blk_ptr.shape[0] - 1):
         c0 = blk_ptr[k]
         c1 = blk_ptr[k + 1]
         A = cand[c0, 3]
         B = cand[c0, 4]
-        # the bodies' approach bound: the smaller of d_A + d_B and |T_A − T_B| + r_A + r_B
-        reach_ab = min(body_disp[A, 0] + body_disp[B, 0],
-                       math.sqrt((body_disp[A, 1] - body_disp[B, 1]) ** 2 + (body_disp[A, 2] - body_disp[B, 2]) ** 2
-                                 + (body_disp[A, 3] - body_disp[B, 3]) ** 2) + body_disp[A, 7] + body_disp[B, 7])
-        lim = reach_ab * (1.0 + 1e-9) + 1e-15          # (a rounding allowance)
+        lim = _block_bound(body_disp, A, B)
         if blk_min[k] > lim:
             # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
             # are cleared once, when it stops being live)

@@ -53,7 +53,7 @@ from numba import njit
 
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
-__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
+__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms", "surface_frames_of_body",
            "surface_frames", "vertex_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
@@ -252,32 +252,54 @@ def surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inw
     sides' tests are exact complements.
     """
     for e in range(edge_nodes.shape[0]):
-        a = edge_nodes[e, 0]
-        b = edge_nodes[e, 1]
-        for slot in range(2):
-            if edge_faces[e, slot] < 0:
-                edge_inward[e, slot, 0] = 0.0
-                edge_inward[e, slot, 1] = 0.0
-                edge_inward[e, slot, 2] = 0.0
-                continue
-            tx, ty, tz = _inward(pos, a, b, edge_third[e, slot])
-            edge_inward[e, slot, 0] = tx
-            edge_inward[e, slot, 1] = ty
-            edge_inward[e, slot, 2] = tz
+        _edge_frame(e, pos, edge_nodes, edge_faces, edge_third, edge_inward)
     for f in range(face_nodes.shape[0]):
-        a = face_nodes[f, 0]
-        b = face_nodes[f, 1]
-        c = face_nodes[f, 2]
-        abx, aby, abz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
-        acx, acy, acz = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
-        nx = aby * acz - abz * acy
-        ny = abz * acx - abx * acz
-        nz = abx * acy - aby * acx
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        face_normal[f, 0] = nx / nn
-        face_normal[f, 1] = ny / nn
-        face_normal[f, 2] = nz / nn
-        face_normal[f, 3] = nn
+        _face_frame(f, pos, face_nodes, face_normal)
+
+
+@njit(**dict(_NJ, _nrt=False))      # allocates nothing; called once per body per step
+def surface_frames_of_body(body, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
+                           body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal):
+    """The frames of :func:`surface_frames` for one body only: its edges that have a pfacet
+    (``body_framed_edge``, flat diagonals included; the others' frames are zero) and its pfacets.
+    The same expressions, so the same bits."""
+    for k in range(body_framed_edge_ptr[body], body_framed_edge_ptr[body + 1]):
+        _edge_frame(body_framed_edge[k], pos, edge_nodes, edge_faces, edge_third, edge_inward)
+    for k in range(body_face_ptr[body], body_face_ptr[body + 1]):
+        _face_frame(body_face[k], pos, face_nodes, face_normal)
+
+
+@njit(inline="always", **_NJ)
+def _edge_frame(e, pos, edge_nodes, edge_faces, edge_third, edge_inward):
+    a = edge_nodes[e, 0]
+    b = edge_nodes[e, 1]
+    for slot in range(2):
+        if edge_faces[e, slot] < 0:
+            edge_inward[e, slot, 0] = 0.0
+            edge_inward[e, slot, 1] = 0.0
+            edge_inward[e, slot, 2] = 0.0
+            continue
+        tx, ty, tz = _inward(pos, a, b, edge_third[e, slot])
+        edge_inward[e, slot, 0] = tx
+        edge_inward[e, slot, 1] = ty
+        edge_inward[e, slot, 2] = tz
+
+
+@njit(inline="always", **_NJ)
+def _face_frame(f, pos, face_nodes, face_normal):
+    a = face_nodes[f, 0]
+    b = face_nodes[f, 1]
+    c = face_nodes[f, 2]
+    abx, aby, abz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+    acx, acy, acz = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
+    nx = aby * acz - abz * acy
+    ny = abz * acx - abx * acz
+    nz = abx * acy - aby * acx
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    face_normal[f, 0] = nx / nn
+    face_normal[f, 1] = ny / nn
+    face_normal[f, 2] = nz / nn
+    face_normal[f, 3] = nn
 
 
 @njit(inline="always", **_NJ)

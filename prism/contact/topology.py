@@ -69,6 +69,11 @@ class ContactTopology:
     body_edge: np.ndarray
     body_face_ptr: np.ndarray
     body_face: np.ndarray
+    #: each body's edges with an adjacent pfacet, flat ones included: the edges whose in-plane
+    #: inward frames the region tests read (a flat diagonal is no feature, but its faces' tests
+    #: read its frame)
+    body_framed_edge_ptr: np.ndarray
+    body_framed_edge: np.ndarray
 
     @property
     def n_vertices(self) -> int:
@@ -201,6 +206,8 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     bep, be = _csr(node_body[conn[real_edges, 0]] if len(real_edges) else np.zeros(0, np.int64),
                    real_edges, nbodies)
     bfp, bf = _csr(node_body[faces[:, 0]] if nf else np.zeros(0, np.int64), np.arange(nf), nbodies)
+    framed = np.flatnonzero(edge_faces[:, 0] >= 0) if ne else np.zeros(0, np.int64)
+    bxp, bx = _csr(node_body[conn[framed, 0]] if len(framed) else np.zeros(0, np.int64), framed, nbodies)
     return ContactTopology(
         n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
         vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge,
@@ -209,4 +216,5 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
         edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
         face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,
         face_edge_slot=face_edge_slot,
-        body_vert_ptr=bvp, body_vert=bv, body_edge_ptr=bep, body_edge=be, body_face_ptr=bfp, body_face=bf)
+        body_vert_ptr=bvp, body_vert=bv, body_edge_ptr=bep, body_edge=be, body_face_ptr=bfp, body_face=bf,
+        body_framed_edge_ptr=bxp, body_framed_edge=bx)

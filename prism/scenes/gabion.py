@@ -677,6 +677,7 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     t_contact = None
     t_end = None
     peak_carried = np.zeros(n_st, dtype=np.int64)      # most contacts each stone carried in the impact
+    peak_candidates = 0
     _progress(f"gabion impact: {model.n_nodes} nodes, {model.n_bonds} bonds, dt = {sim.dt:.3g} s "
               f"(critical estimate {sim.critical.dt_crit:.3g} s), {s.impact_time} s after contact", progress)
     t_imp = t_report = time.perf_counter()
@@ -698,6 +699,7 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                 t_end = t_contact + s.impact_time
             e = sim.energies()
             peak_carried = np.maximum(peak_carried, sim.touching_contacts_per_particle()[:n_st])
+            peak_candidates = max(peak_candidates, sim.contacts.n_cand)
             series["time"].append(st.time)
             series["deformation"].append(float((st.pos[front, 0] - x_front0).max()))
             series["boulder_x"].append(float(st.pos[bm, 0]))
@@ -743,6 +745,8 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
         "stone_contacts_in_dt_estimate_max": float(stone_contacts.max(initial=0.0)),
         "stone_contacts_in_dt_estimate_min": float(stone_contacts.min()) if n_st else 0.0,
         "max_stone_contacts_in_impact": int(peak_carried.max(initial=0)),
+        "contact_candidates_max": int(peak_candidates), "contact_candidate_capacity": len(sim.contacts.cand),
+        "contact_refreshes": int(sim.contacts.refreshes),
         "stone_contact_use_max": float((peak_carried / stone_contacts).max(initial=0.0)),
         "n_nodes": model.n_nodes, "n_bonds": model.n_bonds, "basket_nodes": int(len(wire_nodes)),
         "basket_wires": int(len(bonds)), "front_nodes": int(len(front)),
