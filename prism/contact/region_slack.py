@@ -52,6 +52,11 @@ from .narrowphase import EE, EV, FV, VE, VF, VV
 __all__ = ["region_slack", "prune_by_region"]
 
 _NJ = dict(cache=True, error_model="numpy")
+#: the kernels allocate nothing: compiled without reference counting, and region_slack inlined into
+#: prune_by_region — a call of a Numba function with fifteen array arguments costs more than the
+#: slack itself (measured per candidate at the 512 settling rigid cubes: 93 against 325 ns for
+#: vertex–vertex pairs, 246 against 465 ns for edge–edge ones)
+_NJ_NO_NRT = dict(_NJ, _nrt=False)
 
 #: a slack is reduced by this fraction of the lengths it is computed from (rounding allowance)
 _ROUNDING = 1e-9
@@ -72,9 +77,12 @@ def _slack(v, m, lever, c, scale):
 def _end_slack(pos, p, a, b):
     """Slack of "node p beyond end a of edge a–b": V = −(p − a)·ê."""
     ex, ey, ez = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
-    L = math.sqrt(ex * ex + ey * ey + ez * ez)
     dx, dy, dz = pos[p, 0] - pos[a, 0], pos[p, 1] - pos[a, 1], pos[p, 2] - pos[a, 2]
-    v = -(dx * ex + dy * ey + dz * ez) / L
+    dot = dx * ex + dy * ey + dz * ez
+    if dot >= 0.0:          # the test holds (V ≤ 0): no slack, and no square roots
+        return 0.0
+    L = math.sqrt(ex * ex + ey * ey + ez * ez)
+    v = -dot / L
     lever = math.sqrt(dx * dx + dy * dy + dz * dz)
     return _slack(v, 1.0, lever, 4.0 / L, lever + L)
 
@@ -93,14 +101,17 @@ def _inward_rate(pos, a, b, third):
 
 
 @njit(inline="always", **_NJ)
-def _line_plane_slack(pos, p, a, b, ux, uy, uz, sign, c):
-    """Slack of ``sign·(p − a)·u > 0`` for a plane through edge line a–b (u ⊥ the edge, unit),
-    measured from the point f of the line nearest p."""
-    ex, ey, ez = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+def _line_plane_slack(pos, p, a, b, ux, uy, uz, sign, third):
+    """Slack of ``sign·(p − a)·u > 0`` for a plane through edge line a–b (u ⊥ the edge, unit: the
+    in-plane inward normal towards node ``third``), measured from the point f of the line nearest p."""
     dx, dy, dz = pos[p, 0] - pos[a, 0], pos[p, 1] - pos[a, 1], pos[p, 2] - pos[a, 2]
+    v = sign * (dx * ux + dy * uy + dz * uz)
+    if v <= 0.0:            # the test holds: no slack (the rate and the lengths are not needed)
+        return 0.0
+    c = _inward_rate(pos, a, b, third)
+    ex, ey, ez = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
     L2 = ex * ex + ey * ey + ez * ez
     s = (dx * ex + dy * ey + dz * ez) / L2
-    v = sign * (dx * ux + dy * uy + dz * uz)
     fx, fy, fz = dx - s * ex, dy - s * ey, dz - s * ez
     lever = math.sqrt(fx * fx + fy * fy + fz * fz)
     return _slack(v, abs(s) + abs(1.0 - s), lever, c, lever + math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -116,9 +127,8 @@ def _wedge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, e, p):
     for slot in range(2):
         if edge_faces[e, slot] < 0:
             continue
-        c = _inward_rate(pos, a, b, edge_third[e, slot])
         s = _line_plane_slack(pos, p, a, b, edge_inward[e, slot, 0], edge_inward[e, slot, 1],
-                              edge_inward[e, slot, 2], 1.0, c)
+                              edge_inward[e, slot, 2], 1.0, edge_third[e, slot])
         best = max(best, s)
     return best
 
@@ -148,9 +158,12 @@ def _cone_slack(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, p):
 def _cone_plane_slack(pos, p, x, j):
     """Slack of ``(p − x)·(x_j − x) > 0`` (p leaves vertex x's cone towards neighbour j)."""
     ex, ey, ez = pos[j, 0] - pos[x, 0], pos[j, 1] - pos[x, 1], pos[j, 2] - pos[x, 2]
-    L = math.sqrt(ex * ex + ey * ey + ez * ez)
     dx, dy, dz = pos[p, 0] - pos[x, 0], pos[p, 1] - pos[x, 1], pos[p, 2] - pos[x, 2]
-    v = (dx * ex + dy * ey + dz * ez) / L
+    dot = dx * ex + dy * ey + dz * ez
+    if dot <= 0.0:          # the test holds: no slack
+        return 0.0
+    L = math.sqrt(ex * ex + ey * ey + ez * ez)
+    v = dot / L
     lever = math.sqrt(dx * dx + dy * dy + dz * dz)
     return _slack(v, 1.0, lever, 4.0 / L, lever + L)
 
@@ -166,23 +179,25 @@ def _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_
     nx, ny, nz, a2 = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2], face_normal[f, 3]
     dx, dy, dz = pos[p, 0] - pos[a, 0], pos[p, 1] - pos[a, 1], pos[p, 2] - pos[a, 2]
     h = dx * nx + dy * ny + dz * nz
-    abx, aby, abz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
-    acx, acy, acz = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
-    lab = math.sqrt(abx * abx + aby * aby + abz * abz)
-    lac = math.sqrt(acx * acx + acy * acy + acz * acz)
-    sx, sy, sz = dx - h * nx, dy - h * ny, dz - h * nz         # projection, relative to a
-    # barycentrics of the projection (β_b, β_c from the 2×2 normal equations)
-    g11 = abx * abx + aby * aby + abz * abz
-    g12 = abx * acx + aby * acy + abz * acz
-    g22 = acx * acx + acy * acy + acz * acz
-    r1 = sx * abx + sy * aby + sz * abz
-    r2 = sx * acx + sy * acy + sz * acz
-    det = g11 * g22 - g12 * g12
-    bb = (r1 * g22 - r2 * g12) / det
-    bc = (r2 * g11 - r1 * g12) / det
-    m = abs(1.0 - bb - bc) + abs(bb) + abs(bc)
-    best = _slack(-h, m, abs(h), 4.0 * (lab + lac + 2.0 * dmax) / a2,
-                  abs(h) + math.sqrt(dx * dx + dy * dy + dz * dz) + lab + lac)
+    best = 0.0
+    if h < 0.0:             # behind the plane (in front, V = −h ≤ 0: no slack)
+        abx, aby, abz = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+        acx, acy, acz = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
+        lab = math.sqrt(abx * abx + aby * aby + abz * abz)
+        lac = math.sqrt(acx * acx + acy * acy + acz * acz)
+        sx, sy, sz = dx - h * nx, dy - h * ny, dz - h * nz         # projection, relative to a
+        # barycentrics of the projection (β_b, β_c from the 2×2 normal equations)
+        g11 = abx * abx + aby * aby + abz * abz
+        g12 = abx * acx + aby * acy + abz * acz
+        g22 = acx * acx + acy * acy + acz * acz
+        r1 = sx * abx + sy * aby + sz * abz
+        r2 = sx * acx + sy * acy + sz * acz
+        det = g11 * g22 - g12 * g12
+        bb = (r1 * g22 - r2 * g12) / det
+        bc = (r2 * g11 - r1 * g12) / det
+        m = abs(1.0 - bb - bc) + abs(bb) + abs(bc)
+        best = _slack(-h, m, abs(h), 4.0 * (lab + lac + 2.0 * dmax) / a2,
+                      abs(h) + math.sqrt(dx * dx + dy * dy + dz * dz) + lab + lac)
     # outside one of its edges
     for k in range(3):
         e = face_edges[f, k]
@@ -190,9 +205,8 @@ def _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_
         lo = edge_nodes[e, 0]
         hi = edge_nodes[e, 1]
         sign = -1.0 if face_flat_sign[f, k] >= 0 else 1.0
-        rate = _inward_rate(pos, lo, hi, edge_third[e, slot])
         best = max(best, _line_plane_slack(pos, p, lo, hi, edge_inward[e, slot, 0], edge_inward[e, slot, 1],
-                                           edge_inward[e, slot, 2], sign, rate))
+                                           edge_inward[e, slot, 2], sign, edge_third[e, slot]))
     return best
 
 
@@ -215,14 +229,14 @@ def _edge_edge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, ea, e
         for slot in range(2):
             if edge_faces[e, slot] < 0:
                 continue
-            rate = _inward_rate(pos, lo, hi, edge_third[e, slot])
+            third = edge_third[e, slot]
             tx, ty, tz = edge_inward[e, slot, 0], edge_inward[e, slot, 1], edge_inward[e, slot, 2]
-            best = max(best, min(_line_plane_slack(pos, x0, lo, hi, tx, ty, tz, 1.0, rate),
-                                 _line_plane_slack(pos, x1, lo, hi, tx, ty, tz, 1.0, rate)))
+            best = max(best, min(_line_plane_slack(pos, x0, lo, hi, tx, ty, tz, 1.0, third),
+                                 _line_plane_slack(pos, x1, lo, hi, tx, ty, tz, 1.0, third)))
     return best
 
 
-@njit(**_NJ)
+@njit(inline="always", **_NJ_NO_NRT)
 def region_slack(kind, fa, fb, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
                  edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
                  dmax):
@@ -245,7 +259,7 @@ def region_slack(kind, fa, fb, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire
     return _edge_edge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, fa, fb)
 
 
-@njit(**_NJ)
+@njit(**_NJ_NO_NRT)
 def prune_by_region(n, cand, gap0, skip0, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
                     edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
                     face_normal, margin):
