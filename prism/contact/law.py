@@ -383,9 +383,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     The surface frames (``edge_inward``, ``face_normal``) that the region tests and the clip terms
     read are computed only for the bodies of the blocks that are visited (``body_frames``: a work
     flag per body; ``body_framed_edge``/``body_face`` list each body's edges with a pfacet, flat
-    diagonals included, and its pfacets): every test of a pair
-    reads frames of its two features' own bodies only, and a skipped block reads none. In a scene
-    where most bodies are apart (the gabion's stones away from the boulder) most frames are
+    diagonals included, and its pfacets): every test of a pair reads frames of its two features'
+    own bodies only, and a skipped block reads none. Where most bodies are apart, most frames are
     stale and never read; the ones read are those computed at this step, as before.
     """
     for b in range(body_disp.shape[0]):

@@ -53,8 +53,8 @@ from numba import njit
 
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
-__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms", "surface_frames_of_body",
-           "surface_frames", "vertex_weight", "edge_region", "face_region", "face_height"]
+__all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
+           "surface_frames", "surface_frames_of_body", "vertex_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
 PAIR_NAMES = ("vertex-vertex", "vertex-edge", "edge-vertex", "vertex-face", "face-vertex", "edge-edge")
