@@ -163,6 +163,9 @@ class ContactEngine:
         self.node_disp = np.zeros(len(pos))     # per-step work arrays: |x − x(last refresh)| per node,
         self.body_disp = np.zeros((max(nb, 1), 8))   # and per body (see contact.law.contact_forces)
         self.body_frames = np.zeros(max(nb, 1), dtype=np.uint8)    # bodies whose frames a step needs
+        # rigid particles' master nodes, and a work array of their angular velocities (per step)
+        self.rigid_masters = np.unique(model.node_master[model.node_master >= 0]).astype(np.int64)
+        self.node_omega = np.zeros((len(pos), 3))
         self.refreshes = 0
         self.refresh(pos)
 
@@ -295,7 +298,7 @@ class ContactEngine:
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
-                t.body_face, self.body_frames)
+                t.body_face, self.body_frames, self.rigid_masters, self.node_omega)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

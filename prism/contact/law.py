@@ -122,7 +122,9 @@ def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes
 
 
 @njit(inline="always", **_NJ)
-def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical, node_master):
+def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical, node_master, node_omega):
+    """Velocity Σ w_k (v_k + ω_k × (c − x_k)) of the contact point c carried by ``nodes``; a rigid
+    particle's surface node reads its master's ω from ``node_omega`` (computed once per step)."""
     vx = 0.0
     vy = 0.0
     vz = 0.0
@@ -132,10 +134,7 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
             continue
         j = node_master[i]
         if j >= 0:          # surface node of a rigid particle: it turns with its master
-            q = quat[j]
-            bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2])
-            wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[j, 0], by / inertia[j, 1],
-                                    bz / inertia[j, 2])
+            wx, wy, wz = node_omega[j, 0], node_omega[j, 1], node_omega[j, 2]
         elif aspherical[i]:
             q = quat[i]
             bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
@@ -185,7 +184,7 @@ def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert
 @njit(**_NJ_NO_NRT)
 def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes, edge_radius,
                    edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_fn, c_nodes, c_w,
-                   c_geo, inv_mass, node_master, dt, friction, force, torque, acc):
+                   c_geo, inv_mass, node_master, dt, friction, force, torque, acc, node_omega):
     """Force and moments of touching candidate c (overlap ``ov``) onto its nodes; returns ``energy``
     plus its elastic energy (added in the order of the former inline body, bit for bit). Out of
     line (no reference counting: ``_nrt=False``), so the loop over all candidates stays small."""
@@ -217,9 +216,9 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
             c_shear[c, 2] = 0.0
     elif friction or c_cn[c] > 0.0:
         vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
-                                        node_master)
+                                        node_master, node_omega)
         vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
-                                        node_master)
+                                        node_master, node_omega)
         rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
         vn = rvx * nx + rvy * ny + rvz * nz
         if c_cn[c] > 0.0:
@@ -353,7 +352,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
-                   blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames):
+                   blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
+                   rigid_masters, node_omega):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -386,6 +386,10 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     diagonals included, and its pfacets): every test of a pair reads frames of its two features'
     own bodies only, and a skipped block reads none. Where most bodies are apart, most frames are
     stale and never read; the ones read are those computed at this step, as before.
+
+    ``node_omega`` is a work array: the angular velocity of each rigid particle's master node
+    (``rigid_masters``), computed once here and read by every contact of that particle's surface
+    nodes (before, each contact rotated the master's angular momentum once per node it touched).
     """
     for b in range(body_disp.shape[0]):
         body_disp[b, 0] = 0.0
@@ -440,6 +444,13 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         if body_frames[b]:
             surface_frames_of_body(b, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
                                    body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal)
+    # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
+    for k in range(rigid_masters.shape[0]):
+        j = rigid_masters[k]
+        q = quat[j]
+        bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2])
+        node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = rotate_xyz(
+            q[0], q[1], q[2], q[3], bx / inertia[j, 0], by / inertia[j, 1], bz / inertia[j, 2])
     # pass 1: geometry of every candidate that cannot be skipped
     n_touch = 0
     for k in range(blk_ptr.shape[0] - 1):
@@ -516,7 +527,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
                                     edge_radius, edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active,
                                     c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction,
-                                    force, torque, acc)
+                                    force, torque, acc, node_omega)
             held += 1
         blk_active[k] = held
     return energy, n_touch
