@@ -36,7 +36,8 @@ def _empty_contact_args():
             np.zeros(0, np.uint8), f2, f1, f1, np.zeros((0, 6), np.int64), np.zeros((0, 6)),
             np.zeros((0, 9)), f2, f1, np.zeros((0, 3), np.int64), np.zeros((0, 2, 3)), np.zeros((0, 4)),
             np.zeros(0, np.uint8), i1, f1, f1, i1, np.zeros((0, 8)), f1, np.zeros(1, np.int64), f1,
-            np.zeros(0, np.uint8), i1, i1, i1, i1, i1, np.zeros(0, np.uint8), i1, f2)
+            np.zeros(0, np.uint8), i1, i1, i1, i1, i1, np.zeros(0, np.uint8), i1, f2, i1, np.zeros((0, 2, 3)),
+            np.zeros((0, 4)))
 
 
 _EMPTY_CONTACT_ARGS = _empty_contact_args()
@@ -92,7 +93,7 @@ class Simulation:
         if contacts:
             from .contact.engine import ContactEngine
             engine = ContactEngine(model, state.pos, margin=contact_margin, groups=collision_groups,
-                                   group_mask=group_mask, vel=state.vel)
+                                   group_mask=group_mask, vel=state.vel, quat=state.quat)
             if contacts is True or engine.topology.n_bodies >= 2:
                 self.contacts = engine
         extra_t = extra_r = body_rows = None
@@ -310,7 +311,7 @@ class Simulation:
             acc_backup = self._acc.copy()
             ran = self._advance(k)
             if self._status[0] == STATUS_REFRESH:
-                self.contacts.refresh(self.state.pos)
+                self.contacts.refresh(self.state.pos, self.state.quat)
             elif self._status[0] != STATUS_OK:
                 code, step, node, qty = (int(v) for v in self._status)
                 self.state = backup

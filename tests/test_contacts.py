@@ -635,7 +635,9 @@ def test_each_step_reads_surface_frames_computed_at_that_step():
     the diagonals' frames), every edge with a pfacet and every pfacet of those bodies — found here
     from the nodes, not from the engine's lists — holds the frame of the current positions, and
     both bodies of every visited block are among them. Some bodies are left out (the saving is
-    real) and their frames are stale (so the check can fail)."""
+    real) and their frames are stale (so the check can fail). A deformable body's frames are the
+    positions' to the bit; a rigid body's are its body-frame ones turned by its master
+    (narrowphase.rigid_surface_frames_of_body): equal to the positions' up to round-off."""
     from prism.contact.narrowphase import surface_frames
     model, state = cube_pile()
     sim = Simulation(model, state, dt="auto")
@@ -645,6 +647,8 @@ def test_each_step_reads_surface_frames_computed_at_that_step():
     face_body = t.node_body[t.face_nodes[:, 0]]
     framed = t.edge_faces[:, 0] >= 0
     assert np.any(framed & (t.edge_flat == 1))            # the cubes' diagonals
+    rigid_body = eng.body_master[:t.n_bodies] >= 0
+    assert rigid_body.any() and not rigid_body.all()
     inward = np.zeros_like(eng.edge_inward)
     normal = np.zeros_like(eng.face_normal)
     skipped_bodies = stale = 0
@@ -653,10 +657,16 @@ def test_each_step_reads_surface_frames_computed_at_that_step():
         pos = sim.state.pos
         surface_frames(pos, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, inward, normal)
         flagged = eng.body_frames.astype(bool)
-        e = framed & flagged[edge_body]
+        for rigid in (False, True):
+            e = framed & flagged[edge_body] & (rigid_body[edge_body] == rigid)
+            f = flagged[face_body] & (rigid_body[face_body] == rigid)
+            if rigid:
+                np.testing.assert_allclose(eng.edge_inward[e], inward[e], rtol=0, atol=1e-14)
+                np.testing.assert_allclose(eng.face_normal[f], normal[f], rtol=1e-13, atol=1e-15)
+            else:
+                np.testing.assert_array_equal(eng.edge_inward[e], inward[e])
+                np.testing.assert_array_equal(eng.face_normal[f], normal[f])
         f = flagged[face_body]
-        np.testing.assert_array_equal(eng.edge_inward[e], inward[e])
-        np.testing.assert_array_equal(eng.face_normal[f], normal[f])
         first = eng.blk_ptr[:-1]
         visited = eng.blk_live.astype(bool)
         assert flagged[eng.cand[first[visited], 3]].all() and flagged[eng.cand[first[visited], 4]].all()

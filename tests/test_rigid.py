@@ -87,8 +87,9 @@ def test_spinning_rigid_cube_on_ground_slows_at_the_coulomb_torque():
     """A rigid cube resting flat on a frictional pfacet ground, set spinning about the vertical at
     ω0 = 10 rad/s: its four corner contacts (each m g / 4, at h√2 from the axis, slipping at ω h√2)
     brake it at the Coulomb torque μ m g h √2, so ω falls linearly at μ m g h √2 / I_z until it
-    stops; the energy balance (friction slip work counted as dissipated) closes. The slip velocity
-    comes from the body's ω at the corner points, so a stale or missing ω changes both."""
+    stops; the energy balance (friction slip work counted as dissipated) closes. (The slip
+    velocities are the corner nodes' own: the ω × (c − x) part of the contact-point velocity is
+    zero here, its lever along the spin axis.)"""
     mu = np.tan(np.radians(30))
     sb = SceneBuilder(gravity=(0, 0, -9.81))
     m = sb.add_material(Material("rock", young=1e8, density=2500.0, friction_angle=np.arctan(mu)))

@@ -16,7 +16,7 @@ from ..model import FIX_TRANSLATION, Model
 from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
                          sweep_and_prune)
 from .law import contact_physics
-from .narrowphase import surface_frames
+from .narrowphase import rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
@@ -104,14 +104,31 @@ def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point, 
             j += 1
 
 
+def _body_masters(node_body, node_master, n_bodies):
+    """Per body, the master node all its nodes follow (a rigid particle: the master itself is in
+    its body too), else -1."""
+    nb = max(n_bodies, 1)
+    node_master = node_master.copy()
+    masters = np.unique(node_master[node_master >= 0])
+    node_master[masters] = masters
+    on = node_body >= 0
+    lo = np.full(nb, np.iinfo(np.int64).max, dtype=np.int64)
+    hi = np.full(nb, -1, dtype=np.int64)
+    np.minimum.at(lo, node_body[on], node_master[on])
+    np.maximum.at(hi, node_body[on], node_master[on])
+    return np.where((lo == hi) & (lo >= 0), lo, -1).astype(np.int64)
+
+
 class ContactEngine:
     """Candidates and history of all contacts of a model (see the module docstring)."""
 
     def __init__(self, model: Model, pos: np.ndarray, margin: float | None = None, groups=None,
-                 group_mask=None, vel: np.ndarray | None = None, region_prune: bool = True):
+                 group_mask=None, vel: np.ndarray | None = None, region_prune: bool = True,
+                 quat: np.ndarray | None = None):
         """``region_prune``: drop and skip candidates by their region slack
         (:mod:`prism.contact.region_slack`); the results are the same without it, bit for bit, only
-        slower (there for tests and measurements)."""
+        slower (there for tests and measurements). ``quat``: the nodes' orientations, for the first
+        :meth:`refresh`."""
         self.region_prune = bool(region_prune)
         self.topology = t = build_contact_topology(model, pos, vel)
         radii = np.concatenate([model.node_radius[t.vert_node], t.edge_radius])
@@ -166,8 +183,17 @@ class ContactEngine:
         # rigid particles' master nodes, and a work array of their angular velocities (per step)
         self.rigid_masters = np.unique(model.node_master[model.node_master >= 0]).astype(np.int64)
         self.node_omega = np.zeros((len(pos), 3))
+        # a body whose nodes all follow one master turns its surface frames with it: they are
+        # computed once here in the master's body frame (narrowphase.rigid_surface_frames)
+        self.body_master = _body_masters(t.node_body, model.node_master, nb)
+        self.edge_inward_body = np.zeros((t.n_edges, 2, 3))
+        self.face_normal_body = np.zeros((t.n_faces, 4))
+        if np.any(self.body_master >= 0):
+            local = np.where((model.node_master >= 0)[:, None], model.node_body_offset, 0.0)
+            surface_frames(local, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, self.edge_inward_body,
+                           self.face_normal_body)
         self.refreshes = 0
-        self.refresh(pos)
+        self.refresh(pos, quat)
 
     def _alloc(self, cap):
         self.cand = np.zeros((cap, 5), dtype=np.int64)
@@ -190,8 +216,12 @@ class ContactEngine:
     def half_margin(self) -> float:
         return 0.5 * self.margin
 
-    def refresh(self, pos: np.ndarray) -> None:
-        """Rebuild the candidate list at ``pos`` (keeps the history of surviving candidates)."""
+    def refresh(self, pos: np.ndarray, quat: np.ndarray | None = None) -> None:
+        """Rebuild the candidate list at ``pos`` (keeps the history of surviving candidates).
+
+        ``quat`` (the nodes' orientations) turns the rigid particles' surface frames with their
+        masters, as every step does (:func:`prism.contact.narrowphase.rigid_surface_frames`);
+        without it the refresh computes them from the positions — the same up to round-off."""
         t = self.topology
         hm = self.half_margin
         feature_boxes(pos, self.node_radius, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, hm,
@@ -225,6 +255,10 @@ class ContactEngine:
         if self.region_prune and n:
             surface_frames(pos, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, self.edge_inward,
                            self.face_normal)
+            if quat is not None:
+                rigid_surface_frames(quat, self.body_master, t.body_framed_edge_ptr, t.body_framed_edge,
+                                     t.body_face_ptr, t.body_face, self.edge_inward_body, self.face_normal_body,
+                                     self.edge_inward, self.face_normal)
             n = prune_by_region(n, new_cand, new_gap0, skip0, pos, t.vert_node, t.vert_nbr_ptr, t.vert_nbr,
                                 t.vert_wire, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, t.face_edges,
                                 t.face_flat_sign, t.face_edge_slot, self.edge_inward, self.face_normal,
@@ -298,7 +332,8 @@ class ContactEngine:
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
-                t.body_face, self.body_frames, self.rigid_masters, self.node_omega)
+                t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
+                self.edge_inward_body, self.face_normal_body)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

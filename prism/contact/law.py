@@ -49,7 +49,7 @@ import math
 from numba import njit
 
 from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
-from .narrowphase import ee_clip_terms, pair_geometry, surface_frames_of_body
+from .narrowphase import ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
 
 __all__ = ["contact_forces", "contact_physics"]
 
@@ -353,7 +353,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
-                   rigid_masters, node_omega):
+                   rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -385,7 +385,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     flag per body; ``body_framed_edge``/``body_face`` list each body's edges with a pfacet, flat
     diagonals included, and its pfacets): every test of a pair reads frames of its two features'
     own bodies only, and a skipped block reads none. Where most bodies are apart, most frames are
-    stale and never read; the ones read are those computed at this step, as before.
+    stale and never read; the ones read are those computed at this step, as before. A rigid body's
+    frames (``body_master[b]`` ≥ 0) are its body-frame ones turned by its master's orientation.
 
     ``node_omega`` is a work array: the angular velocity of each rigid particle's master node
     (``rigid_masters``), computed once here and read by every contact of that particle's surface
@@ -441,7 +442,13 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             body_frames[A] = 1
             body_frames[B] = 1
     for b in range(body_frames.shape[0]):
-        if body_frames[b]:
+        if not body_frames[b]:
+            continue
+        if body_master[b] >= 0:
+            rigid_surface_frames_of_body(b, quat[body_master[b]], body_framed_edge_ptr, body_framed_edge,
+                                         body_face_ptr, body_face, edge_inward_body, face_normal_body, edge_inward,
+                                         face_normal)
+        else:
             surface_frames_of_body(b, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
                                    body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal)
     # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
