@@ -55,9 +55,9 @@ def main(argv=None) -> int:
     eng = sim.contacts
     refresh, spent = eng.refresh, [0.0, 0]
 
-    def timed_refresh(pos):
+    def timed_refresh(pos, quat=None):
         t0 = time.perf_counter()
-        refresh(pos)
+        refresh(pos, quat)
         spent[0] += time.perf_counter() - t0
         spent[1] += 1
 

@@ -551,8 +551,8 @@ def test_skipping_far_candidates_changes_nothing():
         if not skip:
             plain = eng.refresh
 
-            def refresh(pos, plain=plain, eng=eng):
-                plain(pos)
+            def refresh(pos, quat=None, plain=plain, eng=eng):
+                plain(pos, quat)
                 eng.gap0[:] = -np.inf        # every candidate "could touch": full geometry
                 eng.skip0[:] = -np.inf
                 eng.blk_min[:] = -np.inf
@@ -609,7 +609,7 @@ def test_region_slack_drops_and_skips_only_pairs_that_cannot_touch(scene):
         sim = Simulation(model, state, dt="auto")
         eng = sim.contacts
         eng.region_prune = prune
-        eng.refresh(sim.state.pos)           # (in both runs: the same sequence of refreshes)
+        eng.refresh(sim.state.pos, sim.state.quat)      # (in both runs: the same sequence of refreshes)
         counts, slack_skips, touch = [], [], 0
         for _ in range(30):
             sim.run(n_steps=100)
