@@ -48,7 +48,7 @@ import math
 
 from numba import njit
 
-from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
+from ..geometry.rotation import angular_velocity_xyz
 from .narrowphase import ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
 
 __all__ = ["contact_forces", "contact_physics"]
@@ -137,9 +137,8 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
             wx, wy, wz = node_omega[j, 0], node_omega[j, 1], node_omega[j, 2]
         elif aspherical[i]:
             q = quat[i]
-            bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
-            wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[i, 0], by / inertia[i, 1],
-                                    bz / inertia[i, 2])
+            wx, wy, wz = angular_velocity_xyz(q[0], q[1], q[2], q[3], angmom[i, 0], angmom[i, 1], angmom[i, 2],
+                                              inertia[i, 0], inertia[i, 1], inertia[i, 2])
         elif inertia[i, 0] > 0.0:
             wx = angmom[i, 0] / inertia[i, 0]
             wy = angmom[i, 1] / inertia[i, 0]
@@ -455,9 +454,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     for k in range(rigid_masters.shape[0]):
         j = rigid_masters[k]
         q = quat[j]
-        bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2])
-        node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = rotate_xyz(
-            q[0], q[1], q[2], q[3], bx / inertia[j, 0], by / inertia[j, 1], bz / inertia[j, 2])
+        node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = angular_velocity_xyz(
+            q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2], inertia[j, 0], inertia[j, 1],
+            inertia[j, 2])
     # pass 1: geometry of every candidate that cannot be skipped
     n_touch = 0
     for k in range(blk_ptr.shape[0] - 1):

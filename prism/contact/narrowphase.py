@@ -51,6 +51,7 @@ import math
 
 from numba import njit
 
+from ..geometry.rotation import matrix_xyz
 from .distance import _pt_seg, _pt_tri, _seg_seg
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
@@ -280,16 +281,7 @@ def rigid_surface_frames_of_body(body, q, body_framed_edge_ptr, body_framed_edge
     (harness, 512 rigid cubes: 237 µs per step for all frames against 761 computed from the
     positions, 409 with quaternion rotations). The same vectors up to round-off (the surface nodes
     are placed by the same rotation); a face's |ab × ac| is its constant."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    r00 = 1.0 - 2.0 * (y * y + z * z)
-    r01 = 2.0 * (x * y - w * z)
-    r02 = 2.0 * (x * z + w * y)
-    r10 = 2.0 * (x * y + w * z)
-    r11 = 1.0 - 2.0 * (x * x + z * z)
-    r12 = 2.0 * (y * z - w * x)
-    r20 = 2.0 * (x * z - w * y)
-    r21 = 2.0 * (y * z + w * x)
-    r22 = 1.0 - 2.0 * (x * x + y * y)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = matrix_xyz(q[0], q[1], q[2], q[3])
     for k in range(body_framed_edge_ptr[body], body_framed_edge_ptr[body + 1]):
         e = body_framed_edge[k]
         for slot in range(2):

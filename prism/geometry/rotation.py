@@ -22,7 +22,7 @@ __all__ = [
     "quat_rotate", "quat_from_axis_angle", "euler_zyx_to_matrix", "matrix_to_euler_zyx",
     "euler_zyx_to_quat", "quat_to_euler_zyx",
     "quat_mul_nb", "quat_to_matrix_nb", "quat_rotate_nb", "quat_rotate_inv_nb", "rotate_xyz",
-    "rotate_inv_xyz",
+    "rotate_inv_xyz", "matrix_xyz", "angular_velocity_xyz",
 ]
 
 
@@ -164,18 +164,19 @@ def quat_mul_nb(p, q, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def matrix_xyz(w, x, y, z):
+    """The entries of R(q), row by row, for a unit quaternion given by components (scalar kernel,
+    returns a 9-tuple; no normalisation here)."""
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def quat_to_matrix_nb(q, R):
     """R = R(q) for a unit quaternion q (no normalisation here)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - w * z)
-    R[0, 2] = 2.0 * (x * z + w * y)
-    R[1, 0] = 2.0 * (x * y + w * z)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - w * x)
-    R[2, 0] = 2.0 * (x * z - w * y)
-    R[2, 1] = 2.0 * (y * z + w * x)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
+     R[2, 0], R[2, 1], R[2, 2]) = matrix_xyz(q[0], q[1], q[2], q[3])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -193,6 +194,14 @@ def rotate_xyz(qw, qx, qy, qz, vx, vy, vz):
 def rotate_inv_xyz(qw, qx, qy, qz, vx, vy, vz):
     """R(q)ᵀ·v for a unit quaternion given by components."""
     return rotate_xyz(qw, -qx, -qy, -qz, vx, vy, vz)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def angular_velocity_xyz(qw, qx, qy, qz, lx, ly, lz, ix, iy, iz):
+    """Space-frame ω = R(q)·I⁻¹·R(q)ᵀ·L of a body with principal moments (ix, iy, iz) in its frame
+    q and space-frame angular momentum L (scalar kernel, returns a 3-tuple)."""
+    bx, by, bz = rotate_inv_xyz(qw, qx, qy, qz, lx, ly, lz)
+    return rotate_xyz(qw, qx, qy, qz, bx / ix, by / iy, bz / iz)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

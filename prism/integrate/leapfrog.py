@@ -34,7 +34,7 @@ import math
 from numba import njit
 
 from ..bonds import bond_forces
-from ..geometry.rotation import rotate_inv_xyz, rotate_xyz
+from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
 from ..contact.law import contact_forces
 
 __all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential",
@@ -115,9 +115,8 @@ def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, p
             continue
         q = quat[m]
         if m != last:
-            bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], angmom[m, 0], angmom[m, 1], angmom[m, 2])
-            wx, wy, wz = rotate_xyz(q[0], q[1], q[2], q[3], bx / inertia[m, 0], by / inertia[m, 1],
-                                    bz / inertia[m, 2])
+            wx, wy, wz = angular_velocity_xyz(q[0], q[1], q[2], q[3], angmom[m, 0], angmom[m, 1], angmom[m, 2],
+                                              inertia[m, 0], inertia[m, 1], inertia[m, 2])
             last = m
         ox, oy, oz = rotate_xyz(q[0], q[1], q[2], q[3], offset[i, 0], offset[i, 1], offset[i, 2])
         if positions:
@@ -188,8 +187,9 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
         if damping > 0.0:
             # damping follows the sign of the space-frame angular velocity component
             if aspherical[i]:
-                bx, by, bz = rotate_inv_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], angmom[i, 0], angmom[i, 1], angmom[i, 2])
-                wx, wy, wz = rotate_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2])
+                wx, wy, wz = angular_velocity_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], angmom[i, 0],
+                                                  angmom[i, 1], angmom[i, 2], inertia[i, 0], inertia[i, 1],
+                                                  inertia[i, 2])
             else:
                 wx, wy, wz = (angmom[i, 0] / inertia[i, 0], angmom[i, 1] / inertia[i, 0],
                               angmom[i, 2] / inertia[i, 0])
