@@ -104,12 +104,11 @@ def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point, 
             j += 1
 
 
-def _body_masters(node_body, node_master, n_bodies):
-    """Per body, the master node all its nodes follow (a rigid particle: the master itself is in
-    its body too), else -1."""
+def _body_masters(node_body, node_master, masters, n_bodies):
+    """Per body, the master node all its nodes follow (a rigid particle: the master itself, one of
+    ``masters``, is in its body too), else -1."""
     nb = max(n_bodies, 1)
     node_master = node_master.copy()
-    masters = np.unique(node_master[node_master >= 0])
     node_master[masters] = masters
     on = node_body >= 0
     lo = np.full(nb, np.iinfo(np.int64).max, dtype=np.int64)
@@ -185,13 +184,16 @@ class ContactEngine:
         self.node_omega = np.zeros((len(pos), 3))
         # a body whose nodes all follow one master turns its surface frames with it: they are
         # computed once here in the master's body frame (narrowphase.rigid_surface_frames)
-        self.body_master = _body_masters(t.node_body, model.node_master, nb)
+        self.body_master = _body_masters(t.node_body, model.node_master, self.rigid_masters, nb)
         self.edge_inward_body = np.zeros((t.n_edges, 2, 3))
         self.face_normal_body = np.zeros((t.n_faces, 4))
         if np.any(self.body_master >= 0):
             local = np.where((model.node_master >= 0)[:, None], model.node_body_offset, 0.0)
             surface_frames(local, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, self.edge_inward_body,
                            self.face_normal_body)
+            # the other bodies' rows came from collapsed nodes (NaN): never read, kept at zero
+            self.edge_inward_body[self.body_master[t.node_body[t.edge_nodes[:, 0]]] < 0] = 0.0
+            self.face_normal_body[self.body_master[t.node_body[t.face_nodes[:, 0]]] < 0] = 0.0
         self.refreshes = 0
         self.refresh(pos, quat)
 
