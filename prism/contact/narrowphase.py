@@ -533,6 +533,15 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     """
     slot_b = -1
     slot_a = -1
+    # vertex weights to take (VV: two, VE/EV: one): one call site of vertex_weight, so that its
+    # inlined body (with _ee_closest's) appears once in the compiled kernel, not three times
+    n_w = 0
+    wv0 = -1
+    we0 = -1
+    wx0 = wy0 = wz0 = 0.0
+    wv1 = -1
+    wx1 = wy1 = wz1 = 0.0
+    weight = 1.0
     if kind == VV:
         ia = vert_node[fa]
         ib = vert_node[fb]
@@ -542,14 +551,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         rb = node_radius[ib]
         if (pbx - pax) ** 2 + (pby - pay) ** 2 + (pbz - paz) ** 2 >= (ra + rb) ** 2:
             return _miss()
-        weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
-                               edge_radius, edge_faces, edge_inward, fb, -1, pax, pay, paz)
-        if weight == 0.0:
-            return _miss()
-        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
-                                edge_radius, edge_faces, edge_inward, fa, -1, pbx, pby, pbz)
-        if weight == 0.0:
-            return _miss()
+        # the two weights (fb's at a, then fa's at b) are taken after the branches
+        n_w = 2
+        wv0, we0, wx0, wy0, wz0 = fb, -1, pax, pay, paz
+        wv1, wx1, wy1, wz1 = fa, pbx, pby, pbz
         na0, na1, na2, wa0, wa1, wa2 = ia, -1, -1, 1.0, 0.0, 0.0
         nb0, nb1, nb2, wb0, wb1, wb2 = ib, -1, -1, 1.0, 0.0, 0.0
     elif kind == VE or kind == EV:
@@ -566,11 +571,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         re = edge_radius[e]
         if d2 > (rv + re) * (rv + re) * (1.0 + 1e-12):      # out of reach: skip the weight's tests
             return _miss()
-        # an edge crossing one of v's edges near v is one contact, the edge–edge one
-        weight = vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
-                               edge_radius, edge_faces, edge_inward, v, e, qx, qy, qz)
-        if weight == 0.0:
-            return _miss()
+        # an edge crossing one of v's edges near v is one contact, the edge–edge one (v's weight at q,
+        # taken after the branches)
+        n_w = 1
+        wv0, we0, wx0, wy0, wz0 = v, e, qx, qy, qz
         if kind == VE:
             pax, pay, paz, ra, pbx, pby, pbz, rb = px, py, pz, node_radius[iv], qx, qy, qz, edge_radius[e]
             na0, na1, na2, wa0, wa1, wa2 = iv, -1, -1, 1.0, 0.0, 0.0
@@ -583,7 +587,6 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         v, f = (fa, fb) if kind == VF else (fb, fa)
         iv = vert_node[v]
         px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
-        weight = 1.0
         f0, f1, f2 = face_nodes[f, 0], face_nodes[f, 1], face_nodes[f, 2]
         rv = node_radius[iv]
         rf = node_radius[f0]
@@ -606,7 +609,6 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
             na0, na1, na2, wa0, wa1, wa2 = f0, f1, f2, u, w1, w2
             nb0, nb1, nb2, wb0, wb1, wb2 = iv, -1, -1, 1.0, 0.0, 0.0
     else:  # EE
-        weight = 1.0
         ok, s, t, pax, pay, paz, pbx, pby, pbz, slot_b, slot_a = _ee_closest(
             pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb)
         if not ok:
@@ -619,6 +621,13 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         rb = edge_radius[fb]
         na0, na1, na2, wa0, wa1, wa2 = a0, a1, -1, 1.0 - s, s, 0.0
         nb0, nb1, nb2, wb0, wb1, wb2 = b0, b1, -1, 1.0 - t, t, 0.0
+    for k in range(n_w):
+        if k == 1:
+            wv0, we0, wx0, wy0, wz0 = wv1, -1, wx1, wy1, wz1
+        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
+                                edge_radius, edge_faces, edge_inward, wv0, we0, wx0, wy0, wz0)
+        if weight == 0.0:
+            return _miss()
     dx, dy, dz = pbx - pax, pby - pay, pbz - paz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     overlap = ra + rb - d

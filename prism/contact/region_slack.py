@@ -246,16 +246,14 @@ def region_slack(kind, fa, fb, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire
     if kind == VV:
         return max(_cone_slack(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fb, vert_node[fa]),
                    _cone_slack(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fa, vert_node[fb]))
-    if kind == VE:
-        return _vertex_edge_slack(pos, vert_node, edge_nodes, edge_faces, edge_third, edge_inward, fa, fb)
-    if kind == EV:
-        return _vertex_edge_slack(pos, vert_node, edge_nodes, edge_faces, edge_third, edge_inward, fb, fa)
-    if kind == VF:
+    # one call site per slack function (its inlined body then appears once in the compiled code)
+    if kind == VE or kind == EV:
+        v, e = (fa, fb) if kind == VE else (fb, fa)
+        return _vertex_edge_slack(pos, vert_node, edge_nodes, edge_faces, edge_third, edge_inward, v, e)
+    if kind == VF or kind == FV:
+        v, f = (fa, fb) if kind == VF else (fb, fa)
         return _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_edges,
-                                  face_flat_sign, face_edge_slot, edge_inward, face_normal, fa, fb, dmax)
-    if kind == FV:
-        return _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_edges,
-                                  face_flat_sign, face_edge_slot, edge_inward, face_normal, fb, fa, dmax)
+                                  face_flat_sign, face_edge_slot, edge_inward, face_normal, v, f, dmax)
     return _edge_edge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, fa, fb)
 
 

@@ -52,7 +52,7 @@ SLAVE = 4
 MAX_MIDPOINT_ITERATIONS = 50
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
                    n_cand, cargs, dt, friction, acc, node_master, plastic):
@@ -100,7 +100,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     return nb
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, positions):
     """Surface nodes of rigid particles follow their master: position and orientation (only if
     ``positions``: after a kick they have not changed) and velocity.
@@ -156,7 +156,7 @@ def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
           force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
@@ -255,7 +255,7 @@ def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
             qz + hh * (qw * wz + qx * wy - qy * wx))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
     """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
     for i in range(quat.shape[0]):
@@ -272,7 +272,7 @@ def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
         qhalf[i, 3] = z / nrm
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
     for i in range(pos.shape[0]):
         if fixed[i] & SLAVE:
