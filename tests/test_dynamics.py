@@ -340,6 +340,28 @@ def test_torque_scene_cli_json(capsys):
     assert "exceeds the critical time step" in capsys.readouterr().err
 
 
+
+def test_first_run_notice_only_while_the_kernels_are_not_cached(tmp_path, capsys):
+    """The scenes announce on stderr that a first run compiles for minutes: only when the time loop
+    and the contact kernel are missing from Numba's cache (an empty NUMBA_CACHE_DIR in a child
+    process), not once they have run here, and never with --quiet."""
+    import os
+    import subprocess
+    import sys
+    from prism.scenes._cli import announce_compile, kernels_cached
+    model, state, _ = build_torque_scene()
+    Simulation(model, state, dt=1e-6).run(n_steps=2)       # compiles (and caches) both kernels
+    assert kernels_cached() is True
+    announce_compile(False)
+    assert "compiling" not in capsys.readouterr().err
+    child = ("from prism.scenes._cli import announce_compile, kernels_cached; print(kernels_cached()); "
+             "announce_compile(True); announce_compile(False)")
+    cold = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
+    assert cold.returncode == 0, cold.stderr
+    assert cold.stdout.split() == ["False"]
+    assert cold.stderr.count("compiling the Numba kernels") == 1
+
 # ----------------------------------------------------------------------------- HDF5 output and resume
 def test_resume_from_file_gives_the_uninterrupted_trajectory(tmp_path):
     from prism.io import TrajectoryWriter, load_model, load_state, read_trajectory

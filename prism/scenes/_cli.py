@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-__all__ = ["scene_parser", "parse_dt", "emit"]
+__all__ = ["scene_parser", "parse_dt", "emit", "kernels_cached", "announce_compile"]
 
 
 def parse_dt(text: str):
@@ -61,3 +61,23 @@ def emit(result: dict, as_json: bool, text_lines) -> None:
         for line in text_lines:
             print(line)
     sys.stdout.flush()
+
+
+def kernels_cached():
+    """Whether Numba's on-disk cache holds the time loop and the contact kernel compiled from this
+    source (True/False), or None when that cannot be told (it reads a private part of Numba: the
+    cache index of each dispatcher, empty when missing or stale)."""
+    try:
+        from ..contact.law import contact_forces
+        from ..integrate.leapfrog import advance
+        return all(bool(d._cache._cache_file._load_index()) for d in (advance, contact_forces))
+    except Exception:           # another Numba version: say nothing rather than something wrong
+        return None
+
+
+def announce_compile(quiet: bool) -> None:
+    """On stderr, before a scene starts: the first run of this source compiles the kernels, which
+    takes minutes (260 s for the collision scene on a 2-core 2.00 GHz machine, measured)."""
+    if not quiet and kernels_cached() is False:
+        print("PRISM: first run of this source: compiling the Numba kernels (about 4 minutes on a 2-core "
+              "2 GHz machine); they are cached in __pycache__ for later runs ...", file=sys.stderr, flush=True)

@@ -30,7 +30,7 @@ from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
 from ..scene import SceneBuilder
 from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
-from ._cli import emit, scene_parser
+from ._cli import announce_compile, emit, scene_parser
 
 __all__ = ["build_collision_scene", "run_collision", "main", "PAPER"]
 
@@ -147,6 +147,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-time", type=float, default=0.05, help="stop after this time at the latest [s]")
     ap.add_argument("--rigid", action="store_true", help="rigid PRISM cubes")
     a = ap.parse_args(argv)
+    announce_compile(a.quiet)
     try:
         r = run_collision(dt=a.dt, force_dt=a.force_dt, output=a.output, frame_every=a.frame_every,
                           progress=not a.quiet and not a.json, max_time=a.max_time, speed=a.speed,

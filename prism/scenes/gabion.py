@@ -60,7 +60,7 @@ from ..integrate.leapfrog import kinetic_energies
 from ..model import GABION_WIRE, Material, WireMaterial
 from ..scene import SceneBuilder
 from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
-from ._cli import emit, scene_parser
+from ._cli import announce_compile, emit, scene_parser
 
 __all__ = ["GabionSetup", "QUICK", "PAPER", "run_gabion", "run_fill", "load_fill", "run_settle",
            "load_settled", "impact_simulation", "main"]
@@ -844,6 +844,7 @@ def parser():
 def main(argv=None) -> int:
     a = parser().parse_args(argv)
     progress = not a.quiet          # on stderr: stdout stays one JSON object with --json
+    announce_compile(a.quiet)
     if a.plot:
         try:
             import matplotlib  # noqa: F401

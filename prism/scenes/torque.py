@@ -29,7 +29,7 @@ from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
 from ..scene import SceneBuilder
 from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
-from ._cli import emit, scene_parser
+from ._cli import announce_compile, emit, scene_parser
 
 __all__ = ["build_torque_scene", "run_torque", "theory_omega", "main", "PAPER"]
 
@@ -156,6 +156,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rigid", action="store_true",
                     help="one rigid PRISM cube (dt auto: load time / 100)")
     a = ap.parse_args(argv)
+    announce_compile(a.quiet)
     try:
         r = run_torque(dt=a.dt, duration=a.duration, force_dt=a.force_dt, output=a.output,
                        frame_every=a.frame_every, progress=not a.quiet and not a.json,
