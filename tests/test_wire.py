@@ -292,7 +292,12 @@ def test_default_bonds_are_elastic_and_a_never_reached_yield_changes_nothing():
         assert np.all(s.bond_plastic_elongation == 0) and np.all(s.bond_plastic_path == 0)
         assert s.plastic_work == 0.0 and s.dissipated == 0.0
     u = np.array([elongation(a, k) for k in range(a.model.n_bonds)])
-    np.testing.assert_array_equal(a.state.bond_axial_force, a.model.bond_kn * u)
+    # N = kn·u, to the round-off of u: the elongation is a difference of two nearly equal lengths,
+    # which the bond kernel (fused multiply–adds, BOND_FASTMATH) and NumPy round differently by up
+    # to a few units in the last place of the length
+    ulp = np.spacing(a.model.bond_length0)
+    assert np.all(np.abs(a.state.bond_axial_force - a.model.bond_kn * u) <= 4 * a.model.bond_kn * ulp)
+    assert np.all(np.abs(a.state.bond_axial_force) > 1e3 * a.model.bond_kn * ulp)      # not vacuous
 
 
 # ----------------------------------------------------------------------------- (e) momentum

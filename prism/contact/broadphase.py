@@ -310,7 +310,7 @@ def _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox
     return nv, ne, nf
 
 
-@njit(**_NJ)      # per body pair, at a refresh: out of line (two call sites)
+@njit(**_NJ_NO_NRT)      # per body pair, at a refresh: out of line (two call sites)
 def _select_all(bdy, box, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr, body_face,
                 vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items, stamp, query, out_v, out_e,
                 out_f):

@@ -51,8 +51,14 @@ FIX_R = 2
 SLAVE = 4
 MAX_MIDPOINT_ITERATIONS = 50
 
+#: the kernels here allocate nothing, so they are compiled without Numba's reference counting (as the
+#: contact and bond kernels, see :mod:`prism.contact.law`): with it, every view such as ``quat[i]``
+#: costs an atomic incref/decref pair per node. Measured (full gabion impact state, 2,884 nodes): the
+#: drift 96 µs per call with reference counting.
+_NJ_NO_NRT = dict(cache=True, error_model="numpy", _nrt=False)
 
-@njit(cache=True, error_model="numpy")
+
+@njit(**_NJ_NO_NRT)
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
                    n_cand, cargs, dt, friction, acc, node_master, plastic):
@@ -100,7 +106,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     return nb
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, positions):
     """Surface nodes of rigid particles follow their master: position and orientation (only if
     ``positions``: after a kick they have not changed) and velocity.
@@ -156,7 +162,7 @@ def _sign(x):
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
           force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
@@ -255,7 +261,7 @@ def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
             qz + hh * (qw * wz + qx * wy - qy * wx))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
     """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
     for i in range(quat.shape[0]):
@@ -272,7 +278,7 @@ def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
         qhalf[i, 3] = z / nrm
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
     for i in range(pos.shape[0]):
         if fixed[i] & SLAVE:
@@ -286,8 +292,9 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
             hh = 0.5 * dt
             hw, hx, hy, hz = qhalf[i, 0], qhalf[i, 1], qhalf[i, 2], qhalf[i, 3]
             Lx, Ly, Lz = angmom[i, 0], angmom[i, 1], angmom[i, 2]
+            jx, jy, jz = 1.0 / inertia[i, 0], 1.0 / inertia[i, 1], 1.0 / inertia[i, 2]
             bx, by, bz = rotate_inv_xyz(hw, hx, hy, hz, Lx, Ly, Lz)
-            wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
+            wx, wy, wz = bx * jx, by * jy, bz * jz
             w = q[0] + hh * (-hx * wx - hy * wy - hz * wz)
             x = q[1] + hh * (hw * wx + hy * wz - hz * wy)
             y = q[2] + hh * (hw * wy - hx * wz + hz * wx)
@@ -298,7 +305,7 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
                 hw, hx, hy, hz = 0.5 * (q[0] + w), 0.5 * (q[1] + x), 0.5 * (q[2] + y), 0.5 * (q[3] + z)
                 inv = 1.0 / math.sqrt(hw * hw + hx * hx + hy * hy + hz * hz)
                 bx, by, bz = rotate_inv_xyz(hw * inv, hx * inv, hy * inv, hz * inv, Lx, Ly, Lz)
-                wx, wy, wz = bx / inertia[i, 0], by / inertia[i, 1], bz / inertia[i, 2]
+                wx, wy, wz = bx * jx, by * jy, bz * jz
                 w1 = q[0] + hh * (-hx * wx - hy * wy - hz * wz)
                 x1 = q[1] + hh * (hw * wx + hy * wz - hz * wy)
                 y1 = q[2] + hh * (hw * wy - hx * wz + hz * wx)
@@ -312,15 +319,16 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
             Ii = inertia[i, 0]
             if Ii <= 0.0:        # a massless fixed node (ground): it does not turn
                 continue
-            wx, wy, wz = angmom[i, 0] / Ii, angmom[i, 1] / Ii, angmom[i, 2] / Ii
-            ang = dt * math.sqrt(wx * wx + wy * wy + wz * wz)
-            if ang == 0.0:
+            ji = 1.0 / Ii
+            wx, wy, wz = angmom[i, 0] * ji, angmom[i, 1] * ji, angmom[i, 2] * ji
+            a2 = dt * dt * (wx * wx + wy * wy + wz * wz)        # (rotation angle)²
+            if a2 == 0.0:
                 continue
-            if ang < 1e-3:   # Taylor series, exact to round-off here (next term < 1e-22)
-                a2 = ang * ang
-                c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
-                s = (0.5 - a2 / 48.0 + a2 * a2 / 3840.0) * dt
+            if a2 < 1e-6:    # angle < 1e-3: Taylor series, exact to round-off here (next term < 1e-22)
+                c = 1.0 - a2 * 0.125 + a2 * a2 * (1.0 / 384.0)
+                s = (0.5 - a2 * (1.0 / 48.0) + a2 * a2 * (1.0 / 3840.0)) * dt
             else:
+                ang = math.sqrt(a2)
                 c = math.cos(0.5 * ang)
                 s = math.sin(0.5 * ang) * dt / ang
             rw, rx, ry, rz = c, s * wx, s * wy, s * wz
@@ -328,14 +336,14 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
             x = rw * q[1] + rx * q[0] + ry * q[3] - rz * q[2]
             y = rw * q[2] - rx * q[3] + ry * q[0] + rz * q[1]
             z = rw * q[3] + rx * q[2] - ry * q[1] + rz * q[0]
-        nrm = math.sqrt(w * w + x * x + y * y + z * z)
-        q[0] = w / nrm
-        q[1] = x / nrm
-        q[2] = y / nrm
-        q[3] = z / nrm
+        inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        q[0] = w * inv
+        q[1] = x * inv
+        q[2] = y * inv
+        q[3] = z * inv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
     """(translational, rotational) kinetic energy [J] at the (synchronised) state."""
     et = 0.0
@@ -350,7 +358,7 @@ def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
     return et, er
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def gravity_potential(mass, pos, gravity):
     u = 0.0
     for i in range(mass.shape[0]):
@@ -358,7 +366,7 @@ def gravity_potential(mass, pos, gravity):
     return u
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def _find_bad(pos, vel, angmom):
     """First node with a non-finite quantity, and which quantity (index into QUANTITY_NAMES)."""
     for i in range(pos.shape[0]):
@@ -372,7 +380,7 @@ def _find_bad(pos, vel, angmom):
     return -1, 3
 
 
-@njit(cache=True, error_model="numpy")
+@njit(**_NJ_NO_NRT)
 def _fastest_node(vel):
     best, arg = -1.0, 0
     for i in range(vel.shape[0]):
@@ -382,7 +390,7 @@ def _fastest_node(vel):
     return arg
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)   # no reference counting: see contact.law
+@njit(**_NJ_NO_NRT)
 def advance(n_steps, dt, t0, step0,
             mass, inertia, aspherical, fixed, gravity, damping,
             bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength,
