@@ -53,8 +53,8 @@ MAX_MIDPOINT_ITERATIONS = 50
 
 #: the kernels here allocate nothing, so they are compiled without Numba's reference counting (as the
 #: contact and bond kernels, see :mod:`prism.contact.law`): with it, every view such as ``quat[i]``
-#: costs an atomic incref/decref pair per node. Measured (full gabion impact state, 2,884 nodes): the
-#: drift 96 µs per call with reference counting.
+#: costs an atomic incref/decref pair per node. Measured (full gabion impact state, 2,884 nodes, 1,198
+#: rigid-body slaves): the slave updates 50 / 37 µs per call with it, 30 / 21 µs without.
 _NJ_NO_NRT = dict(cache=True, error_model="numpy", _nrt=False)
 
 
