@@ -159,7 +159,8 @@ def _moved_beyond(pos, vel, ref, dt, limit):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _sign(x):
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+    # branch-free (the signs of a settling pile's velocities are random: a branch mispredicts)
+    return 1.0 * (x > 0.0) - 1.0 * (x < 0.0)
 
 
 @njit(**_NJ_NO_NRT)
@@ -168,6 +169,11 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
     n = mass.shape[0]
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    # the work and dissipation of the node loop are summed in locals, added to acc once: ``acc[k] -=``
+    # in the loop is a load–add–store chain the compiler cannot keep in a register (acc might alias
+    # the state arrays), 6 per damped node
+    work = 0.0
+    diss = 0.0
     for i in range(n):
         if fixed[i] & SLAVE:
             continue
@@ -176,7 +182,7 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
             fx = force[i, 0] + mass[i] * gx
             fy = force[i, 1] + mass[i] * gy
             fz = force[i, 2] + mass[i] * gz
-            acc[0] -= hdt * (fx * vel[i, 0] + fy * vel[i, 1] + fz * vel[i, 2])
+            work -= hdt * (fx * vel[i, 0] + fy * vel[i, 1] + fz * vel[i, 2])
         else:
             im = hdt / mass[i]
             for k in range(3):
@@ -184,7 +190,7 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
                 if damping > 0.0:
                     fd = -damping * abs(f) * _sign(vel[i, k])
                     v_new = vel[i, k] + im * (f + fd)
-                    acc[1] -= hdt * fd * 0.5 * (vel[i, k] + v_new)
+                    diss -= hdt * fd * 0.5 * (vel[i, k] + v_new)
                     vel[i, k] = v_new
                 else:
                     vel[i, k] += im * f
@@ -203,11 +209,13 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
                 w_k = wx if k == 0 else (wy if k == 1 else wz)
                 td = -damping * abs(torque[i, k]) * _sign(w_k)
                 angmom[i, k] += hdt * (torque[i, k] + td)
-                acc[1] -= hdt * td * w_k
+                diss -= hdt * td * w_k
         else:
             angmom[i, 0] += hdt * torque[i, 0]
             angmom[i, 1] += hdt * torque[i, 1]
             angmom[i, 2] += hdt * torque[i, 2]
+    acc[0] += work
+    acc[1] += diss
     # external loads: exact impulse over the overlap of [t_a, t_b] with each load's window
     for l in range(load_node.shape[0]):
         overlap = min(t_b, load_window[l, 1]) - max(t_a, load_window[l, 0])

@@ -1,0 +1,145 @@
+"""Where a time step goes *inside the running loop*: a sampling profile of the compiled kernels.
+
+    python benchmarks/profile_step.py [--n 512] [--rigid] [--steps 2000] [--json FILE]
+
+Builds the settling benchmark's pile of n cubes (``contact_speed.settling_scene``), settles it as
+that benchmark does, then runs ``--steps`` steps under Linux ``perf record`` and attributes the
+samples to the Numba-compiled functions: contact kernel, contact force, integrator parts, bonds.
+The probes that time a kernel in isolation (``stepsplit``-style harnesses, ``gabion_step_cost.py``)
+see warm caches; this sees the kernels as the time loop runs them. Numba writes no symbol map for
+perf, so the script writes one (``/tmp/perf-PID.map``) from the object code in Numba's cache of
+``advance`` and ``compute_forces`` (``nm`` gives each function's offset and size; the loaded
+address of the cached library's entry point gives the base). That reads a private part of Numba
+(its cache files and code library), so it may need adjusting with a Numba upgrade; functions
+inlined into a caller are counted as the caller. Needs ``perf`` and ``nm`` (binutils) and
+``kernel.perf_event_paranoid`` ≤ 2. Prints a table and writes JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import bisect
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+if __package__ in (None, ""):     # run as a script: this worktree's prism, not an installed one
+    sys.path[:0] = [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
+    from _common import table, write  # noqa: E402
+else:
+    from ._common import table, write  # noqa: E402
+
+from contact_speed import settling_scene  # noqa: E402
+from prism.integrate import leapfrog  # noqa: E402
+from prism.simulation import Simulation  # noqa: E402
+
+def _short(symbol: str) -> str:
+    """``prism.contact.law.contact_forces`` from a Numba-mangled symbol (best effort)."""
+    m = re.match(r"_ZN((?:\d+[A-Za-z_][A-Za-z0-9_]*?)+)B\d", symbol)
+    if not m:
+        return symbol[:60]
+    parts, s = [], m.group(1)
+    while s:
+        k = re.match(r"\d+", s)
+        n = int(k.group())
+        parts.append(s[k.end():k.end() + n])
+        s = s[k.end() + n:]
+    return ".".join(parts)
+
+
+def symbol_map(dispatchers) -> list[tuple[int, int, str]]:
+    """(address, size, name) of every function in the cached libraries of ``dispatchers``."""
+    entries = []
+    for disp in dispatchers:
+        cache = disp._cache._cache_file
+        library = next(iter(disp.overloads.values())).library
+        for _, filename in cache._load_index().items():
+            obj = cache._load_data(filename)[0][2][0]          # (name, 'object', (object code, bitcode))
+            with tempfile.NamedTemporaryFile(suffix=".o") as f:
+                f.write(obj)
+                f.flush()
+                out = subprocess.run(["nm", "-S", "--defined-only", f.name], capture_output=True, text=True,
+                                     check=True).stdout
+            syms = []
+            for line in out.splitlines():
+                p = line.split()
+                if len(p) == 4 and p[2] in "tTwW":
+                    syms.append((int(p[0], 16), int(p[1], 16), p[3]))
+            own = [x for x in syms if _short(x[2]).endswith("." + disp.__name__) and not x[2].startswith("_ZN7cpython")]
+            if not own:
+                continue
+            base = library.get_pointer_to_function(own[0][2]) - own[0][0]
+            entries += [(base + off, size, f"{_short(name)} [{disp.__name__}]") for off, size, name in syms]
+    return sorted(entries)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=512, help="number of cubes")
+    ap.add_argument("--rigid", action="store_true", help="rigid cubes (default deformable)")
+    ap.add_argument("--steps", type=int, default=2000, help="steps profiled")
+    ap.add_argument("--frequency", type=int, default=1999, help="perf sampling frequency [Hz]")
+    ap.add_argument("--json", default=None, help="output JSON (default benchmarks/results/profile_step.json)")
+    a = ap.parse_args(argv)
+    for tool in ("perf", "nm"):
+        if shutil.which(tool) is None:
+            ap.error(f"needs `{tool}` on the PATH")
+    model, state = settling_scene(a.n, rigid=a.rigid)
+    sim = Simulation(model, state, dt="auto")
+    w = max(20, int(4000 * 8 / max(a.n, 8) ** 0.5))       # the settling benchmark's warm-up
+    sim.run(n_steps=w, chunk=w)
+    sim.run(n_steps=20, chunk=20)
+    entries = symbol_map([leapfrog.advance, leapfrog.compute_forces])
+    map_path = Path(f"/tmp/perf-{os.getpid()}.map")
+    map_path.write_text("".join(f"{addr:x} {size:x} {name}\n" for addr, size, name in entries))
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "perf.data"
+        rec = subprocess.Popen(["perf", "record", "-q", "-F", str(a.frequency), "-p", str(os.getpid()), "-o",
+                                str(data)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(1.0)                                       # perf attached
+        r0 = sim.contacts.refreshes
+        t0 = time.perf_counter()
+        sim.run(n_steps=a.steps, chunk=a.steps)
+        wall = time.perf_counter() - t0
+        rec.send_signal(2)
+        err = rec.communicate()[1].decode()
+        if rec.returncode not in (0, -2):
+            raise SystemExit(f"perf record failed: {err.strip()}")
+        ips = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip"], capture_output=True, text=True).stdout
+    map_path.unlink()
+    starts = [e[0] for e in entries]
+    counts = Counter()
+    total = 0
+    for line in ips.split():
+        ip = int(line, 16)
+        total += 1
+        k = bisect.bisect_right(starts, ip) - 1
+        if k >= 0 and ip < entries[k][0] + entries[k][1]:
+            counts[entries[k][2].split(" [")[0]] += 1
+        else:
+            counts["(other: Python and NumPy between the kernels)"] += 1
+    step_us = 1e6 * wall / a.steps
+    named = sum(v for k, v in counts.items() if not k.startswith("(other"))
+    rows = [{"function": k, "samples": v, "share": v / total, "us_per_step": step_us * v / total}
+            for k, v in counts.most_common()]
+    kind = "rigid" if a.rigid else "deformable"
+    print(f"{a.n} {kind} cubes settled: {a.steps} steps at {step_us:.1f} µs per step "
+          f"({a.n * a.steps / wall:,.0f} body-steps/s), {int(sim.bond_energy[5])} touching contacts, "
+          f"{sim.contacts.n_cand} candidates, {sim.contacts.refreshes - r0} refreshes in the window; "
+          f"{total} samples, {named} in the compiled kernels")
+    print(table(rows, [("function", "function", "s"), ("samples", "samples", "d"), ("share", "share", ".3f"),
+                       ("us_per_step", "µs per step", ".1f")]))
+    out = {"n": a.n, "rigid": a.rigid, "steps": a.steps, "us_per_step": step_us,
+           "body_steps_per_s": a.n * a.steps / wall, "touching": int(sim.bond_energy[5]),
+           "candidates": int(sim.contacts.n_cand), "samples": total, "rows": rows}
+    print(f"written {write('profile_step', out, a.json)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
