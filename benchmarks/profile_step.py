@@ -57,8 +57,11 @@ def symbol_map(dispatchers) -> list[tuple[int, int, str]]:
     entries = []
     for disp in dispatchers:
         cache = disp._cache._cache_file
-        library = next(iter(disp.overloads.values())).library
-        for _, filename in cache._load_index().items():
+        for key, filename in cache._load_index().items():
+            overload = disp.overloads.get(key[0])          # the cache entry's signature, run in this process
+            if overload is None:
+                continue
+            library = overload.library
             obj = cache._load_data(filename)[0][2][0]          # (name, 'object', (object code, bitcode))
             with tempfile.NamedTemporaryFile(suffix=".o") as f:
                 f.write(obj)
