@@ -177,7 +177,7 @@ class ContactEngine:
         self.n_pairs = 0
         self.ref_pos = pos.copy()
         self.node_disp = np.zeros(len(pos))     # per-step work arrays: |x − x(last refresh)| per node,
-        self.body_disp = np.zeros((max(nb, 1), 8))   # and per body (see contact.law.contact_forces)
+        self.body_disp = np.zeros((max(nb, 1), 9))   # and per body (see contact.law.contact_forces)
         self.body_frames = np.zeros(max(nb, 1), dtype=np.uint8)    # bodies whose frames a step needs
         # rigid particles' master nodes, and a work array of their angular velocities (per step)
         self.rigid_masters = np.unique(model.node_master[model.node_master >= 0]).astype(np.int64)

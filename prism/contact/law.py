@@ -371,9 +371,14 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     while the two bodies' displacements sum to less than the slack, one of the pair's region tests
     still fails, so most of the pairs of a face–face interface cost two loads and a comparison.
     A second body test bounds the approach by the relative motion instead: ``body_disp[b]`` =
-    (largest displacement, common shift T (3), -, -, -, largest deviation r from T), and the nodes of
-    A and B approach by at most |T_A − T_B| + r_A + r_B (gap and slacks are translation invariant,
-    so the same skip holds); bodies moving together (a settling stack) skip far more pairs.
+    (largest displacement, common shift T (3), -, -, -, largest deviation r from T, smallest
+    displacement), and the nodes of A and B approach by at most |T_A − T_B| + r_A + r_B (gap and
+    slacks are translation invariant, so the same skip holds); bodies moving together (a settling
+    stack) skip far more pairs. The feature test after it is run only in blocks where it can skip
+    something: its reach is at least the sum of the two bodies' smallest node displacements, and
+    where that (with the test's rounding allowance) reaches the body bound, no gap that failed the
+    body test can exceed it (a settled pile of rigid cubes: the feature test skipped none of the
+    13,400 candidates it saw per step).
     Both bounds are per body pair, so the candidates are visited by body-pair blocks (``blk_ptr``,
     see ContactEngine._block_table): a block whose smallest skip distance ``blk_min`` exceeds the
     bound is skipped whole (two cubes 0.5 mm apart side by side), and pass 3 visits such a block
@@ -397,6 +402,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             body_disp[b, 1 + k] = math.inf
             body_disp[b, 4 + k] = -math.inf
         body_disp[b, 7] = 0.0
+        body_disp[b, 8] = math.inf
     for i in range(pos.shape[0]):
         ux = pos[i, 0] - ref_pos[i, 0]
         uy = pos[i, 1] - ref_pos[i, 1]
@@ -407,6 +413,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         if b >= 0:
             if d > body_disp[b, 0]:
                 body_disp[b, 0] = d
+            if d < body_disp[b, 8]:
+                body_disp[b, 8] = d
             body_disp[b, 1] = min(body_disp[b, 1], ux)
             body_disp[b, 2] = min(body_disp[b, 2], uy)
             body_disp[b, 3] = min(body_disp[b, 3], uz)
@@ -420,6 +428,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         if body_disp[b, 1] > body_disp[b, 4]:       # no nodes
             for k in range(1, 7):
                 body_disp[b, k] = 0.0
+            body_disp[b, 8] = 0.0
             continue
         for k in range(3):
             body_disp[b, 1 + k] = 0.5 * (body_disp[b, 1 + k] + body_disp[b, 4 + k])
@@ -474,16 +483,20 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                 blk_live[k] = 0
             continue
         blk_live[k] = 1
+        # the feature test below can skip a row only if its reach, at least the two bodies' smallest
+        # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
+        feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
         for c in range(c0, c1):
             if c_skip0[c] > lim:
                 c_overlap[c] = 0.0
                 continue
-            kind = cand[c, 0]
-            reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                     + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
-            if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
-                c_overlap[c] = 0.0
-                continue
+            if feature_test:
+                kind = cand[c, 0]
+                reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                         + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
+                if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                    c_overlap[c] = 0.0
+                    continue
             n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
                                            vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
                                            edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
