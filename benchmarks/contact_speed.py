@@ -59,6 +59,11 @@ def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False):
     return sb.build()
 
 
+def settling_steps(n: int, quick: bool = False) -> int:
+    """Timed steps of the n-cube settling run (also its warm-up, at least 200): fewer for larger n."""
+    return max(20, int((2000 if quick else 4000) * 8 / max(n, 8) ** 0.5))
+
+
 def bench_settling(n, steps, warm, rigid=False):
     t0 = time.perf_counter()
     model, state = settling_scene(n, rigid=rigid)
@@ -104,7 +109,7 @@ def main(argv=None):
           f"steps/s (dt {r['dt']:.3g} s)")
     rows = []
     for n in sizes:
-        steps = max(20, int((2000 if a.quick else 4000) * 8 / max(n, 8) ** 0.5))
+        steps = settling_steps(n, a.quick)
         row = bench_settling(n, steps, warm=max(200, steps), rigid=a.rigid)
         rows.append(row)
         print(f"  n = {n}: {row['body_steps_per_s']:,.0f} body-steps/s, {row['touching_contacts']} contacts",

@@ -34,7 +34,7 @@ if __package__ in (None, ""):     # run as a script: this worktree's prism, not 
 else:
     from ._common import table, write  # noqa: E402
 
-from contact_speed import settling_scene  # noqa: E402
+from contact_speed import settling_scene, settling_steps  # noqa: E402
 from prism.integrate import leapfrog  # noqa: E402
 from prism.simulation import Simulation  # noqa: E402
 
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
             ap.error(f"needs `{tool}` on the PATH")
     model, state = settling_scene(a.n, rigid=a.rigid)
     sim = Simulation(model, state, dt="auto")
-    w = max(20, int(4000 * 8 / max(a.n, 8) ** 0.5))       # the settling benchmark's warm-up
+    w = max(200, settling_steps(a.n))                     # the settling benchmark's warm-up
     sim.run(n_steps=w, chunk=w)
     sim.run(n_steps=20, chunk=20)
     entries = symbol_map([leapfrog.advance, leapfrog.compute_forces])

@@ -716,7 +716,7 @@ def sweep_gabion(quick: bool, **_) -> dict:
 
 
 def scaling(quick: bool, sizes=None, **_) -> dict:
-    from benchmarks.contact_speed import bench_settling
+    from benchmarks.contact_speed import bench_settling, settling_steps
     from benchmarks.torque_speed import bench_free_cubes, bench_one_cube
     sizes = list(sizes or ([1, 8, 64, 512] if quick else [1, 8, 64, 512, 4096]))
     _progress("scaling: one cube, torque scene")
@@ -729,7 +729,7 @@ def scaling(quick: bool, sizes=None, **_) -> dict:
                 _progress(f"scaling: {n} {model} cubes, {kind}")
                 with PeakRSS() as mem:
                     if kind == "settling":
-                        steps = max(20, int((2000 if quick else 4000) * 8 / max(n, 8) ** 0.5))
+                        steps = settling_steps(n, quick)
                         r = bench_settling(n, steps, warm=max(200, steps), rigid=model == "rigid")
                     else:
                         steps = max(200, int((20_000 if quick else 100_000) / n))
