@@ -125,9 +125,9 @@ def main(argv=None) -> int:
         if k >= 0 and ip < entries[k][0] + entries[k][1]:
             counts[entries[k][2].split(" [")[0]] += 1
         else:
-            counts["(other: Python and NumPy between the kernels)"] += 1
+            counts["(unattributed: code outside the mapped functions)"] += 1
     step_us = 1e6 * wall / a.steps
-    named = sum(v for k, v in counts.items() if not k.startswith("(other"))
+    named = sum(v for k, v in counts.items() if not k.startswith("(unattributed"))
     rows = [{"function": k, "samples": v, "share": v / total, "us_per_step": step_us * v / total}
             for k, v in counts.most_common()]
     kind = "rigid" if a.rigid else "deformable"
