@@ -81,6 +81,26 @@ def symbol_map(dispatchers) -> list[tuple[int, int, str]]:
     return sorted(entries)
 
 
+def _record(sim, steps, frequency):
+    """Run ``steps`` steps under ``perf record`` of this process: (wall time, refreshes before, the
+    samples' instruction addresses as text)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "perf.data"
+        rec = subprocess.Popen(["perf", "record", "-q", "-F", str(frequency), "-p", str(os.getpid()), "-o",
+                                str(data)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(1.0)                                       # perf attached
+        r0 = sim.contacts.refreshes
+        t0 = time.perf_counter()
+        sim.run(n_steps=steps, chunk=steps)
+        wall = time.perf_counter() - t0
+        rec.send_signal(2)
+        err = rec.communicate()[1].decode()
+        if rec.returncode not in (0, -2):
+            raise SystemExit(f"perf record failed: {err.strip()}")
+        ips = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip"], capture_output=True, text=True).stdout
+    return wall, r0, ips
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=512, help="number of cubes")
@@ -100,21 +120,13 @@ def main(argv=None) -> int:
     entries = symbol_map([leapfrog.advance, leapfrog.compute_forces])
     map_path = Path(f"/tmp/perf-{os.getpid()}.map")
     map_path.write_text("".join(f"{addr:x} {size:x} {name}\n" for addr, size, name in entries))
-    with tempfile.TemporaryDirectory() as tmp:
-        data = Path(tmp) / "perf.data"
-        rec = subprocess.Popen(["perf", "record", "-q", "-F", str(a.frequency), "-p", str(os.getpid()), "-o",
-                                str(data)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        time.sleep(1.0)                                       # perf attached
-        r0 = sim.contacts.refreshes
-        t0 = time.perf_counter()
-        sim.run(n_steps=a.steps, chunk=a.steps)
-        wall = time.perf_counter() - t0
-        rec.send_signal(2)
-        err = rec.communicate()[1].decode()
-        if rec.returncode not in (0, -2):
-            raise SystemExit(f"perf record failed: {err.strip()}")
-        ips = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip"], capture_output=True, text=True).stdout
-    map_path.unlink()
+    try:
+        wall, r0, ips = _record(sim, a.steps, a.frequency)
+    finally:
+        map_path.unlink()
+    if not ips.split():
+        raise SystemExit("perf recorded no samples (kernel.perf_event_paranoid too high?)")
+
     starts = [e[0] for e in entries]
     counts = Counter()
     total = 0

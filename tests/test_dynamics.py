@@ -340,7 +340,6 @@ def test_torque_scene_cli_json(capsys):
     assert "exceeds the critical time step" in capsys.readouterr().err
 
 
-
 def test_first_run_notice_only_while_the_kernels_are_not_cached(tmp_path, capsys):
     """The scenes announce on stderr that a first run compiles for minutes: only when the time loop
     and the contact kernel are missing from Numba's cache (an empty NUMBA_CACHE_DIR in a child
@@ -361,6 +360,7 @@ def test_first_run_notice_only_while_the_kernels_are_not_cached(tmp_path, capsys
     assert cold.returncode == 0, cold.stderr
     assert cold.stdout.split() == ["False"]
     assert cold.stderr.count("compiling the Numba kernels") == 1
+
 
 # ----------------------------------------------------------------------------- HDF5 output and resume
 def test_resume_from_file_gives_the_uninterrupted_trajectory(tmp_path):
