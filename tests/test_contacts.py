@@ -548,6 +548,7 @@ def test_skipping_far_candidates_changes_nothing():
         model, state = random_rock_scene(n=24, seed=3, friction=np.radians(30))
         sim = Simulation(model, state, dt="auto")
         eng = sim.contacts
+        eng.stale_budget = np.inf       # the same refreshes in both runs (the skip changes the count)
         if not skip:
             plain = eng.refresh
 
@@ -609,6 +610,7 @@ def test_region_slack_drops_and_skips_only_pairs_that_cannot_touch(scene):
         sim = Simulation(model, state, dt="auto")
         eng = sim.contacts
         eng.region_prune = prune
+        eng.stale_budget = np.inf       # the pruning changes the rows evaluated, and so stale refreshes
         eng.refresh(sim.state.pos, sim.state.quat)      # (in both runs: the same sequence of refreshes)
         counts, slack_skips, touch = [], [], 0
         for _ in range(30):
@@ -626,6 +628,37 @@ def test_region_slack_drops_and_skips_only_pairs_that_cannot_touch(scene):
     assert s_f == 0.0 and s_p > 0.1
     if scene == "cube pile":
         assert n_p < 0.8 * n_f, (n_p, n_f)
+
+
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
+def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
+    """16 cubes falling 0.5 mm into a box of pfacet walls and coming to rest (the settling
+    benchmark's pile): the kernel's skip bounds grow with the nodes' displacements since the last
+    refresh, so after the fall it evaluates ~5 times the rows it would just after a refresh. With
+    the stale-bound budget (ContactEngine.stale_budget) the time loop refreshes when the excess
+    rows reach it: the rows evaluated per step at the end fall to under half of those of the run
+    that refreshes only for the margin (measured 2026-12-17: 113 against 532 rigid after 2 stale
+    refreshes, 119 against 538 deformable after 19), the excess never stays above the budget, and the trajectory is that run's
+    (measured: equal to the bit; required to 1e-12 m and 1e-12 m/s, since a refresh may reorder
+    the body pairs and so the force sums)."""
+    from benchmarks.contact_speed import settling_scene
+    from prism.contact.engine import STALE_BUDGET_PER_CANDIDATE
+    runs = {}
+    for budget in (np.inf, STALE_BUDGET_PER_CANDIDATE):
+        model, state = settling_scene(16, rigid=rigid)
+        sim = Simulation(model, state, dt="auto")
+        eng = sim.contacts
+        eng.stale_budget = budget
+        for _ in range(60):
+            sim.run(n_steps=100)
+            assert eng.stale[1] <= eng.stale[2]
+        assert sim.bond_energy[5] >= 60 and np.abs(sim.state.vel).max() < 1e-3      # at rest, touching
+        runs[budget] = (sim, eng.stale[3], eng.stale_refreshes)
+    (plain, rows_plain, n_plain), (fresh, rows_fresh, n_fresh) = runs[np.inf], runs[STALE_BUDGET_PER_CANDIDATE]
+    assert n_plain == 0 and n_fresh >= 1
+    assert rows_fresh < 0.5 * rows_plain, (rows_fresh, rows_plain)
+    assert np.abs(plain.state.pos - fresh.state.pos).max() <= 1e-12
+    assert np.abs(plain.state.vel - fresh.state.vel).max() <= 1e-12
 
 
 def test_each_step_reads_surface_frames_computed_at_that_step():

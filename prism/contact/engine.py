@@ -2,7 +2,8 @@
 
 Set up once per simulation from the model; :meth:`ContactEngine.refresh` (broadphase in Numba) runs
 whenever the time loop reports that some node has moved more than half the Verlet margin since the
-last refresh; the narrowphase and the contact law run inside the compiled time loop every step.
+last refresh, or that the kernel's skip bounds have grown stale (:data:`STALE_BUDGET_PER_CANDIDATE`);
+the narrowphase and the contact law run inside the compiled time loop every step.
 
 A scene without surface features pays nothing (no engine is created); a scene whose materials all
 have a zero friction angle skips the shear history.
@@ -20,7 +21,20 @@ from .narrowphase import rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
-__all__ = ["ContactEngine"]
+__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE"]
+
+#: a refresh also runs when the skip bounds have grown stale: the contact kernel skips a candidate by
+#: bounds on its nodes' displacements since the last refresh, and these keep growing after the bodies
+#: have stopped (the settling benchmark's 512 rigid cubes, at rest after their fall, evaluated the
+#: geometry of 13,400 of their 100,000 candidates per step, against 3,500 just after a refresh). The
+#: kernel sums, over the steps since the last refresh, the rows it evaluated beyond the count of the
+#: first step after it; when that reaches this many times the number of candidates, the time loop
+#: refreshes (rent or buy: a refresh is bought once the excess has cost about as much as one). What a
+#: refresh costs in rows evaluated, per candidate (``python benchmarks/refresh_cost.py``, settled piles
+#: of 16, 64 and 512 cubes, 2026-12-17): 17, 15, 34 rigid and 17, 21, 10 deformable (a refresh 435–640
+#: ns per candidate, a row 17–44 ns, noisy). The decision depends on the state only, not on timings:
+#: a run is reproducible.
+STALE_BUDGET_PER_CANDIDATE = 16.0
 
 _NJ = dict(cache=True, error_model="numpy")
 _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see prism.contact.law
@@ -195,6 +209,9 @@ class ContactEngine:
             self.edge_inward_body[self.body_master[t.node_body[t.edge_nodes[:, 0]]] < 0] = 0.0
             self.face_normal_body[self.body_master[t.node_body[t.face_nodes[:, 0]]] < 0] = 0.0
         self.refreshes = 0
+        self.stale_refreshes = 0            # of which set off by stale skip bounds (see the kernel)
+        self._stale_budget = STALE_BUDGET_PER_CANDIDATE
+        self.stale = np.array([-1.0, 0.0, np.inf, 0.0])
         self.refresh(pos, quat)
 
     def _alloc(self, cap):
@@ -213,6 +230,23 @@ class ContactEngine:
         self.geo = np.zeros((cap, 9))      # normal, contact point, weight, clip slots (narrowphase)
         self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
         self.skip0 = np.zeros(cap)         # max(gap0, region slack): the bodies' skip distance
+
+    @property
+    def stale_budget(self) -> float:
+        """Rows evaluated beyond the first step's count that set off a refresh, per candidate
+        (:data:`STALE_BUDGET_PER_CANDIDATE`; ``inf``: refresh only when the margin requires it, for
+        comparisons that need the same sequence of refreshes)."""
+        return self._stale_budget
+
+    @stale_budget.setter
+    def stale_budget(self, value: float) -> None:
+        if not value >= 0:
+            raise ValueError(f"stale_budget must be non-negative, got {value!r}")
+        self._stale_budget = float(value)
+        self.stale[2] = self._stale_limit()
+
+    def _stale_limit(self) -> float:
+        return self._stale_budget * self.n_cand if np.isfinite(self._stale_budget) else np.inf
 
     @property
     def half_margin(self) -> float:
@@ -284,6 +318,9 @@ class ContactEngine:
                      self.mat_restitution, t.body_mass, self.kn, self.ks, self.mu, self.cn)
         self.ref_pos[:] = pos
         self.refreshes += 1
+        if self.stale[1] > self.stale[2]:
+            self.stale_refreshes += 1
+        self.stale[:] = (-1.0, 0.0, self._stale_limit(), 0.0)
 
     def _block_table(self, n, nb):
         """The candidates' body-pair blocks for the time loop: ``blk_ptr`` (first row of each block,
@@ -335,7 +372,7 @@ class ContactEngine:
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
                 t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
-                self.edge_inward_body, self.face_normal_body)
+                self.edge_inward_body, self.face_normal_body, self.stale)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

@@ -352,7 +352,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
-                   rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body):
+                   rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -395,6 +395,12 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     ``node_omega`` is a work array: the angular velocity of each rigid particle's master node
     (``rigid_masters``), computed once here and read by every contact of that particle's surface
     nodes (before, each contact rotated the master's angular momentum once per node it touched).
+
+    ``stale`` = (rows evaluated at the first step after the last refresh, or -1 before it; rows
+    evaluated beyond that, summed over the steps since; their budget; rows evaluated at this step):
+    the skip bounds grow with every node's displacement since the last refresh, also where the
+    bodies have long stopped (a pile that settled after falling), and the time loop refreshes when
+    the excess reaches the budget (:data:`prism.contact.engine.STALE_BUDGET_PER_CANDIDATE`).
     """
     for b in range(body_disp.shape[0]):
         body_disp[b, 0] = 0.0
@@ -468,6 +474,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             inertia[j, 2])
     # pass 1: geometry of every candidate that cannot be skipped
     n_touch = 0
+    n_eval = 0
     for k in range(blk_ptr.shape[0] - 1):
         c0 = blk_ptr[k]
         c1 = blk_ptr[k + 1]
@@ -497,10 +504,17 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                 if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
                     c_overlap[c] = 0.0
                     continue
+            n_eval += 1
             n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
                                            vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
                                            edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                                            face_normal, c_nodes, c_w, c_geo, c_overlap)
+    # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
+    if stale[0] < 0.0:
+        stale[0] = n_eval
+    elif n_eval > stale[0]:
+        stale[1] += n_eval - stale[0]
+    stale[3] = n_eval
     # pass 2: friction history of contacts that moved to a neighbouring feature pair
     if friction:
         for k in range(blk_ptr.shape[0] - 1):

@@ -85,7 +85,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                node_master, dt, friction,
                                force, torque, acc, cargs[33], cargs[34], cargs[35], cargs[36], cargs[37],
                                cargs[38], cargs[39], cargs[40], cargs[41], cargs[42], cargs[43], cargs[44],
-                               cargs[45], cargs[46], cargs[47], cargs[48], cargs[49])
+                               cargs[45], cargs[46], cargs[47], cargs[48], cargs[49], cargs[50])
         energy[4] = e
         energy[5] = nt
     # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
@@ -448,7 +448,10 @@ def advance(n_steps, dt, t0, step0,
             status[2] = node
             status[3] = qty
             return s + 1
-        if half_margin > 0.0 and _moved_beyond(pos, vel, cargs[24], dt, half_margin):
+        # a refresh when some node may have used up the margin, or when the skip bounds have grown
+        # stale: the rows evaluated beyond the count after the last refresh reached their budget
+        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs[24], dt, half_margin)
+                                  or cargs[50][1] > cargs[50][2]):
             status[0] = STATUS_REFRESH
             status[1] = step0 + s + 1
             return s + 1
