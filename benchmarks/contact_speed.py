@@ -30,14 +30,23 @@ from prism.scenes.collision import run_collision  # noqa: E402
 from prism.simulation import Simulation  # noqa: E402
 
 
-def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False):
+def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False, package=None):
+    """The settling benchmark's (model, state); ``package``: build it with another copy of the
+    prism package (its name, e.g. ``"prism_a"``; see ``ab_trees.py``) instead of ``prism``."""
+    if package is None:
+        SB, Mat, build, cube = SceneBuilder, Material, build_particle, cube_points
+    else:
+        import importlib
+        geo = importlib.import_module(package + ".geometry")
+        SB, Mat = importlib.import_module(package + ".scene").SceneBuilder, importlib.import_module(package + ".model").Material
+        build, cube = geo.build_particle, geo.cube_points
     cols = int(np.ceil(np.sqrt(n / 4)))           # about 4 cubes per column
     layers = int(np.ceil(n / cols ** 2))
     r = 0.005                                      # surface radius of the cubes and the walls
     pitch = side + 2 * r + gap
     width = cols * pitch + 2 * r                   # the walls' rounded surfaces lie r inside their cores
-    sb = SceneBuilder(gravity=(0, 0, -9.81), local_damping=0.2)
-    mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30),
+    sb = SB(gravity=(0, 0, -9.81), local_damping=0.2)
+    mat = sb.add_material(Mat("rock", young=1e9, density=2500.0, friction_angle=np.radians(30),
                                    restitution=0.5))
     t = 0.05                                       # wall thickness
     h = layers * pitch + 0.1
@@ -45,7 +54,7 @@ def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False):
     for x, y, sx, sy in ((-t / 2, width / 2, t, width), (width + t / 2, width / 2, t, width),
                          (width / 2, -t / 2, width, t), (width / 2, width + t / 2, width, t)):
         sb.add_fixed_box((x, y, h / 2), (sx, sy, h), mat, r)
-    part = build_particle(cube_points(side), 2500.0, r, vertex_mass_fraction=0.1)
+    part = build(cube(side), 2500.0, r, vertex_mass_fraction=0.1)
     rng = np.random.default_rng(0)
     k = 0
     for l in range(layers):
