@@ -38,7 +38,8 @@ def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False, package=None):
     else:
         import importlib
         geo = importlib.import_module(package + ".geometry")
-        SB, Mat = importlib.import_module(package + ".scene").SceneBuilder, importlib.import_module(package + ".model").Material
+        SB = importlib.import_module(package + ".scene").SceneBuilder
+        Mat = importlib.import_module(package + ".model").Material
         build, cube = geo.build_particle, geo.cube_points
     cols = int(np.ceil(np.sqrt(n / 4)))           # about 4 cubes per column
     layers = int(np.ceil(n / cols ** 2))
@@ -47,7 +48,7 @@ def settling_scene(n: int, side=0.1, gap=5e-4, rigid=False, package=None):
     width = cols * pitch + 2 * r                   # the walls' rounded surfaces lie r inside their cores
     sb = SB(gravity=(0, 0, -9.81), local_damping=0.2)
     mat = sb.add_material(Mat("rock", young=1e9, density=2500.0, friction_angle=np.radians(30),
-                                   restitution=0.5))
+                              restitution=0.5))
     t = 0.05                                       # wall thickness
     h = layers * pitch + 0.1
     sb.add_fixed_box((width / 2, width / 2, -t / 2), (width + 2 * t, width + 2 * t, t), mat, r)

@@ -638,9 +638,9 @@ def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
     the stale-bound budget (ContactEngine.stale_budget) the time loop refreshes when the excess
     rows reach it: the rows evaluated per step at the end fall to under half of those of the run
     that refreshes only for the margin (measured 2026-12-17: 113 against 532 rigid after 2 stale
-    refreshes, 119 against 538 deformable after 19), the excess never stays above the budget, and the trajectory is that run's
-    (measured: equal to the bit; required to 1e-12 m and 1e-12 m/s, since a refresh may reorder
-    the body pairs and so the force sums)."""
+    refreshes, 119 against 538 deformable after 19), the excess never stays above the budget, and
+    the trajectory is that run's (measured: equal to the bit; required to 1e-12 m and 1e-12 m/s,
+    since a refresh may reorder the body pairs and so the force sums)."""
     from benchmarks.contact_speed import settling_scene
     from prism.contact.engine import STALE_BUDGET_PER_CANDIDATE
     runs = {}

@@ -31,9 +31,9 @@ __all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE"]
 #: first step after it; when that reaches this many times the number of candidates, the time loop
 #: refreshes (rent or buy: a refresh is bought once the excess has cost about as much as one). What a
 #: refresh costs in rows evaluated, per candidate (``python benchmarks/refresh_cost.py``, settled piles
-#: of 16, 64 and 512 cubes, 2026-12-17): 17, 15, 34 rigid and 17, 21, 10 deformable (a refresh 435–640
-#: ns per candidate, a row 17–44 ns, noisy). The decision depends on the state only, not on timings:
-#: a run is reproducible.
+#: of 16, 64 and 512 cubes, two runs on 2026-12-17): 17–18, 15–22, 13–34 rigid and 16–17, 19–21, 8–10
+#: deformable (a refresh 396–640 ns per candidate, a row 17–52 ns; noisy). The decision depends on
+#: the state only, not on timings: a run is reproducible.
 STALE_BUDGET_PER_CANDIDATE = 16.0
 
 _NJ = dict(cache=True, error_model="numpy")
