@@ -4,9 +4,10 @@ stale-bound budget (``prism.contact.engine.STALE_BUDGET_PER_CANDIDATE``).
     python benchmarks/refresh_cost.py [--sizes 16 64 512] [--json FILE]
 
 For each size, rigid and deformable: the settling benchmark's pile of cubes
-(``contact_speed.settling_scene``) settles with stale refreshes switched off
-(``stale_budget = inf``), as the benchmark's warm-up does, and 500 steps more; the contact engine
-of that state (skip bounds grown over the fall) is kept, and the state is refreshed five times
+(``contact_speed.settling_scene``) runs the benchmark's warm-up and 500 steps more with stale
+refreshes switched off (``stale_budget = inf``: the margin alone refreshes, as before the
+stale-bound rule); the contact engine of that state (skip bounds grown over the fall) is kept, and
+the state is refreshed five times
 (the best time is the refresh's cost). The force evaluation (``Simulation.update_forces``, contacts
 and the rigid bodies' reduction) is then timed alternately with the kept engine and the refreshed
 one (best of 4 rounds of 3 × 200 calls each): the time difference over the difference in rows
