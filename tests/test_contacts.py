@@ -443,20 +443,30 @@ def test_collision_conserves_momentum_and_is_symmetric(dt):
     assert abs(r["energy_balance_error"]) < 1e-3 * r["kinetic_energy_before"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the deformable collision does not converge in dt: u_b = 8.92502, 8.92307, 8.92377, 8.92372, "
-    "8.92526, 8.92581 m/s at dt = 1.6, 0.8, 0.4, 0.2, 0.1, 0.05 µs (measured 2026-12-17; within 4.7e-4 "
-    "before the clipped edge–edge contacts): the differences do not shrink, they wander within "
-    "3.1e-4 relative (contacts of the light vertex nodes open and close at discrete steps). Before the vertex–edge crossing rule the first three "
-    "happened to lie within 2e-4, which the old form of this test took for convergence"))
 def test_collision_converges_with_dt():
-    """u_b at dt = 1.6 µs down to 0.05 µs: each halving of dt changes u_b by less than the one
-    before (convergence), and momentum is exact at every dt."""
-    res = [run_collision(dt=dt) for dt in (1.6e-6, 0.8e-6, 0.4e-6, 0.2e-6, 0.1e-6, 0.05e-6)]
+    """The deformable collision's u_b converges once dt resolves the vibration of the light vertex
+    nodes over the whole collision: at dt = 25, 12.5, 6.25, 3.125 ns each halving of dt changes u_b
+    by less than the one before (measured 3.6e-6, 1.4e-6, 5.2e-7 m/s: observed order 1.4), all
+    within 1e-6 relative of the finest (measured 2.2e-7), and momentum is exact at every dt. The
+    automatic dt (1.5 µs) gives u_b within 2e-4 relative of the converged value (measured 9.6e-5).
+
+    Above ~0.1 µs the result is not yet in the asymptotic range and moves by up to 3.7e-4 relative
+    from one dt to the next without shrinking (8.92502, 8.92281, 8.92397, 8.92399, 8.92526 m/s at
+    1.6, 0.8, 0.4, 0.2, 0.1 µs; 8.92581 at 50 ns). That is the onset one expects from the vertex
+    nodes' vibration: it reaches ω ≈ 1e6 rad/s (the Gershgorin bound behind the automatic dt is
+    1.06e6) over the 1.7 ms to separation, ~1,700 rad, and the leapfrog's phase error of (ω dt)²/24 per
+    radian adds up over the collision to 11, 0.7 and 0.2 rad at 0.4, 0.1 and 0.05 µs: until it is a
+    small fraction of a radian, the phase in which the vibrating vertices meet the other cube, and
+    so the contacts they make, changes with every dt. (An earlier form of this test, over
+    1.6–0.05 µs, was a strict xfail for this reason.)"""
+    res = [run_collision(dt=dt) for dt in (25e-9, 12.5e-9, 6.25e-9, 3.125e-9)]
     assert all(r["separated"] for r in res)
     assert all(r["sum_u_error_relative"] < 1e-12 for r in res)
-    diffs = np.abs(np.diff([r["u_b"] for r in res]))
+    u = np.array([r["u_b"] for r in res])
+    diffs = np.abs(np.diff(u))
     assert np.all(diffs[1:] < diffs[:-1])
+    assert np.abs(u - u[-1]).max() < 1e-6 * u[-1]
+    assert abs(run_collision(dt="auto")["u_b"] - u[-1]) < 2e-4 * u[-1]
 
 
 def test_friction_force_continuous_from_face_over_the_edge():

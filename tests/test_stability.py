@@ -9,6 +9,7 @@ default part, ``-m slow`` the long ones.
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.optimize
 from scipy.spatial import ConvexHull
 
 from prism.geometry import build_particle, cube_points, random_rock_points, welded_square_panel
@@ -402,40 +403,92 @@ def cube_stack(rigid, n=10, local_damping=0.2, friction=30.0, restitution=0.3):
     return sb.build()
 
 
-def rest_stack(rigid, seconds=5):
-    """Run the stack; per 0.1 s: the top cube's centre of mass and the kinetic energy."""
-    model, state = cube_stack(rigid)
+def rest_stack(rigid, n=10, seconds=5.0, local_damping=0.2):
+    """Run the stack; every 0.1 s the top cube's centre of mass (and at t = 0) and the kinetic
+    energy; also returns the top cube's mass."""
+    model, state = cube_stack(rigid, n=n, local_damping=local_damping)
     sim = Simulation(model, state, dt="auto")
     top = model.particle_node_indices(model.n_particles - 1)
-    tops, ke = [], []
-    for _ in range(10 * seconds):
+    tops, ke = [sim.centre_of_mass(top)], []
+    for _ in range(int(round(10 * seconds))):
         sim.run(duration=0.1)
         tops.append(sim.centre_of_mass(top))
         ke.append(kinetic(sim))
-    return np.array(tops), np.array(ke)
+    return np.array(tops), np.array(ke), float(model.node_mass[top].sum())
 
 
-RIGID_STACK_CREEP = ("rigid stack creeps: the top cube moves 4.1e-4 m sideways between t = 2 s and 5 s "
-                     "(x = 9.94, 10.60, 10.92, 11.00, 10.96 mm at 1–5 s: slowing down), kinetic energy "
-                     "falls (max 1.2e-3 J in second 2, 1.1e-4 J in the last); dt auto 2.82e-4 s "
-                     "(measured 2026-12-17; 1.8e-4 m before the edge–edge contacts were clipped)")
-DEFORMABLE_STACK_COLLAPSE = ("deformable stack creeps and topples: top cube x = 0.019, 0.068, 0.158, 0.417 m "
-                             "at t = 1, 2, 3, 4 s, fallen by 5 s; kinetic energy 0.2 J in second 2, "
-                             "1.1 kJ in the last; dt auto 2.09e-4 s")
+def p_delta_lean(n, k_theta, mass, pitch=SIDE + 2 * SKIN, offset=1e-3):
+    """Top-block lean [m] in the linear P-delta model of :func:`cube_stack`: n rigid blocks (mass,
+    height ``pitch``), each set ``offset`` further along x than the one below, standing on
+    rotational springs ``k_theta`` [N m/rad] (one per interface, the ground's included) that pivot
+    at the middle of the interface (the overlap of the two faces); no slip, small angles.
+
+    Unknowns: the blocks' tilts φ_k. Block k's bottom centre is b_k = k·offset + pitch·Σ_{j<k} φ_j,
+    its centre x_k = b_k + φ_k·pitch/2; interface k pivots at c_0 = b_0 and c_k = b_k − offset/2,
+    and the weights above it turn it: k_θ (φ_k − φ_{k−1}) = m g Σ_{j≥k} (x_j − c_k)."""
+    g = 9.81
+    A = np.zeros((n, n))
+    rhs = np.zeros(n)
+    below = np.tril(np.ones((n, n)), -1) * pitch          # b_k = k·offset + below[k] @ φ
+    x_of = below + np.eye(n) * pitch / 2                     # x_k = k·offset + x_of[k] @ φ
+    for k in range(n):
+        A[k, k] += k_theta
+        if k:
+            A[k, k - 1] -= k_theta
+        c_shift = 0.0 if k == 0 else -offset / 2             # c_k = b_k + c_shift
+        for j in range(k, n):
+            A[k] -= mass * g * (x_of[j] - below[k])
+            rhs[k] += mass * g * ((j - k) * offset - c_shift)
+    phi = np.linalg.solve(A, rhs)
+    return float(x_of[n - 1] @ phi)
 
 
-@pytest.mark.parametrize("rigid", [
-    pytest.param(True, marks=pytest.mark.xfail(strict=True, reason=RIGID_STACK_CREEP)),
-    pytest.param(False, marks=[pytest.mark.slow, pytest.mark.xfail(strict=True, reason=DEFORMABLE_STACK_COLLAPSE)])],
-    ids=["rigid", "deformable"])
-def test_stack_of_10_cubes_rests_5s_without_creep_or_jitter_growth(rigid):
-    """Ten cubes resting on a pfacet ground (friction 30°, restitution 0.3, local damping 0.2) for 5 s
-    at dt auto: after settling (t ≥ 2 s) the top cube's centre of mass moves less than 1e-4 m, and
-    the kinetic energy in the last second is not above that in the second second."""
-    tops, ke = rest_stack(rigid)
-    assert np.linalg.norm(tops[-1] - tops[19]) < 1e-4
-    assert np.abs(tops[20:] - tops[19]).max() < 1e-4
-    assert ke[-10:].max() <= ke[10:20].max()
+def spread_per_second(tops):
+    """How far the top cube moved within each second (the length of its positions' range)."""
+    s = tops[1:]
+    return np.array([np.linalg.norm(np.ptp(s[10 * w:10 * w + 10], axis=0)) for w in range(len(s) // 10)])
+
+
+@pytest.mark.parametrize("rigid, n, seconds", [(True, 10, 20.0), (False, 5, 10.0)], ids=["rigid10", "deformable5"])
+def test_stack_of_cubes_comes_to_rest_at_its_p_delta_lean(rigid, n, seconds):
+    """Cubes resting on a pfacet ground (friction 30°, restitution 0.3, local damping 0.2), each
+    1 mm further along x (0.5 mm along −y) than the one below: the stack leans further under its
+    own weight (P-delta) and sways about that lean; the sway decays to rest, without creep.
+
+    Checked: the top cube's motion within each second, maximum over blocks of 5 s, falls by at
+    least 4× from block to block (a creep would leave a floor; measured ≥ 7.9× rigid), and the
+    kinetic energy of the last second is below 1e-5 of that of the second second (measured 2.5e-7
+    rigid). The rigid stack's lean at rest (1.748 mm) is an equilibrium, not a drift: within 2 % of
+    the lean reached at local damping 0.7 (1.761 mm, 0.7 % apart; the friction makes the rest state
+    depend a little on the path), and within 15 % of the linear P-delta model
+    (:func:`p_delta_lean`, rigid blocks on rotational springs) with k_θ fitted to a 5-cube stack
+    (measured 4.3e4 N m/rad, 1.61 mm model, 7.9 % below: the one-parameter model lacks the
+    interfaces' shear compliance, and fitted at 3 cubes it gives 1.50 mm; at 0.2 damping the
+    simulated leans of 3, 4, 5, 6, 7 cubes are 0.0102, 0.0347, 0.0895, 0.193, 0.370 mm, the model
+    fitted at 5 cubes 0.0108, 0.0360, -, 0.188, 0.354). The 10-cube rigid stack sways with a
+    period of 1.1 s and its sway decays by ~1.6× per second, so at 2–5 s the top cube still swings
+    by 0.3–0.8 mm, which the 5 s form of this test (a strict xfail) took for creep.
+
+    The deformable stack runs with 5 cubes: its interfaces turn ~5× more easily (k_θ ≈ 8e3 N m/rad
+    fitted at 3 cubes), and 10 deformable cubes are past their P-delta limit (the linear model's
+    critical height lies between 10 and 11 cubes; simulated leans of 2, 3, 5, 6, 7, 8, 9 cubes:
+    0.0095, 0.059, 0.58, 1.4, 3.2, 7.5, ~23 mm, growing faster than the linear model, and the
+    10-cube stack topples also at local damping 0.7: a static instability, not a dynamic one). Its
+    lean (0.62 mm) is not compared with the model: the cubes' own shear is not in it."""
+    tops, ke, _ = rest_stack(rigid, n=n, seconds=seconds)
+    spread = spread_per_second(tops)
+    blocks = spread.reshape(-1, 5).max(axis=1)
+    assert len(blocks) >= 2
+    assert np.all(blocks[1:] < blocks[:-1] / 4), blocks
+    assert ke[-10:].max() < 1e-5 * ke[10:20].max()
+    if rigid:
+        lean = tops[-1, 0] - tops[0, 0]
+        tops_damped, _, _ = rest_stack(rigid, n=n, seconds=10.0, local_damping=0.7)
+        assert lean == pytest.approx(tops_damped[-1, 0] - tops_damped[0, 0], rel=0.02)
+        tops5, _, mass = rest_stack(rigid, n=5, seconds=8.0)
+        lean5 = tops5[-1, 0] - tops5[0, 0]
+        k_theta = scipy.optimize.brentq(lambda k: p_delta_lean(5, k, mass) - lean5, 1e3, 1e9)
+        assert lean == pytest.approx(p_delta_lean(n, k_theta, mass), rel=0.15)
 
 
 ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1) gains energy: balance "
