@@ -1,12 +1,20 @@
 """Contact speed: the collision scene, and n deformable PRISM cubes settling into a pfacet box.
 
-    python benchmarks/contact_speed.py [--quick] [--sizes 8 64 512 4096] [--json FILE]
+    python benchmarks/contact_speed.py [--quick] [--rigid] [--sizes 8 64 512 4096] [--window WARM STEPS]
+                                       [--json FILE]
 
-Settling (``--rigid``: rigid cubes): n cubes (side 0.1 m, 2500 kg/m^3, E = 1e9 Pa, r = 5 mm, friction 30 deg, restitution 0.5,
-local damping 0.2) stacked in columns 0.5 mm apart inside a box of five fixed pfacet walls fall under
-gravity; after a warm-up that brings the stack into contact, a fixed number of steps is timed (best
-of 2). Reported: body-steps/s, touching contacts, contact-steps/s, candidate pairs per touching
-contact, bytes per body (model + state + contact arrays) and the cost growth exponent in n.
+Settling (``--rigid``: rigid cubes): n cubes (side 0.1 m, 2500 kg/m^3, E = 1e9 Pa, r = 5 mm,
+friction 30 deg, restitution 0.5, local damping 0.2) stacked in columns 0.5 mm apart inside a box of
+five fixed pfacet walls fall under gravity; after a warm-up that brings the stack into contact, a
+fixed number of steps is timed (best of 2 consecutive runs). By default both the warm-up and the
+timed run are ``settling_steps(n)`` steps (at least 200 for the warm-up): fewer for larger n, so the
+piles are timed in different states (the 64 pile long settled, the 4096 one still settling).
+``--window WARM STEPS`` times every size over the same steps instead (the 64, 512 and 4096 piles are
+4 layers deep, the 512 one's top layer partly filled, so the same window is about the same physical
+state; best of min(10, max(2, 4096 // n)) runs from a new scene each): the fair measure of how the
+cost per body-step grows with n. Reported: body-steps/s,
+touching contacts, contact-steps/s, candidate pairs per touching contact, bytes per body (model +
+state + contact arrays), the cost growth exponent in n and the cost per body-step over that at 64.
 """
 from __future__ import annotations
 
@@ -74,18 +82,23 @@ def settling_steps(n: int, quick: bool = False) -> int:
     return max(20, int((2000 if quick else 4000) * 8 / max(n, 8) ** 0.5))
 
 
-def bench_settling(n, steps, warm, rigid=False):
-    t0 = time.perf_counter()
-    model, state = settling_scene(n, rigid=rigid)
-    sim = Simulation(model, state, dt="auto")
-    setup = time.perf_counter() - t0
-    sim.run(n_steps=warm, chunk=warm)
+def bench_settling(n, steps, warm, rigid=False, fresh_runs=None):
+    """Time ``steps`` steps after ``warm`` steps of warm-up: best of two consecutive windows, or with
+    ``fresh_runs`` = k, best of k runs of the same window, each from a new scene (the scene is
+    deterministic: the same state each time; for small n, whose window lasts a fraction of a second,
+    one scheduler hiccup would otherwise decide the figure)."""
     best = np.inf
-    for _ in range(2):
-        refreshes = sim.contacts.refreshes
-        t = time.perf_counter()
-        sim.run(n_steps=steps, chunk=steps)
-        best = min(best, time.perf_counter() - t)
+    for k in range(fresh_runs or 1):
+        t0 = time.perf_counter()
+        model, state = settling_scene(n, rigid=rigid)
+        sim = Simulation(model, state, dt="auto")
+        setup = time.perf_counter() - t0
+        sim.run(n_steps=warm, chunk=warm) if warm else None
+        for _ in range(1 if fresh_runs else 2):
+            refreshes = sim.contacts.refreshes
+            t = time.perf_counter()
+            sim.run(n_steps=steps, chunk=steps)
+            best = min(best, time.perf_counter() - t)
     c = sim.contacts
     touching = int(sim.bond_energy[5])
     contact_bytes = sum(a.nbytes for a in c.kernel_args() if isinstance(a, np.ndarray)) + c.pairs.nbytes
@@ -108,7 +121,11 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="*", default=None)
     ap.add_argument("--json", default=None)
     ap.add_argument("--rigid", action="store_true", help="rigid cubes in the settling runs")
+    ap.add_argument("--window", type=int, nargs=2, metavar=("WARM", "STEPS"), default=None,
+                    help="the same warm-up and timed steps for every size (default: fewer for larger n)")
     a = ap.parse_args(argv)
+    if a.window is not None and (a.window[0] < 0 or a.window[1] < 1):
+        ap.error("--window needs WARM >= 0 and STEPS >= 1")
     sizes = a.sizes or ([8, 64, 512] if a.quick else [8, 64, 512, 4096])
     # collision scene (a first run compiles the kernels; the second is timed)
     run_collision(dt="auto")
@@ -119,8 +136,15 @@ def main(argv=None):
           f"steps/s (dt {r['dt']:.3g} s)")
     rows = []
     for n in sizes:
-        steps = settling_steps(n, a.quick)
-        row = bench_settling(n, steps, warm=max(200, steps), rigid=a.rigid)
+        if a.window is None:
+            steps = settling_steps(n, a.quick)
+            warm = max(200, steps)
+        else:
+            warm, steps = a.window
+        fresh = None if a.window is None else min(10, max(2, 4096 // n))
+        row = bench_settling(n, steps, warm=warm, rigid=a.rigid, fresh_runs=fresh)
+        row["fresh_runs"] = fresh
+        row["warm_up_steps"] = warm
         rows.append(row)
         print(f"  n = {n}: {row['body_steps_per_s']:,.0f} body-steps/s, {row['touching_contacts']} contacts",
               flush=True)
@@ -132,8 +156,16 @@ def main(argv=None):
                        ("body_steps_per_s", "body-steps/s", ",.0f"), ("contact_steps_per_s", "contact-steps/s", ",.0f"),
                        ("ns_per_body_step", "ns/body-step", ".0f"), ("bytes_per_body", "bytes/body", ".0f")]))
     print(f"cost per step grows as n^{growth:.3f}" if growth is not None else "")
+    base = [r for r in rows if r["n_cubes"] == 64]
+    for r in rows:
+        r["cost_per_body_step_over_64"] = r["ns_per_body_step"] / base[0]["ns_per_body_step"] if base else None
+    if base and rows[-1]["n_cubes"] > 64:
+        print(f"cost per body-step at n = {rows[-1]['n_cubes']}: {rows[-1]['cost_per_body_step_over_64']:.2f} x "
+              f"that at n = 64 (target 1.5 x; "
+              + ("the same window for every size)" if a.window else "each size in its own window, see --window)"))
     out = write("contact_speed_rigid" if a.rigid else "contact_speed",
                 {"collision": coll, "settling": rows, "cost_growth_exponent": growth, "rigid": a.rigid,
+                                  "window": a.window,
                                   "targets": {"body_steps_per_s_at_512": 250_000,
                                               "cost_per_body_step_4096_over_64": 1.5}}, a.json)
     print(f"written {out}")

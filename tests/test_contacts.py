@@ -671,6 +671,34 @@ def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
     assert np.abs(plain.state.vel - fresh.state.vel).max() <= 1e-12
 
 
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
+def test_parallel_candidate_pass_gives_the_serial_result_to_the_bit(rigid):
+    """The kernel's candidate pass (the narrowphase of every candidate that cannot be skipped) runs
+    in parallel chunks of candidate blocks for large scenes (ContactEngine.parallel_min_candidates,
+    geometry_chunks). Forced on with 3 chunks (uneven on 2 threads) and off, the 16 falling cubes of
+    the settling benchmark end in the same state to the bit, with the same touching contacts and
+    rows evaluated: the chunks write disjoint rows and count in integers."""
+    from benchmarks.contact_speed import settling_scene
+    runs = []
+    for parallel in (False, True):
+        model, state = settling_scene(16, rigid=rigid)
+        sim = Simulation(model, state, dt="auto")
+        eng = sim.contacts
+        eng.parallel_min_candidates = 0 if parallel else np.inf
+        eng.geometry_chunks = 3
+        for _ in range(30):
+            sim.run(n_steps=100)
+        assert len(eng.geometry_counts) == (3 if parallel else 1)
+        assert eng.geometry_counts.sum(axis=0)[0] == eng.stale[3] or not parallel
+        runs.append((sim.state.pos.copy(), sim.state.vel.copy(), sim.state.angmom.copy(), sim.bond_energy[5],
+                     eng.stale[3], eng.refreshes))
+    (p0, v0, l0, t0, r0, n0), (p1, v1, l1, t1, r1, n1) = runs
+    assert t0 >= 40 and (t0, r0, n0) == (t1, r1, n1)
+    np.testing.assert_array_equal(p0, p1)
+    np.testing.assert_array_equal(v0, v1)
+    np.testing.assert_array_equal(l0, l1)
+
+
 def test_each_step_reads_surface_frames_computed_at_that_step():
     """The law computes the surface frames only for the bodies of the blocks it visits
     (prism.contact.law.contact_forces): after every step of a falling pile of deformable and rigid

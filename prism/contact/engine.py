@@ -11,6 +11,7 @@ have a zero friction angle skips the shear history.
 from __future__ import annotations
 
 import numpy as np
+import numba
 from numba import njit
 
 from ..model import FIX_TRANSLATION, Model
@@ -35,6 +36,12 @@ __all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE"]
 #: deformable (a refresh 396–640 ns per candidate, a row 17–52 ns; noisy). The decision depends on
 #: the state only, not on timings: a run is reproducible.
 STALE_BUDGET_PER_CANDIDATE = 16.0
+
+#: the kernel's candidate pass (the narrowphase) runs in parallel, one chunk of candidate blocks per
+#: Numba thread (``NUMBA_NUM_THREADS``; 1 runs it serially), from this many candidates on; below it
+#: the parallel region's start costs more than it saves. The result is the same to the bit either way
+#: (each block writes only its own rows). Measured on 2 cores (in-process A/B, 2026-12-17): see README
+PARALLEL_GEOMETRY_MIN_CANDIDATES = 20_000
 
 _NJ = dict(cache=True, error_model="numpy")
 _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see prism.contact.law
@@ -212,6 +219,12 @@ class ContactEngine:
         self.stale_refreshes = 0            # of which set off by stale skip bounds (see the kernel)
         self._stale_budget = STALE_BUDGET_PER_CANDIDATE
         self.stale = np.array([-1.0, 0.0, np.inf, 0.0])
+        # the kernel's candidate pass: geometry_chunks parallel chunks from parallel_min_candidates
+        # candidates on, else one (serial); geometry_counts holds each chunk's (rows evaluated, rows
+        # touching)
+        self.parallel_min_candidates = PARALLEL_GEOMETRY_MIN_CANDIDATES
+        self.geometry_chunks = max(1, numba.config.NUMBA_NUM_THREADS)
+        self.geometry_counts = np.zeros((1, 2), dtype=np.int64)
         self.refresh(pos, quat)
 
     def _alloc(self, cap):
@@ -364,6 +377,9 @@ class ContactEngine:
     def kernel_args(self):
         """The arrays the compiled loop needs, in the order of leapfrog.contact_args."""
         t = self.topology
+        chunks = max(1, int(self.geometry_chunks)) if self.n_cand >= self.parallel_min_candidates else 1
+        if len(self.geometry_counts) != chunks:
+            self.geometry_counts = np.zeros((chunks, 2), dtype=np.int64)
         return (self.node_radius, t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.edge_nodes, t.edge_radius,
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
                 self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
@@ -372,7 +388,7 @@ class ContactEngine:
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
                 t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
-                self.edge_inward_body, self.face_normal_body, self.stale)
+                self.edge_inward_body, self.face_normal_body, self.stale, self.geometry_counts)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

@@ -46,7 +46,8 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+import numpy as np
+from numba import njit, prange
 
 from ..geometry.rotation import angular_velocity_xyz
 from .narrowphase import ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
@@ -344,6 +345,74 @@ def _block_bound(body_disp, A, B):
 
 
 @njit(**_NJ_NO_NRT)
+def _geometry_range(k0, k1, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                    edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                    edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
+                    c_skip0, blk_ptr, blk_min, blk_live):
+    """Pass 1 of :func:`contact_forces` over the blocks k0 … k1 − 1: the geometry of every candidate
+    that cannot be skipped; returns (rows evaluated, rows touching)."""
+    n_touch = 0
+    n_eval = 0
+    for k in range(k0, k1):
+        c0 = blk_ptr[k]
+        c1 = blk_ptr[k + 1]
+        A = cand[c0, 3]
+        B = cand[c0, 4]
+        lim = _block_bound(body_disp, A, B)
+        if blk_min[k] > lim:
+            # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
+            # are cleared once, when it stops being live)
+            if blk_live[k]:
+                for c in range(c0, c1):
+                    c_overlap[c] = 0.0
+                blk_live[k] = 0
+            continue
+        blk_live[k] = 1
+        # the feature test below can skip a row only if its reach, at least the two bodies' smallest
+        # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
+        feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
+        for c in range(c0, c1):
+            if c_skip0[c] > lim:
+                c_overlap[c] = 0.0
+                continue
+            if feature_test:
+                kind = cand[c, 0]
+                reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                         + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
+                if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                    c_overlap[c] = 0.0
+                    continue
+            n_eval += 1
+            n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                                           vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                           edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                                           face_normal, c_nodes, c_w, c_geo, c_overlap)
+    return n_eval, n_touch
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _geometry_pass(n_chunks, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                   edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                   edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
+                   c_skip0, blk_ptr, blk_min, blk_live, counts):
+    """Pass 1 of :func:`contact_forces` in ``n_chunks`` parallel chunks of blocks (split at the
+    rows, so that each holds about as many candidates); chunk ch leaves its (rows evaluated, rows
+    touching) in ``counts[ch]``. Each block writes only its own rows and flag, and the counts are
+    integers: the result does not depend on the number of threads."""
+    nb = blk_ptr.shape[0] - 1
+    n = blk_ptr[nb]
+    for ch in prange(n_chunks):
+        k0 = np.searchsorted(blk_ptr[:nb], (n * ch) // n_chunks)
+        k1 = np.searchsorted(blk_ptr[:nb], (n * (ch + 1)) // n_chunks) if ch + 1 < n_chunks else nb
+        e, h = _geometry_range(k0, k1, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge,
+                               vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
+                               face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_overlap, c_nodes,
+                               c_w, c_geo, c_gap0, node_disp, body_disp, c_skip0, blk_ptr, blk_min, blk_live)
+        counts[ch, 0] = e
+        counts[ch, 1] = h
+
+
+@njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
@@ -352,7 +421,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
-                   rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale):
+                   rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
+                   geometry_counts):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -401,6 +471,12 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     the skip bounds grow with every node's displacement since the last refresh, also where the
     bodies have long stopped (a pile that settled after falling), and the time loop refreshes when
     the excess reaches the budget (:data:`prism.contact.engine.STALE_BUDGET_PER_CANDIDATE`).
+
+    Pass 1, the candidates' geometry, runs in ``geometry_counts.shape[0]`` parallel chunks of blocks
+    if that is above 1 (Numba's threads; the engine chooses one chunk per ``NUMBA_NUM_THREADS``
+    from :data:`prism.contact.engine.PARALLEL_GEOMETRY_MIN_CANDIDATES` candidates on): each block
+    writes only its own rows, so the result is the same to the bit with any number of chunks.
+    Passes 2 and 3 (the history hand-over and the forces) add into shared nodes and stay serial.
     """
     for b in range(body_disp.shape[0]):
         body_disp[b, 0] = 0.0
@@ -472,43 +548,25 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = angular_velocity_xyz(
             q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2], inertia[j, 0], inertia[j, 1],
             inertia[j, 2])
-    # pass 1: geometry of every candidate that cannot be skipped
-    n_touch = 0
-    n_eval = 0
-    for k in range(blk_ptr.shape[0] - 1):
-        c0 = blk_ptr[k]
-        c1 = blk_ptr[k + 1]
-        A = cand[c0, 3]
-        B = cand[c0, 4]
-        lim = _block_bound(body_disp, A, B)
-        if blk_min[k] > lim:
-            # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
-            # are cleared once, when it stops being live)
-            if blk_live[k]:
-                for c in range(c0, c1):
-                    c_overlap[c] = 0.0
-                blk_live[k] = 0
-            continue
-        blk_live[k] = 1
-        # the feature test below can skip a row only if its reach, at least the two bodies' smallest
-        # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
-        feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
-        for c in range(c0, c1):
-            if c_skip0[c] > lim:
-                c_overlap[c] = 0.0
-                continue
-            if feature_test:
-                kind = cand[c, 0]
-                reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                         + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
-                if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
-                    c_overlap[c] = 0.0
-                    continue
-            n_eval += 1
-            n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                                           vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
-                                           edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                                           face_normal, c_nodes, c_w, c_geo, c_overlap)
+    # pass 1: geometry of every candidate that cannot be skipped (in parallel over the candidates'
+    # blocks: each block writes only its own rows and flag)
+    n_chunks = geometry_counts.shape[0]
+    if n_chunks > 1:
+        _geometry_pass(n_chunks, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                       edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                       edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
+                       c_skip0, blk_ptr, blk_min, blk_live, geometry_counts)
+        n_eval = 0
+        n_touch = 0
+        for ch in range(n_chunks):
+            n_eval += geometry_counts[ch, 0]
+            n_touch += geometry_counts[ch, 1]
+    else:
+        n_eval, n_touch = _geometry_range(0, blk_ptr.shape[0] - 1, pos, node_radius, vert_node, vert_nbr_ptr,
+                                          vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                          face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
+                                          face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp,
+                                          body_disp, c_skip0, blk_ptr, blk_min, blk_live)
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
     if stale[0] < 0.0:
         stale[0] = n_eval
