@@ -22,7 +22,7 @@ from .narrowphase import rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
-__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE"]
+__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_GEOMETRY_MIN_CANDIDATES"]
 
 #: a refresh also runs when the skip bounds have grown stale: the contact kernel skips a candidate by
 #: bounds on its nodes' displacements since the last refresh, and these keep growing after the bodies
