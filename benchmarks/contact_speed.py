@@ -12,9 +12,9 @@ piles are timed in different states (the 64 pile long settled, the 4096 one stil
 ``--window WARM STEPS`` times every size over the same steps instead (the 64, 512 and 4096 piles are
 4 layers deep, the 512 one's top layer partly filled, so the same window is about the same physical
 state; best of min(10, max(2, 4096 // n)) runs from a new scene each): the fair measure of how the
-cost per body-step grows with n. Reported: body-steps/s,
-touching contacts, contact-steps/s, candidate pairs per touching contact, bytes per body (model +
-state + contact arrays), the cost growth exponent in n and the cost per body-step over that at 64.
+cost per body-step grows with n. Reported: body-steps/s, touching contacts, contact-steps/s,
+candidate pairs per touching contact, bytes per body (model + state + contact arrays), the cost
+growth exponent in n and the cost per body-step over that at 64.
 """
 from __future__ import annotations
 
@@ -88,12 +88,13 @@ def bench_settling(n, steps, warm, rigid=False, fresh_runs=None):
     deterministic: the same state each time; for small n, whose window lasts a fraction of a second,
     one scheduler hiccup would otherwise decide the figure)."""
     best = np.inf
-    for k in range(fresh_runs or 1):
+    for _ in range(fresh_runs or 1):
         t0 = time.perf_counter()
         model, state = settling_scene(n, rigid=rigid)
         sim = Simulation(model, state, dt="auto")
         setup = time.perf_counter() - t0
-        sim.run(n_steps=warm, chunk=warm) if warm else None
+        if warm:
+            sim.run(n_steps=warm, chunk=warm)
         for _ in range(1 if fresh_runs else 2):
             refreshes = sim.contacts.refreshes
             t = time.perf_counter()
