@@ -11,7 +11,9 @@ perf, so the script writes one (``/tmp/perf-PID.map``) from the object code in N
 ``advance`` and ``compute_forces`` (``nm`` gives each function's offset and size; the loaded
 address of the cached library's entry point gives the base). That reads a private part of Numba
 (its cache files and code library), so it may need adjusting with a Numba upgrade; functions
-inlined into a caller are counted as the caller. Needs ``perf`` and ``nm`` (binutils) and
+inlined into a caller are counted as the caller. perf samples every thread of the process: with the parallel
+candidate pass (from 20,000 candidates) the shares are of both threads' samples, and the worker
+thread's spin-wait in the OpenMP runtime between parallel regions shows as unattributed code. Needs ``perf`` and ``nm`` (binutils) and
 ``kernel.perf_event_paranoid`` ≤ 2. Prints a table and writes JSON.
 """
 from __future__ import annotations
@@ -39,16 +41,21 @@ from prism.integrate import leapfrog  # noqa: E402
 from prism.simulation import Simulation  # noqa: E402
 
 def _short(symbol: str) -> str:
-    """``prism.contact.law.contact_forces`` from a Numba-mangled symbol (best effort)."""
-    m = re.match(r"_ZN((?:\d+[A-Za-z_][A-Za-z0-9_]*?)+)B\d", symbol)
-    if not m:
+    """``prism.contact.law.contact_forces`` from a Numba-mangled symbol (best effort). A plain scan of
+    the length-prefixed parts: a regular expression with nested repetition backtracked for minutes on
+    the long symbols of a parallel (parfor) function."""
+    if not symbol.startswith("_ZN"):
         return symbol[:60]
-    parts, s = [], m.group(1)
-    while s:
-        k = re.match(r"\d+", s)
-        n = int(k.group())
-        parts.append(s[k.end():k.end() + n])
-        s = s[k.end() + n:]
+    parts, i = [], 3
+    while i < len(symbol) and symbol[i].isdigit():
+        j = i
+        while j < len(symbol) and symbol[j].isdigit():
+            j += 1
+        n = int(symbol[i:j])
+        parts.append(symbol[j:j + n])
+        i = j + n
+    if not parts or not symbol[i:i + 1] == "B" or not symbol[i + 1:i + 2].isdigit():
+        return symbol[:60]
     return ".".join(parts)
 
 
