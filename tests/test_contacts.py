@@ -674,8 +674,8 @@ def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
 @pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
 def test_parallel_candidate_pass_gives_the_serial_result_to_the_bit(rigid):
     """The kernel's candidate pass (the narrowphase of every candidate that cannot be skipped) runs
-    in parallel chunks of candidate blocks for large scenes (ContactEngine.parallel_min_candidates,
-    geometry_chunks). Forced on with 3 chunks (uneven on 2 threads) and off, the 16 falling cubes of
+    in parallel chunks of candidate blocks for large scenes when asked (opt-in:
+    ContactEngine.geometry_chunks > 1, from parallel_min_candidates candidates on). Forced on with 3 chunks (uneven on 2 threads) and off, the 16 falling cubes of
     the settling benchmark end in the same state to the bit, with the same touching contacts and
     rows evaluated: the chunks write disjoint rows and count in integers."""
     from benchmarks.contact_speed import settling_scene

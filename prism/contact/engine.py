@@ -11,7 +11,6 @@ have a zero friction angle skips the shear history.
 from __future__ import annotations
 
 import numpy as np
-import numba
 from numba import njit
 
 from ..model import FIX_TRANSLATION, Model
@@ -37,10 +36,11 @@ __all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_GEOMETRY_MIN
 #: the state only, not on timings: a run is reproducible.
 STALE_BUDGET_PER_CANDIDATE = 16.0
 
-#: the kernel's candidate pass (the narrowphase) runs in parallel, one chunk of candidate blocks per
-#: Numba thread (``NUMBA_NUM_THREADS``; 1 runs it serially), from this many candidates on; below it
-#: the parallel region's start costs more than it saves. The result is the same to the bit either way
-#: (each block writes only its own rows). Measured on 2 cores (in-process A/B, 2026-12-17): see README
+#: with ``ContactEngine.geometry_chunks`` > 1 (opt-in; default 1, serial) the kernel's candidate pass
+#: (the narrowphase) runs in that many parallel chunks of candidate blocks (Numba's threads) from
+#: this many candidates on; below it the parallel region's start costs more than it saves. The result
+#: is the same to the bit either way (each block writes only its own rows). Off by default: on the
+#: shared 2-vCPU machine it won only while the second vCPU was free (README, "Parallel candidate pass")
 PARALLEL_GEOMETRY_MIN_CANDIDATES = 20_000
 
 _NJ = dict(cache=True, error_model="numpy")
@@ -219,11 +219,11 @@ class ContactEngine:
         self.stale_refreshes = 0            # of which set off by stale skip bounds (see the kernel)
         self._stale_budget = STALE_BUDGET_PER_CANDIDATE
         self.stale = np.array([-1.0, 0.0, np.inf, 0.0])
-        # the kernel's candidate pass: geometry_chunks parallel chunks from parallel_min_candidates
-        # candidates on, else one (serial); geometry_counts holds each chunk's (rows evaluated, rows
-        # touching)
+        # the kernel's candidate pass: geometry_chunks parallel chunks (opt-in, e.g. one per Numba
+        # thread, numba.config.NUMBA_NUM_THREADS) from parallel_min_candidates candidates on, else one
+        # (serial); geometry_counts holds each chunk's (rows evaluated, rows touching)
         self.parallel_min_candidates = PARALLEL_GEOMETRY_MIN_CANDIDATES
-        self.geometry_chunks = max(1, numba.config.NUMBA_NUM_THREADS)
+        self.geometry_chunks = 1
         self.geometry_counts = np.zeros((1, 2), dtype=np.int64)
         self.refresh(pos, quat)
 

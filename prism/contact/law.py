@@ -473,8 +473,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     the excess reaches the budget (:data:`prism.contact.engine.STALE_BUDGET_PER_CANDIDATE`).
 
     Pass 1, the candidates' geometry, runs in ``geometry_counts.shape[0]`` parallel chunks of blocks
-    if that is above 1 (Numba's threads; the engine chooses one chunk per ``NUMBA_NUM_THREADS``
-    from :data:`prism.contact.engine.PARALLEL_GEOMETRY_MIN_CANDIDATES` candidates on): each block
+    if that is above 1 (Numba's threads; opt-in, ``ContactEngine.geometry_chunks``, used from
+    :data:`prism.contact.engine.PARALLEL_GEOMETRY_MIN_CANDIDATES` candidates on): each block
     writes only its own rows, so the result is the same to the bit with any number of chunks.
     Passes 2 and 3 (the history hand-over and the forces) add into shared nodes and stay serial.
     """
