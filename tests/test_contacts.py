@@ -674,10 +674,10 @@ def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
 @pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
 def test_parallel_candidate_pass_gives_the_serial_result_to_the_bit(rigid):
     """The kernel's candidate pass (the narrowphase of every candidate that cannot be skipped) runs
-    in parallel chunks of candidate blocks for large scenes when asked (opt-in:
-    ContactEngine.geometry_chunks > 1, from parallel_min_candidates candidates on). Forced on with 3 chunks (uneven on 2 threads) and off, the 16 falling cubes of
-    the settling benchmark end in the same state to the bit, with the same touching contacts and
-    rows evaluated: the chunks write disjoint rows and count in integers."""
+    in parallel chunks of candidate blocks when asked (opt-in: ContactEngine.geometry_chunks > 1,
+    from parallel_min_candidates candidates on). Forced on with 3 chunks (uneven on 2 threads) and
+    off, the 16 falling cubes of the settling benchmark end in the same state to the bit, with the
+    same touching contacts and rows evaluated: the chunks write disjoint rows and count in integers."""
     from benchmarks.contact_speed import settling_scene
     runs = []
     for parallel in (False, True):
@@ -689,7 +689,8 @@ def test_parallel_candidate_pass_gives_the_serial_result_to_the_bit(rigid):
         for _ in range(30):
             sim.run(n_steps=100)
         assert len(eng.geometry_counts) == (3 if parallel else 1)
-        assert eng.geometry_counts.sum(axis=0)[0] == eng.stale[3] or not parallel
+        if parallel:        # the chunks' counts add up to the rows the step evaluated
+            assert eng.geometry_counts[:, 0].sum() == eng.stale[3]
         runs.append((sim.state.pos.copy(), sim.state.vel.copy(), sim.state.angmom.copy(), sim.bond_energy[5],
                      eng.stale[3], eng.refreshes))
     (p0, v0, l0, t0, r0, n0), (p1, v1, l1, t1, r1, n1) = runs
