@@ -18,6 +18,7 @@ percentile of the rounds estimate the undisturbed speed. Prints and writes the p
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib
 import shutil
 import sys
@@ -38,9 +39,16 @@ def load_tree(tree: str, tag: str, where: Path):
     if not (src / "__init__.py").is_file():
         raise SystemExit(f"{tree}: no prism package there")
     dst = where / f"prism_{tag}"
-    if dst.exists():
-        shutil.rmtree(dst)
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.nbi", "*.nbc", "*.pyc", "__pycache__"))
+    digest = hashlib.sha1(b"".join(f.relative_to(src).as_posix().encode() + b"\0" + f.read_bytes()
+                                   for f in sorted(src.rglob("*.py")))).hexdigest()
+    stamp = dst / ".source_sha1"
+    if not (stamp.is_file() and stamp.read_text() == digest):
+        # a new copy (and a new compile); the same sources in the same --workdir keep their copy
+        # and its Numba cache
+        if dst.exists():
+            shutil.rmtree(dst)
+        shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.nbi", "*.nbc", "*.pyc", "__pycache__"))
+        stamp.write_text(digest)
     if str(where) not in sys.path:
         sys.path.insert(0, str(where))
     return importlib.import_module(f"prism_{tag}")
@@ -54,7 +62,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rigid", action="store_true", help="rigid cubes (default deformable)")
     ap.add_argument("--rounds", type=int, default=150)
     ap.add_argument("--steps", type=int, default=100, help="steps per round and version")
-    ap.add_argument("--workdir", default=None, help="where the copies go (default: a new temporary directory)")
+    ap.add_argument("--workdir", default=None,
+                    help="where the copies go (default: a new temporary directory); a copy whose sources have "
+                         "not changed is kept there with its Numba cache")
     ap.add_argument("--json", default=None, help="output JSON (default benchmarks/results/ab_trees.json)")
     a = ap.parse_args(argv)
     if a.rounds < 1 or a.steps < 1:

@@ -49,9 +49,9 @@ _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see pri
 
 @njit(**_NJ_NO_NRT)
 def _physics_all(n, cand, vert_node, edge_nodes, edge_radius, face_nodes, node_radius, node_material,
-                 young, shear_ratio, friction, restitution, body_mass, kn, ks, mu, cn):
+                 young, shear_ratio, friction, restitution, body_mass, phys):
     for c in range(n):
-        kn[c], ks[c], mu[c], cn[c] = contact_physics(
+        phys[c, 0], phys[c, 1], phys[c, 2], phys[c, 3] = contact_physics(
             cand[c, 0], cand[c, 1], cand[c, 2], vert_node, edge_nodes, edge_radius, face_nodes,
             node_radius, node_material, young, shear_ratio, friction, restitution, body_mass,
             cand[c, 3], cand[c, 4])
@@ -229,10 +229,9 @@ class ContactEngine:
 
     def _alloc(self, cap):
         self.cand = np.zeros((cap, 5), dtype=np.int64)
-        self.kn = np.zeros(cap)
-        self.ks = np.zeros(cap)
-        self.mu = np.zeros(cap)
-        self.cn = np.zeros(cap)          # damping ratio ζ of each candidate
+        # contact physics of each candidate, one row each (kn, ks, tan φ, damping ratio ζ): the
+        # kernel reads the four together, from one cache line instead of four
+        self.phys = np.zeros((cap, 4))
         self.shear = np.zeros((cap, 3))
         self.active = np.zeros(cap, dtype=np.uint8)
         self.point = np.zeros((cap, 3))
@@ -243,6 +242,26 @@ class ContactEngine:
         self.geo = np.zeros((cap, 9))      # normal, contact point, weight, clip slots (narrowphase)
         self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
         self.skip0 = np.zeros(cap)         # max(gap0, region slack): the bodies' skip distance
+
+    @property
+    def kn(self) -> np.ndarray:
+        """Normal stiffness of each candidate [N/m] (a view of ``phys``)."""
+        return self.phys[:, 0]
+
+    @property
+    def ks(self) -> np.ndarray:
+        """Tangential stiffness of each candidate [N/m] (a view of ``phys``)."""
+        return self.phys[:, 1]
+
+    @property
+    def mu(self) -> np.ndarray:
+        """Friction coefficient tan φ of each candidate (a view of ``phys``)."""
+        return self.phys[:, 2]
+
+    @property
+    def cn(self) -> np.ndarray:
+        """Damping ratio ζ of each candidate (a view of ``phys``)."""
+        return self.phys[:, 3]
 
     @property
     def stale_budget(self) -> float:
@@ -328,7 +347,7 @@ class ContactEngine:
         self.n_cand = n
         _physics_all(n, new_cand, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, self.node_radius,
                      self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
-                     self.mat_restitution, t.body_mass, self.kn, self.ks, self.mu, self.cn)
+                     self.mat_restitution, t.body_mass, self.phys)
         self.ref_pos[:] = pos
         self.refreshes += 1
         if self.stale[1] > self.stale[2]:
@@ -382,7 +401,7 @@ class ContactEngine:
             self.geometry_counts = np.zeros((chunks, 2), dtype=np.int64)
         return (self.node_radius, t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.edge_nodes, t.edge_radius,
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
-                self.cand, self.kn, self.ks, self.mu, self.cn, self.shear, self.active, self.point,
+                self.cand, self.phys, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,

@@ -183,7 +183,7 @@ def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert
 
 @njit(**_NJ_NO_NRT)
 def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes, edge_radius,
-                   edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_fn, c_nodes, c_w,
+                   edge_inward, cand, c_phys, c_shear, c_active, c_point, c_fn, c_nodes, c_w,
                    c_geo, inv_mass, node_master, dt, friction, force, torque, acc, node_omega):
     """Force and moments of touching candidate c (overlap ``ov``) onto its nodes; returns ``energy``
     plus its elastic energy (added in the order of the former inline body, bit for bit). Out of
@@ -194,7 +194,7 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
     nb = c_nodes[c, 3:6]
     wa = c_w[c, 0:3]
     wb = c_w[c, 3:6]
-    kn = c_kn[c]
+    kn = c_phys[c, 0]
     fn_el = kn * ov
     fn = fn_el
     fsx = 0.0
@@ -209,19 +209,19 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
         # released, its energy counted as dissipated like that of a contact that ends
         fn = wt * fn_el
         energy += wt * 0.5 * kn * ov * ov
-        if c_ks[c] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
-            acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+        if c_phys[c, 1] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
+            acc[1] += 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_phys[c, 1]
             c_shear[c, 0] = 0.0
             c_shear[c, 1] = 0.0
             c_shear[c, 2] = 0.0
-    elif friction or c_cn[c] > 0.0:
+    elif friction or c_phys[c, 3] > 0.0:
         vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
                                         node_master, node_omega)
         vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
                                         node_master, node_omega)
         rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
         vn = rvx * nx + rvy * ny + rvz * nz
-        if c_cn[c] > 0.0:
+        if c_phys[c, 3] > 0.0:
             # effective mass of the contact point: 1/m = Σ_sides Σ_k w_k² / m_k
             im = 0.0
             for k in range(3):
@@ -229,13 +229,13 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
                     im += wa[k] * wa[k] * inv_mass[na[k]]
                 if nb[k] >= 0:
                     im += wb[k] * wb[k] * inv_mass[nb[k]]
-            cn = 2.0 * c_cn[c] * math.sqrt(kn / im) if im > 0.0 else 0.0
+            cn = 2.0 * c_phys[c, 3] * math.sqrt(kn / im) if im > 0.0 else 0.0
             fn = fn_el - cn * vn
             if fn < 0.0:
                 fn = 0.0
             acc[1] -= (fn - fn_el) * vn * dt
-        if friction and c_mu[c] > 0.0:
-            ks = c_ks[c]
+        if friction and c_phys[c, 2] > 0.0:
+            ks = c_phys[c, 1]
             sx, sy, sz = c_shear[c, 0], c_shear[c, 1], c_shear[c, 2]
             s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
             sn = sx * nx + sy * ny + sz * nz
@@ -248,7 +248,7 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
             sx -= ks * vtx * dt
             sy -= ks * vty * dt
             sz -= ks * vtz * dt
-            cap = c_mu[c] * fn_el
+            cap = c_phys[c, 2] * fn_el
             s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
             if s2 > cap:
                 f = cap / s2
@@ -317,15 +317,15 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
 
 
 @njit(inline="always", **_NJ_NO_NRT)
-def _release(c, c_active, c_fn, c_shear, c_ks, friction):
+def _release(c, c_active, c_fn, c_shear, c_phys, friction):
     """End candidate c's contact if it held one: returns the released shear energy (dissipated)
     and clears the row. Rows that were not touching hold zeros already (the invariant that spares
     the stores: inactive ⇒ no shear, no force)."""
     if not c_active[c]:
         return 0.0
     e = 0.0
-    if friction and c_ks[c] > 0.0:
-        e = 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_ks[c]
+    if friction and c_phys[c, 1] > 0.0:
+        e = 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_phys[c, 1]
     c_active[c] = 0
     c_fn[c] = 0.0
     c_shear[c, 0] = 0.0
@@ -344,49 +344,67 @@ def _block_bound(body_disp, A, B):
     return reach_ab * (1.0 + 1e-9) + 1e-15
 
 
+@njit(inline="always", **_NJ_NO_NRT)
+def _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                    edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                    edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
+                    c_skip0, blk_ptr, blk_min, blk_live):
+    """Pass 1 of :func:`contact_forces` for block k: the geometry of every candidate of the block
+    that cannot be skipped; returns (rows evaluated, rows touching)."""
+    c0 = blk_ptr[k]
+    c1 = blk_ptr[k + 1]
+    A = cand[c0, 3]
+    B = cand[c0, 4]
+    lim = _block_bound(body_disp, A, B)
+    if blk_min[k] > lim:
+        # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
+        # are cleared once, when it stops being live)
+        if blk_live[k]:
+            for c in range(c0, c1):
+                c_overlap[c] = 0.0
+            blk_live[k] = 0
+        return 0, 0
+    blk_live[k] = 1
+    n_touch = 0
+    n_eval = 0
+    # the feature test below can skip a row only if its reach, at least the two bodies' smallest
+    # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
+    feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
+    for c in range(c0, c1):
+        if c_skip0[c] > lim:
+            c_overlap[c] = 0.0
+            continue
+        if feature_test:
+            kind = cand[c, 0]
+            reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                     + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
+            if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                c_overlap[c] = 0.0
+                continue
+        n_eval += 1
+        n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                                       vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                       edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                                       face_normal, c_nodes, c_w, c_geo, c_overlap)
+    return n_eval, n_touch
+
+
 @njit(**_NJ_NO_NRT)
 def _geometry_range(k0, k1, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
                     edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                     edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
                     c_skip0, blk_ptr, blk_min, blk_live):
-    """Pass 1 of :func:`contact_forces` over the blocks k0 … k1 − 1: the geometry of every candidate
-    that cannot be skipped; returns (rows evaluated, rows touching)."""
+    """Pass 1 of :func:`contact_forces` over the blocks k0 … k1 − 1 (:func:`_block_geometry`);
+    returns (rows evaluated, rows touching)."""
     n_touch = 0
     n_eval = 0
     for k in range(k0, k1):
-        c0 = blk_ptr[k]
-        c1 = blk_ptr[k + 1]
-        A = cand[c0, 3]
-        B = cand[c0, 4]
-        lim = _block_bound(body_disp, A, B)
-        if blk_min[k] > lim:
-            # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
-            # are cleared once, when it stops being live)
-            if blk_live[k]:
-                for c in range(c0, c1):
-                    c_overlap[c] = 0.0
-                blk_live[k] = 0
-            continue
-        blk_live[k] = 1
-        # the feature test below can skip a row only if its reach, at least the two bodies' smallest
-        # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
-        feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
-        for c in range(c0, c1):
-            if c_skip0[c] > lim:
-                c_overlap[c] = 0.0
-                continue
-            if feature_test:
-                kind = cand[c, 0]
-                reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                         + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
-                if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
-                    c_overlap[c] = 0.0
-                    continue
-            n_eval += 1
-            n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                                           vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
-                                           edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                                           face_normal, c_nodes, c_w, c_geo, c_overlap)
+        e, h = _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                               edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
+                               face_edge_slot, edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0,
+                               node_disp, body_disp, c_skip0, blk_ptr, blk_min, blk_live)
+        n_eval += e
+        n_touch += h
     return n_eval, n_touch
 
 
@@ -417,7 +435,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                    edge_inward, face_normal,
-                   n_cand, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active, c_point, c_overlap, c_fn,
+                   n_cand, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
@@ -426,7 +444,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
-    slip) is added to ``acc[1]``. ``c_active`` (1 a touching contact, 2 a wire junction's
+    slip) is added to ``acc[1]``. ``c_phys`` holds each candidate's (kn, ks, tan φ, ζ)
+    (:func:`contact_physics`). ``c_active`` (1 a touching contact, 2 a wire junction's
     correction term, 0 none), ``c_shear`` and ``c_point`` carry the history.
 
     A candidate whose core gap at the last refresh (``c_gap0``, positions ``ref_pos``) exceeds the
@@ -477,6 +496,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     :data:`prism.contact.engine.PARALLEL_GEOMETRY_MIN_CANDIDATES` candidates on): each block
     writes only its own rows, so the result is the same to the bit with any number of chunks.
     Passes 2 and 3 (the history hand-over and the forces) add into shared nodes and stay serial.
+    Without the chunks, the three passes run block by block (pass 1 is :func:`_block_geometry`): a
+    block's rows are still in cache when their forces are computed (the same result to the bit:
+    each block's passes touch only its rows).
     """
     for b in range(body_disp.shape[0]):
         body_disp[b, 0] = 0.0
@@ -548,42 +570,54 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = angular_velocity_xyz(
             q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2], inertia[j, 0], inertia[j, 1],
             inertia[j, 2])
-    # pass 1: geometry of every candidate that cannot be skipped (in parallel over the candidates'
-    # blocks: each block writes only its own rows and flag)
+    # the three passes, block by block (one body pair's rows stay in cache from their geometry to
+    # their forces): 1, the geometry of every candidate that cannot be skipped; 2, the friction
+    # history of contacts that moved to a neighbouring feature pair; 3, the forces. Each block's
+    # passes read and write only that block's rows (and pass 3 the nodes' forces, which passes 1
+    # and 2 do not read), so this is the same, to the bit, as running each pass over all blocks.
+    # With parallel chunks, pass 1 runs over all blocks first.
     n_chunks = geometry_counts.shape[0]
+    n_blocks = blk_ptr.shape[0] - 1
+    n_eval = 0
+    n_touch = 0
+    energy = 0.0
     if n_chunks > 1:
         _geometry_pass(n_chunks, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
                        edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                        edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
                        c_skip0, blk_ptr, blk_min, blk_live, geometry_counts)
-        n_eval = 0
-        n_touch = 0
         for ch in range(n_chunks):
             n_eval += geometry_counts[ch, 0]
             n_touch += geometry_counts[ch, 1]
-    else:
-        n_eval, n_touch = _geometry_range(0, blk_ptr.shape[0] - 1, pos, node_radius, vert_node, vert_nbr_ptr,
-                                          vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
-                                          face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
-                                          face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp,
-                                          body_disp, c_skip0, blk_ptr, blk_min, blk_live)
-    # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
-    if stale[0] < 0.0:
-        stale[0] = n_eval
-    elif n_eval > stale[0]:
-        stale[1] += n_eval - stale[0]
-    stale[3] = n_eval
-    # pass 2: friction history of contacts that moved to a neighbouring feature pair
-    if friction:
-        for k in range(blk_ptr.shape[0] - 1):
-            if not blk_live[k]:
-                continue
-            for c in range(blk_ptr[k], blk_ptr[k + 1]):
+    for k in range(n_blocks):
+        if n_chunks <= 1:
+            e, h = _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+                                   edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
+                                   face_edge_slot, edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo,
+                                   c_gap0, node_disp, body_disp, c_skip0, blk_ptr, blk_min, blk_live)
+            n_eval += e
+            n_touch += h
+        c0 = blk_ptr[k]
+        c1 = blk_ptr[k + 1]
+        if not blk_live[k]:
+            # pass 3 of a skipped block: it touches nowhere now; only contacts that held until the
+            # last step end
+            if blk_active[k]:
+                for c in range(c0, c1):
+                    if c_active[c]:
+                        acc[1] += _release(c, c_active, c_fn, c_shear, c_phys, friction)
+                blk_active[k] = 0
+            continue
+        # pass 2: each new contact of the block (touching, not active, a plain contact) takes the
+        # shear force of the nearest contact of the block that stopped touching, within twice its
+        # node radius
+        if friction:
+            for c in range(c0, c1):
                 if not (c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, 6] > 0.0):
                     continue
                 best = -1
                 best_d = (2.0 * node_radius[c_nodes[c, 0]]) ** 2
-                for d in range(blk_ptr[k], blk_ptr[k + 1]):
+                for d in range(c0, c1):
                     if c_active[d] == 1 and c_overlap[d] <= 0.0:
                         dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
                               + (c_point[d, 2] - c_geo[c, 5]) ** 2)
@@ -599,26 +633,26 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                     c_shear[best, 0] = 0.0
                     c_shear[best, 1] = 0.0
                     c_shear[best, 2] = 0.0
-    # pass 3: forces
-    energy = 0.0
-    for k in range(blk_ptr.shape[0] - 1):
-        if not blk_live[k]:
-            # a skipped block touches nowhere now: only contacts that held until the last step end
-            if blk_active[k]:
-                for c in range(blk_ptr[k], blk_ptr[k + 1]):
-                    acc[1] += _release(c, c_active, c_fn, c_shear, c_ks, friction)
-                blk_active[k] = 0
-            continue
+        # pass 3: forces of the touching rows, and the end of the contacts that stopped touching
         held = 0
-        for c in range(blk_ptr[k], blk_ptr[k + 1]):
+        for c in range(c0, c1):
             ov = c_overlap[c]
             if ov <= 0.0:
-                acc[1] += _release(c, c_active, c_fn, c_shear, c_ks, friction)
+                # (tested here, not only in _release: adding its 0 to acc[1] row by row chained the
+                # loop through memory)
+                if c_active[c]:
+                    acc[1] += _release(c, c_active, c_fn, c_shear, c_phys, friction)
                 continue
             energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
-                                    edge_radius, edge_inward, cand, c_kn, c_ks, c_mu, c_cn, c_shear, c_active,
+                                    edge_radius, edge_inward, cand, c_phys, c_shear, c_active,
                                     c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction,
                                     force, torque, acc, node_omega)
             held += 1
         blk_active[k] = held
+    # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
+    if stale[0] < 0.0:
+        stale[0] = n_eval
+    elif n_eval > stale[0]:
+        stale[1] += n_eval - stale[0]
+    stale[3] = n_eval
     return energy, n_touch

@@ -78,14 +78,14 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     energy[5] = 0.0
     if n_cand > 0:
         e, nt = contact_forces(pos, vel, quat, angmom, inertia, aspherical, cargs[0], cargs[1], cargs[2],
-                               cargs[3], cargs[30], cargs[29], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
-                               cargs[10], cargs[26], cargs[27], cargs[28], n_cand, cargs[11], cargs[12],
-                               cargs[13], cargs[14], cargs[15], cargs[16], cargs[17], cargs[18], cargs[19], cargs[20],
-                               cargs[21], cargs[22], cargs[23], cargs[31], cargs[32], cargs[24], cargs[25],
+                               cargs[3], cargs[27], cargs[26], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
+                               cargs[10], cargs[23], cargs[24], cargs[25], n_cand, cargs[11], cargs[12],
+                               cargs[13], cargs[14], cargs[15], cargs[16], cargs[17],
+                               cargs[18], cargs[19], cargs[20], cargs[28], cargs[29], cargs[21], cargs[22],
                                node_master, dt, friction,
-                               force, torque, acc, cargs[33], cargs[34], cargs[35], cargs[36], cargs[37],
-                               cargs[38], cargs[39], cargs[40], cargs[41], cargs[42], cargs[43], cargs[44],
-                               cargs[45], cargs[46], cargs[47], cargs[48], cargs[49], cargs[50], cargs[51])
+                               force, torque, acc, cargs[30], cargs[31], cargs[32], cargs[33], cargs[34],
+                               cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40], cargs[41],
+                               cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47], cargs[48])
         energy[4] = e
         energy[5] = nt
     # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
@@ -450,8 +450,8 @@ def advance(n_steps, dt, t0, step0,
             return s + 1
         # a refresh when some node may have used up the margin, or when the skip bounds have grown
         # stale: the rows evaluated beyond the count after the last refresh reached their budget
-        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs[24], dt, half_margin)
-                                  or cargs[50][1] > cargs[50][2]):
+        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs[21], dt, half_margin)
+                                  or cargs[47][1] > cargs[47][2]):
             status[0] = STATUS_REFRESH
             status[1] = step0 + s + 1
             return s + 1
