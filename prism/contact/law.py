@@ -181,13 +181,16 @@ def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert
     return 1
 
 
-@njit(**_NJ_NO_NRT)
+@njit(inline="always", **_NJ_NO_NRT)
 def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes, edge_radius,
                    edge_inward, cand, c_phys, c_shear, c_active, c_point, c_fn, c_nodes, c_w,
                    c_geo, inv_mass, node_master, dt, friction, force, torque, acc, node_omega):
     """Force and moments of touching candidate c (overlap ``ov``) onto its nodes; returns ``energy``
-    plus its elastic energy (added in the order of the former inline body, bit for bit). Out of
-    line (no reference counting: ``_nrt=False``), so the loop over all candidates stays small."""
+    plus its elastic energy. Inlined into the block loop (its one call site): out of line, the call
+    passed its 29 arguments as ~200 words on the stack, 10 % of the time of a step of 64 settled
+    rigid cubes (perf); inlined, 64 / 512 rigid cubes ran 1.14× / 1.16× and 512 deformable 1.08×
+    faster (``benchmarks/ab_trees.py``, medians of the rounds). Keep it at 30 arguments or fewer:
+    Python compiles a call with more as ``f(*args)``, which Numba cannot inline."""
     nx, ny, nz = c_geo[c, 0], c_geo[c, 1], c_geo[c, 2]
     cx, cy, cz = c_geo[c, 3], c_geo[c, 4], c_geo[c, 5]
     na = c_nodes[c, 0:3]
