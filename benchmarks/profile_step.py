@@ -1,6 +1,6 @@
 """Where a time step goes *inside the running loop*: a sampling profile of the compiled kernels.
 
-    python benchmarks/profile_step.py [--n 512] [--rigid] [--steps 2000] [--json FILE]
+    python benchmarks/profile_step.py [--n 512] [--rigid] [--steps 2000] [--json FILE] [--annotate NAME]
 
 Builds the settling benchmark's pile of n cubes (``contact_speed.settling_scene``), settles it as
 that benchmark does, then runs ``--steps`` steps under Linux ``perf record`` and attributes the
@@ -13,7 +13,10 @@ address of the cached library's entry point gives the base). That reads a privat
 (its cache files and code library), so it may need adjusting with a Numba upgrade; functions
 inlined into a caller are counted as the caller. perf samples every thread of the process: with the parallel
 candidate pass (from 20,000 candidates) the shares are of both threads' samples, and the worker
-thread's spin-wait in the OpenMP runtime between parallel regions shows as unattributed code. Needs ``perf`` and ``nm`` (binutils) and
+thread's spin-wait in the OpenMP runtime between parallel regions shows as unattributed code.
+``--annotate NAME`` counts the samples per instruction of one function (``objdump``): a cache miss
+shows on the instruction after its load, an out-of-line call's argument traffic as ``push``
+instructions (that is how the fifteenth session found both). Needs ``perf`` and ``nm`` (binutils) and
 ``kernel.perf_event_paranoid`` ≤ 2. Prints a table and writes JSON.
 """
 from __future__ import annotations
@@ -59,8 +62,9 @@ def _short(symbol: str) -> str:
     return ".".join(parts)
 
 
-def symbol_map(dispatchers) -> list[tuple[int, int, str]]:
-    """(address, size, name) of every function in the cached libraries of ``dispatchers``."""
+def symbol_map(dispatchers, objects=None) -> list[tuple[int, int, str]]:
+    """(address, size, name) of every function in the cached libraries of ``dispatchers``; with a
+    dict ``objects``, also each name's (object code, offset in it), for :func:`annotate`."""
     entries = []
     for disp in dispatchers:
         cache = disp._cache._cache_file
@@ -85,7 +89,43 @@ def symbol_map(dispatchers) -> list[tuple[int, int, str]]:
                 continue
             base = library.get_pointer_to_function(own[0][2]) - own[0][0]
             entries += [(base + off, size, f"{_short(name)} [{disp.__name__}]") for off, size, name in syms]
+            if objects is not None:
+                for off, size, name in syms:
+                    objects.setdefault(f"{_short(name)} [{disp.__name__}]", (obj, off))
     return sorted(entries)
+
+
+def annotate(entry, obj_off, ips: list[int], out: Path) -> dict:
+    """Samples per instruction of one function (``entry`` = (address, size, name) of the map): its
+    disassembly (``objdump``) with each instruction's sample count written to ``out``. A sample is
+    counted at the instruction after the one that stalled (skid), so a load that misses the cache
+    shows on its successor. Returns the function's samples, the share in ``push`` instructions
+    (arguments of an out-of-line call) and the hottest instructions."""
+    addr, size, name = entry
+    obj, off = obj_off
+    counts = Counter(ip - addr for ip in ips if addr <= ip < addr + size)
+    with tempfile.NamedTemporaryFile(suffix=".o") as f:
+        f.write(obj)
+        f.flush()
+        dis = subprocess.run(["objdump", "-d", "--no-show-raw-insn", f"--start-address={off}",
+                              f"--stop-address={off + size}", f.name], capture_output=True, text=True,
+                             check=True).stdout
+    lines = []
+    for line in dis.splitlines():
+        head, sep, text = line.strip().partition(":\t")
+        try:
+            at = int(head, 16) - off
+        except ValueError:
+            continue
+        if sep:
+            lines.append((counts.get(at, 0), at, text.split(" <")[0]))
+    out.write_text("".join(f"{n:7d}  {at:6x}  {text}\n" for n, at, text in lines))
+    total = sum(counts.values())
+    push = sum(n for n, _, text in lines if text.startswith("push"))
+    hot = sorted(lines, reverse=True)[:12]
+    return {"function": name, "samples": total, "push_share": push / total if total else 0.0,
+            "hottest": [{"samples": n, "offset": at, "instruction": text} for n, at, text in hot],
+            "file": str(out)}
 
 
 def _record(sim, steps, frequency):
@@ -115,8 +155,12 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=2000, help="steps profiled")
     ap.add_argument("--frequency", type=int, default=1999, help="perf sampling frequency [Hz]")
     ap.add_argument("--json", default=None, help="output JSON (default benchmarks/results/profile_step.json)")
+    ap.add_argument("--annotate", metavar="NAME", action="append", default=[],
+                    help="also count the samples per instruction of the function whose name ends in NAME "
+                         "(e.g. contact_forces; repeatable): its disassembly with the counts goes to "
+                         "/tmp/profile_step_NAME.txt, the hottest instructions to the JSON")
     a = ap.parse_args(argv)
-    for tool in ("perf", "nm"):
+    for tool in ("perf", "nm") + (("objdump",) if a.annotate else ()):
         if shutil.which(tool) is None:
             ap.error(f"needs `{tool}` on the PATH")
     model, state = settling_scene(a.n, rigid=a.rigid)
@@ -124,7 +168,8 @@ def main(argv=None) -> int:
     w = max(200, settling_steps(a.n))                     # the settling benchmark's warm-up
     sim.run(n_steps=w, chunk=w)
     sim.run(n_steps=20, chunk=20)
-    entries = symbol_map([leapfrog.advance, leapfrog.compute_forces])
+    objects = {}
+    entries = symbol_map([leapfrog.advance, leapfrog.compute_forces], objects)
     map_path = Path(f"/tmp/perf-{os.getpid()}.map")
     map_path.write_text("".join(f"{addr:x} {size:x} {name}\n" for addr, size, name in entries))
     try:
@@ -159,6 +204,20 @@ def main(argv=None) -> int:
     out = {"n": a.n, "rigid": a.rigid, "steps": a.steps, "us_per_step": step_us,
            "body_steps_per_s": a.n * a.steps / wall, "touching": int(sim.bond_energy[5]),
            "candidates": int(sim.contacts.n_cand), "samples": total, "rows": rows}
+    if a.annotate:
+        ip_list = [int(x, 16) for x in ips.split()]
+        out["annotated"] = []
+        for want in a.annotate:
+            hits = [e for e in entries if e[2].split(" [")[0].endswith(want)]
+            if not hits:
+                print(f"--annotate {want}: no such function in the map")
+                continue
+            entry = max(hits, key=lambda e: sum(e[0] <= ip < e[0] + e[1] for ip in ip_list))
+            r = annotate(entry, objects[entry[2]], ip_list, Path(f"/tmp/profile_step_{want}.txt"))
+            out["annotated"].append(r)
+            print(f"{r['function']}: {r['samples']} samples, {100 * r['push_share']:.1f} % on push "
+                  f"(call arguments); hottest: " + ", ".join(f"{h['samples']} at {h['offset']:x} ({h['instruction']})"
+                                                         for h in r["hottest"][:4]) + f"; all in {r['file']}")
     print(f"written {write('profile_step', out, a.json)}")
     return 0
 

@@ -855,3 +855,32 @@ def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(nam
     assert np.abs(sim.force.sum(axis=0)).max() < 1e-9 * scale
     moment = np.cross(pos_all, sim.force).sum(axis=0) + sim.torque.sum(axis=0)
     assert np.abs(moment).max() < 1e-9 * scale
+
+
+def test_prefetch_hint_compiles_to_a_prefetch_and_changes_nothing():
+    """prism.contact.prefetch: the kernel's cache hint compiles for 1-D and 2-D rows, read and write,
+    leaves the values alone, and is a prefetch instruction on x86."""
+    import platform
+
+    from numba import njit
+
+    from prism.contact.prefetch import prefetch
+
+    @njit
+    def row_sums(a, b):
+        s = 0.0
+        for i in range(a.shape[0]):
+            prefetch(a, i, False)
+            prefetch(b, i, True)
+            s += a[i, 0] + b[i]
+            b[i] = s
+        return s
+
+    a = np.arange(12.0).reshape(6, 2)
+    b = np.ones(6)
+    assert row_sums(a, b) == pytest.approx(sum(a[:, 0]) + 6)
+    np.testing.assert_array_equal(b, np.cumsum(a[:, 0] + 1))
+    if platform.machine() in ("x86_64", "AMD64"):
+        asm = row_sums.inspect_asm(row_sums.signatures[0])
+        # (a write hint is prefetchw where the CPU has it, else a plain prefetch)
+        assert sum("prefetch" in line for line in asm.splitlines()) >= 2

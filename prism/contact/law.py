@@ -51,6 +51,7 @@ from numba import njit, prange
 
 from ..geometry.rotation import angular_velocity_xyz
 from .narrowphase import ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
+from .prefetch import prefetch
 
 __all__ = ["contact_forces", "contact_physics"]
 
@@ -593,6 +594,15 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             n_eval += geometry_counts[ch, 0]
             n_touch += geometry_counts[ch, 1]
     for k in range(n_blocks):
+        # the rows of the next block that held a contact at the last step most likely hold one now:
+        # their physics and history lines are fetched while this block is worked on
+        if k + 1 < n_blocks and blk_active[k + 1]:
+            for c in range(blk_ptr[k + 1], blk_ptr[k + 2]):
+                if c_active[c]:
+                    prefetch(c_phys, c, False)
+                    prefetch(c_shear, c, True)
+                    prefetch(c_point, c, True)
+                    prefetch(c_fn, c, True)
         if n_chunks <= 1:
             e, h = _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
                                    edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
