@@ -321,21 +321,22 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
 
 
 @njit(inline="always", **_NJ_NO_NRT)
-def _release(c, c_active, c_fn, c_shear, c_phys, friction):
-    """End candidate c's contact if it held one: returns the released shear energy (dissipated)
-    and clears the row. Rows that were not touching hold zeros already (the invariant that spares
-    the stores: inactive ⇒ no shear, no force)."""
+def _release(c, c_active, c_fn, c_shear, c_phys, friction, acc):
+    """End candidate c's contact if it held one: adds the released shear energy to the dissipated
+    ``acc[1]`` and clears the row. Rows that were not touching hold zeros already (the invariant
+    that spares the stores: inactive ⇒ no shear, no force), and add nothing: adding their 0 to
+    ``acc[1]`` row by row chained the force pass through memory."""
     if not c_active[c]:
-        return 0.0
+        return
     e = 0.0
     if friction and c_phys[c, 1] > 0.0:
         e = 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_phys[c, 1]
+    acc[1] += e
     c_active[c] = 0
     c_fn[c] = 0.0
     c_shear[c, 0] = 0.0
     c_shear[c, 1] = 0.0
     c_shear[c, 2] = 0.0
-    return e
 
 
 @njit(inline="always", **_NJ_NO_NRT)
@@ -617,8 +618,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             # last step end
             if blk_active[k]:
                 for c in range(c0, c1):
-                    if c_active[c]:
-                        acc[1] += _release(c, c_active, c_fn, c_shear, c_phys, friction)
+                    _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
                 blk_active[k] = 0
             continue
         # pass 2: each new contact of the block (touching, not active, a plain contact) takes the
@@ -651,10 +651,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         for c in range(c0, c1):
             ov = c_overlap[c]
             if ov <= 0.0:
-                # (tested here, not only in _release: adding its 0 to acc[1] row by row chained the
-                # loop through memory)
-                if c_active[c]:
-                    acc[1] += _release(c, c_active, c_fn, c_shear, c_phys, friction)
+                _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
                 continue
             energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
                                     edge_radius, edge_inward, cand, c_phys, c_shear, c_active,
