@@ -82,18 +82,18 @@ def settling_steps(n: int, quick: bool = False) -> int:
     return max(20, int((2000 if quick else 4000) * 8 / max(n, 8) ** 0.5))
 
 
-def bench_settling(n, steps, warm, rigid=False, fresh_runs=None, geometry_chunks=1):
+def bench_settling(n, steps, warm, rigid=False, fresh_runs=None, chunks=1):
     """Time ``steps`` steps after ``warm`` steps of warm-up: best of two consecutive windows, or with
     ``fresh_runs`` = k, best of k runs of the same window, each from a new scene (the scene is
     deterministic: the same state each time; for small n, whose window lasts a fraction of a second,
-    one scheduler hiccup would otherwise decide the figure). ``geometry_chunks`` > 1 turns on the
-    contact kernel's parallel candidate pass (``ContactEngine.geometry_chunks``)."""
+    one scheduler hiccup would otherwise decide the figure). ``chunks`` > 1 runs the
+    contact kernel's block loop in that many parallel chunks (``ContactEngine.chunks``)."""
     best = np.inf
     for _ in range(fresh_runs or 1):
         t0 = time.perf_counter()
         model, state = settling_scene(n, rigid=rigid)
         sim = Simulation(model, state, dt="auto")
-        sim.contacts.geometry_chunks = geometry_chunks
+        sim.contacts.chunks = chunks
         setup = time.perf_counter() - t0
         if warm:
             sim.run(n_steps=warm, chunk=warm)
@@ -126,11 +126,11 @@ def main(argv=None):
     ap.add_argument("--rigid", action="store_true", help="rigid cubes in the settling runs")
     ap.add_argument("--window", type=int, nargs=2, metavar=("WARM", "STEPS"), default=None,
                     help="the same warm-up and timed steps for every size (default: fewer for larger n)")
-    ap.add_argument("--geometry-chunks", type=int, default=1, metavar="K",
-                    help="parallel chunks of the contact kernel's candidate pass (default 1: serial)")
+    ap.add_argument("--chunks", type=int, default=1, metavar="K",
+                    help="parallel chunks of the contact kernel's block loop (default 1: serial)")
     a = ap.parse_args(argv)
-    if a.geometry_chunks < 1:
-        ap.error("--geometry-chunks needs K >= 1")
+    if a.chunks < 1:
+        ap.error("--chunks needs K >= 1")
     if a.window is not None and (a.window[0] < 0 or a.window[1] < 1):
         ap.error("--window needs WARM >= 0 and STEPS >= 1")
     sizes = a.sizes or ([8, 64, 512] if a.quick else [8, 64, 512, 4096])
@@ -150,7 +150,7 @@ def main(argv=None):
             warm, steps = a.window
         fresh = None if a.window is None else min(10, max(2, 4096 // n))
         row = bench_settling(n, steps, warm=warm, rigid=a.rigid, fresh_runs=fresh,
-                             geometry_chunks=a.geometry_chunks)
+                             chunks=a.chunks)
         row["fresh_runs"] = fresh
         row["warm_up_steps"] = warm
         rows.append(row)
@@ -173,7 +173,7 @@ def main(argv=None):
               + ("the same window for every size)" if a.window else "each size in its own window, see --window)"))
     out = write("contact_speed_rigid" if a.rigid else "contact_speed",
                 {"collision": coll, "settling": rows, "cost_growth_exponent": growth, "rigid": a.rigid,
-                                  "window": a.window, "geometry_chunks": a.geometry_chunks,
+                                  "window": a.window, "chunks": a.chunks,
                                   "targets": {"body_steps_per_s_at_512": 250_000,
                                               "cost_per_body_step_4096_over_64": 1.5}}, a.json)
     print(f"written {out}")

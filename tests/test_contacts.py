@@ -672,32 +672,74 @@ def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
 
 
 @pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
-def test_parallel_candidate_pass_gives_the_serial_result_to_the_bit(rigid):
-    """The kernel's candidate pass (the narrowphase of every candidate that cannot be skipped) runs
-    in parallel chunks of candidate blocks when asked (opt-in: ContactEngine.geometry_chunks > 1,
-    from parallel_min_candidates candidates on). Forced on with 3 chunks (uneven on 2 threads) and
-    off, the 16 falling cubes of the settling benchmark end in the same state to the bit, with the
-    same touching contacts and rows evaluated: the chunks write disjoint rows and count in integers."""
+def test_parallel_chunks_give_one_result_on_any_number_of_threads(rigid):
+    """The kernel's block loop runs in ContactEngine.chunks chunks on Numba's threads (from
+    parallel_min_candidates candidates on); chunk ch > 0 adds into its own force buffers, summed in
+    chunk order afterwards. Forced on with 3 chunks (uneven on 2 threads), the 16 falling cubes of
+    the settling benchmark end in the same state to the bit on 1 thread and on 2, with the same
+    touching contacts and rows evaluated; the chunks' counts add up to the step's, and the buffers
+    are left at zero. From that state, one step with 1 chunk (serial) gives the 3 chunks' step to
+    round-off (the sums' order differs; over many steps the landing pile would amplify it)."""
+    import numba
     from benchmarks.contact_speed import settling_scene
-    runs = []
-    for parallel in (False, True):
+    sims = []
+    for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
         model, state = settling_scene(16, rigid=rigid)
         sim = Simulation(model, state, dt="auto")
         eng = sim.contacts
-        eng.parallel_min_candidates = 0 if parallel else np.inf
-        eng.geometry_chunks = 3
-        for _ in range(30):
-            sim.run(n_steps=100)
-        assert len(eng.geometry_counts) == (3 if parallel else 1)
-        if parallel:        # the chunks' counts add up to the rows the step evaluated
-            assert eng.geometry_counts[:, 0].sum() == eng.stale[3]
-        runs.append((sim.state.pos.copy(), sim.state.vel.copy(), sim.state.angmom.copy(), sim.bond_energy[5],
-                     eng.stale[3], eng.refreshes))
-    (p0, v0, l0, t0, r0, n0), (p1, v1, l1, t1, r1, n1) = runs
-    assert t0 >= 40 and (t0, r0, n0) == (t1, r1, n1)
-    np.testing.assert_array_equal(p0, p1)
-    np.testing.assert_array_equal(v0, v1)
-    np.testing.assert_array_equal(l0, l1)
+        eng.parallel_min_candidates = 0
+        eng.chunks = 3
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            for _ in range(30):
+                sim.run(n_steps=100)
+        finally:
+            numba.set_num_threads(before)
+        assert len(eng.chunk_acc) == 3
+        assert eng.chunk_acc[:, 2].sum() == eng.stale[3]        # the rows the step evaluated
+        assert eng.chunk_acc[:, 3].sum() == sim.bond_energy[5]  # and its touching contacts
+        assert np.all(eng.chunk_force == 0.0) and np.all(eng.chunk_torque == 0.0)
+        sims.append(sim)
+    (s1, s2) = sims
+    assert s1.bond_energy[5] >= 40 and np.count_nonzero(s1.contacts.chunk_acc[:, 3]) >= 2
+    assert (s1.contacts.stale[3], s1.contacts.refreshes) == (s2.contacts.stale[3], s2.contacts.refreshes)
+    for name in ("pos", "vel", "angmom", "quat"):
+        np.testing.assert_array_equal(getattr(s1.state, name), getattr(s2.state, name))
+    assert s1.energies()["dissipated"] == s2.energies()["dissipated"]
+    s1.contacts.chunks = 1
+    s1.run(n_steps=1)
+    s2.run(n_steps=1)
+    assert len(s1.contacts.chunk_acc) == 1
+    assert s1.bond_energy[5] == s2.bond_energy[5]
+    for name in ("vel", "angmom"):
+        a, b = getattr(s1.state, name), getattr(s2.state, name)
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+    assert not all(np.array_equal(getattr(s1.state, n), getattr(s2.state, n)) for n in ("vel", "angmom")) \
+        or rigid    # a deformable pile's nodes get forces from more than one chunk: the sums differ
+
+
+@pytest.mark.parametrize("friction", [0.0, np.radians(30)])
+def test_random_rocks_conserve_momentum_in_parallel_chunks(friction):
+    """24 rocks thrown together, as in test_random_rocks_conserve_momentum but closer (they collide
+    from the start), with the kernel's block loop in 3 parallel chunks: the buffers' sums keep every
+    force pair equal and opposite."""
+    model, state = random_rock_scene(n=24, seed=5, friction=friction, spacing=0.22, speed=3.0)
+    sim = Simulation(model, state, dt="auto")
+    sim.contacts.parallel_min_candidates = 0
+    sim.contacts.chunks = 3
+    P0, L0 = sim.linear_momentum(), sim.angular_momentum()
+    touches = 0
+    split = False               # contacts in more than one chunk at once
+    for _ in range(100):
+        sim.run(n_steps=20)
+        touches += int(sim.bond_energy[5])
+        split |= np.count_nonzero(sim.contacts.chunk_acc[:, 3]) >= 2
+    assert len(sim.contacts.chunk_acc) == 3 and touches >= 10 and split
+    scale_p = (model.node_mass[:, None] * np.abs(state.vel)).sum()
+    assert np.abs(sim.linear_momentum() - P0).max() <= 1e-10 * scale_p
+    scale_l = np.abs(np.cross(state.pos, model.node_mass[:, None] * state.vel)).sum() + np.abs(state.angmom).sum()
+    assert np.abs(sim.angular_momentum() - L0).max() <= 1e-10 * scale_l
 
 
 def test_each_step_reads_surface_frames_computed_at_that_step():

@@ -21,7 +21,7 @@ from .narrowphase import rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
-__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_GEOMETRY_MIN_CANDIDATES"]
+__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_MIN_CANDIDATES"]
 
 #: a refresh also runs when the skip bounds have grown stale: the contact kernel skips a candidate by
 #: bounds on its nodes' displacements since the last refresh, and these keep growing after the bodies
@@ -36,12 +36,11 @@ __all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_GEOMETRY_MIN
 #: the state only, not on timings: a run is reproducible.
 STALE_BUDGET_PER_CANDIDATE = 16.0
 
-#: with ``ContactEngine.geometry_chunks`` > 1 (opt-in; default 1, serial) the kernel's candidate pass
-#: (the narrowphase) runs in that many parallel chunks of candidate blocks (Numba's threads) from
-#: this many candidates on; below it the parallel region's start costs more than it saves. The result
-#: is the same to the bit either way (each block writes only its own rows). Off by default: on the
-#: shared 2-vCPU machine it won only while the second vCPU was free (README, "Parallel candidate pass")
-PARALLEL_GEOMETRY_MIN_CANDIDATES = 20_000
+#: with ``ContactEngine.chunks`` = C > 1 the contact kernel runs its block loop (geometry, history,
+#: forces) in C parallel chunks of candidate blocks (Numba's threads), from this many candidates
+#: on; below it the parallel region's start and the buffers' sums cost more than they save. The
+#: result depends on C (the order of the chunks' sums), not on the number of threads.
+PARALLEL_MIN_CANDIDATES = 20_000
 
 _NJ = dict(cache=True, error_model="numpy")
 _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see prism.contact.law
@@ -75,6 +74,24 @@ def _blocks(cand, n, nb):
             k += 1
     start[count] = n
     return start, key, np.argsort(key)
+
+
+@njit(**_NJ)
+def _order_by_skip(start, skip0, order, skip_sorted):
+    """Each block's rows (``start``: first row of each block, then n) by increasing skip distance
+    into ``order`` and their distances into ``skip_sorted``; a NaN distance (never skipped by the
+    kernel's ``skip0 > bound`` test) sorts first, ties keep the row order."""
+    for k in range(start.shape[0] - 1):
+        c0 = start[k]
+        c1 = start[k + 1]
+        key = skip0[c0:c1].copy()
+        for j in range(c1 - c0):
+            if np.isnan(key[j]):
+                key[j] = -np.inf
+        idx = np.argsort(key, kind="mergesort")
+        for j in range(c1 - c0):
+            order[c0 + j] = c0 + idx[j]
+            skip_sorted[c0 + j] = skip0[c0 + idx[j]]
 
 
 @njit(inline="always", **_NJ)
@@ -219,12 +236,15 @@ class ContactEngine:
         self.stale_refreshes = 0            # of which set off by stale skip bounds (see the kernel)
         self._stale_budget = STALE_BUDGET_PER_CANDIDATE
         self.stale = np.array([-1.0, 0.0, np.inf, 0.0])
-        # the kernel's candidate pass: geometry_chunks parallel chunks (opt-in, e.g. one per Numba
-        # thread, numba.config.NUMBA_NUM_THREADS) from parallel_min_candidates candidates on, else one
-        # (serial); geometry_counts holds each chunk's (rows evaluated, rows touching)
-        self.parallel_min_candidates = PARALLEL_GEOMETRY_MIN_CANDIDATES
-        self.geometry_chunks = 1
-        self.geometry_counts = np.zeros((1, 2), dtype=np.int64)
+        # the kernel's block loop in `chunks` parallel chunks from parallel_min_candidates candidates
+        # on, else one (serial); chunk_acc holds each chunk's (elastic energy, dissipation, rows
+        # evaluated, rows touching), chunk_force/chunk_torque the force buffers of chunks 1 …
+        self.parallel_min_candidates = PARALLEL_MIN_CANDIDATES
+        self.chunks = 1
+        self.chunk_acc = np.zeros((1, 4))
+        self.chunk_blocks = np.zeros(2, dtype=np.int64)
+        self.chunk_force = np.zeros((0, len(pos), 3))
+        self.chunk_torque = np.zeros((0, len(pos), 3))
         self.refresh(pos, quat)
 
     def _alloc(self, cap):
@@ -242,6 +262,7 @@ class ContactEngine:
         self.geo = np.zeros((cap, 9))      # normal, contact point, weight, clip slots (narrowphase)
         self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
         self.skip0 = np.zeros(cap)         # max(gap0, region slack): the bodies' skip distance
+        self.c_list = np.zeros(cap, dtype=np.int32)   # kernel work array: each block's rows to see
 
     @property
     def kn(self) -> np.ndarray:
@@ -358,7 +379,11 @@ class ContactEngine:
         """The candidates' body-pair blocks for the time loop: ``blk_ptr`` (first row of each block,
         then n), ``blk_min`` (the smallest skip distance of a block: the whole block is skipped
         while its bodies' approach bound stays below it), ``blk_live`` (work flags, 0: skipped at the
-        last step, its rows' overlaps cleared) and ``blk_active`` (rows holding a contact)."""
+        last step, its rows' overlaps cleared), ``blk_active`` (rows holding a contact),
+        ``blk_cost`` (a work array: the kernel's running estimate of the blocks' cost, by which it
+        splits them into its parallel chunks), and each block's rows by increasing skip distance:
+        ``blk_order`` (row indices, block by block) and ``skip_sorted`` (their ``skip0``), so that
+        the kernel reads only the rows that its body bound cannot skip."""
         start = _blocks(self.cand, n, nb)[0]
         self.blk_ptr = start
         if n:
@@ -369,6 +394,11 @@ class ContactEngine:
             self.blk_min = np.zeros(0)
             self.blk_active = np.zeros(0, dtype=np.int64)
         self.blk_live = np.zeros(len(start) - 1, dtype=np.uint8)
+        self.blk_cost = np.zeros(len(start) - 1)
+        self.blk_eval = np.zeros(len(start) - 1, dtype=np.int64)
+        self.blk_order = np.zeros(n, dtype=np.int32)
+        self.skip_sorted = np.zeros(n)
+        _order_by_skip(start, self.skip0, self.blk_order, self.skip_sorted)
 
     def _feature_grids(self):
         """The grids of the bodies in ``grid_bodies`` at the current boxes, concatenated:
@@ -396,9 +426,13 @@ class ContactEngine:
     def kernel_args(self):
         """The arrays the compiled loop needs, in the order of leapfrog.contact_args."""
         t = self.topology
-        chunks = max(1, int(self.geometry_chunks)) if self.n_cand >= self.parallel_min_candidates else 1
-        if len(self.geometry_counts) != chunks:
-            self.geometry_counts = np.zeros((chunks, 2), dtype=np.int64)
+        chunks = max(1, int(self.chunks)) if self.n_cand >= self.parallel_min_candidates else 1
+        if len(self.chunk_acc) != chunks:
+            self.chunk_acc = np.zeros((chunks, 4))
+            self.chunk_blocks = np.zeros(chunks + 1, dtype=np.int64)
+            n_nodes = self.chunk_force.shape[1]
+            self.chunk_force = np.zeros((chunks - 1, n_nodes, 3))
+            self.chunk_torque = np.zeros((chunks - 1, n_nodes, 3))
         return (self.node_radius, t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.edge_nodes, t.edge_radius,
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
                 self.cand, self.phys, self.shear, self.active, self.point,
@@ -407,7 +441,9 @@ class ContactEngine:
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
                 t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
-                self.edge_inward_body, self.face_normal_body, self.stale, self.geometry_counts)
+                self.edge_inward_body, self.face_normal_body, self.stale, self.chunk_acc,
+                self.chunk_force, self.chunk_torque, self.blk_cost, self.chunk_blocks,
+                self.c_list, self.blk_order, self.skip_sorted, self.blk_eval)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

@@ -61,6 +61,13 @@ _NJ = dict(cache=True, error_model="numpy")
 #: measured 175 ns per candidate against 10 ns without (512 settling cubes)
 _NJ_NO_NRT = dict(_NJ, _nrt=False)
 
+#: the cost of a row that a visited block evaluates (its narrowphase, and the force if it touches),
+#: against 1 for a block, in the split of the blocks into the kernel's parallel chunks
+#: (:func:`contact_forces`): on the settled 512 rigid cubes, the two chunks of a split by contacts
+#: took 309 and 441 µs per step on one thread (the contacts between cubes cost more than those with
+#: the floor), 0.200 and 0.224 µs per row evaluated
+CHUNK_COST_PER_ROW = 100.0
+
 
 #: feature type (0 vertex, 1 edge, 2 face) of side A and side B for the pair kinds VV, VE, EV, VF, FV, EE
 _SIDE_A = (0, 0, 1, 0, 2, 1)
@@ -349,90 +356,190 @@ def _block_bound(body_disp, A, B):
     return reach_ab * (1.0 + 1e-9) + 1e-15
 
 
-@njit(inline="always", **_NJ_NO_NRT)
-def _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                    edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                    edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
-                    c_skip0, blk_ptr, blk_min, blk_live):
-    """Pass 1 of :func:`contact_forces` for block k: the geometry of every candidate of the block
-    that cannot be skipped; returns (rows evaluated, rows touching)."""
-    c0 = blk_ptr[k]
-    c1 = blk_ptr[k + 1]
-    A = cand[c0, 3]
-    B = cand[c0, 4]
-    lim = _block_bound(body_disp, A, B)
-    if blk_min[k] > lim:
-        # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
-        # are cleared once, when it stops being live)
-        if blk_live[k]:
-            for c in range(c0, c1):
-                c_overlap[c] = 0.0
-            blk_live[k] = 0
-        return 0, 0
-    blk_live[k] = 1
-    n_touch = 0
-    n_eval = 0
-    # the feature test below can skip a row only if its reach, at least the two bodies' smallest
-    # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
-    feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
-    for c in range(c0, c1):
-        if c_skip0[c] > lim:
-            c_overlap[c] = 0.0
-            continue
-        if feature_test:
-            kind = cand[c, 0]
-            reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                     + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
-            if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
-                c_overlap[c] = 0.0
-                continue
-        n_eval += 1
-        n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                                       vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
-                                       edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                                       face_normal, c_nodes, c_w, c_geo, c_overlap)
-    return n_eval, n_touch
-
-
 @njit(**_NJ_NO_NRT)
-def _geometry_range(k0, k1, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                    edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                    edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
-                    c_skip0, blk_ptr, blk_min, blk_live):
-    """Pass 1 of :func:`contact_forces` over the blocks k0 … k1 − 1 (:func:`_block_geometry`);
-    returns (rows evaluated, rows touching)."""
-    n_touch = 0
+def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                 vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
+                 face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
+                 c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active,
+                 inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list, blk_order,
+                 skip_sorted, blk_eval):
+    """The three passes of :func:`contact_forces`, block by block, for the blocks k0 … k1 − 1 (one
+    body pair's rows stay in cache from their geometry to their forces): 1, the geometry of every
+    candidate that cannot be skipped; 2, the friction history of contacts
+    that moved to a neighbouring feature pair; 3, the forces, added into ``force``/``torque``, and
+    the dissipation into ``acc[1]``. Each block's passes read and write only that block's rows (and
+    pass 3 the nodes' forces, which passes 1 and 2 do not read). Returns (elastic energy, rows
+    evaluated, rows touching)."""
     n_eval = 0
+    n_touch = 0
+    energy = 0.0
     for k in range(k0, k1):
-        e, h = _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                               edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
-                               face_edge_slot, edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0,
-                               node_disp, body_disp, c_skip0, blk_ptr, blk_min, blk_live)
-        n_eval += e
-        n_touch += h
-    return n_eval, n_touch
+        # the rows of the next block that held a contact at the last step most likely hold one now:
+        # their physics and history lines are fetched while this block is worked on
+        if k + 1 < k1 and blk_active[k + 1]:
+            for c in range(blk_ptr[k + 1], blk_ptr[k + 2]):
+                if c_active[c]:
+                    prefetch(c_phys, c, False)
+                    prefetch(c_shear, c, True)
+                    prefetch(c_point, c, True)
+                    prefetch(c_fn, c, True)
+        c0 = blk_ptr[k]
+        c1 = blk_ptr[k + 1]
+        A = cand[c0, 3]
+        B = cand[c0, 4]
+        lim = _block_bound(body_disp, A, B)
+        if blk_min[k] > lim:
+            # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
+            # are cleared once, when it stops being live); only contacts that held until the last
+            # step end
+            if blk_live[k]:
+                for c in range(c0, c1):
+                    c_overlap[c] = 0.0
+                blk_live[k] = 0
+            if blk_active[k]:
+                for c in range(c0, c1):
+                    _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
+                blk_active[k] = 0
+            blk_eval[k] = 0
+            continue
+        blk_live[k] = 1
+        # the feature test can skip a row only if its reach, at least the two bodies' smallest
+        # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
+        feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
+        # pass 1: the geometry of every row that cannot be skipped. The rows are read by increasing
+        # skip distance (blk_order, skip_sorted: the rows the body bound skips are never read). The
+        # rows that passes 2 and 3 must see, those evaluated and those skipped that held a contact
+        # at the last step (which end now), are listed in c_list[c0:c0 + m], then sorted into row
+        # order; the other rows neither touch nor held a contact (their overlap is 0 already:
+        # only a touching row, which is then active, has a non-zero one), and those passes would
+        # do nothing with them
+        m = 0
+        n_held = 0
+        e0 = n_eval
+        j = c0
+        while j < c1 and not skip_sorted[j] > lim:
+            c = blk_order[j]
+            j += 1
+            if c_active[c]:
+                n_held += 1
+            if feature_test:
+                kind = cand[c, 0]
+                reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                         + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
+                if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                    if c_active[c]:
+                        c_overlap[c] = 0.0
+                        c_list[c0 + m] = c
+                        m += 1
+                    continue
+            n_eval += 1
+            n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                                           vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                           edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                                           face_normal, c_nodes, c_w, c_geo, c_overlap)
+            c_list[c0 + m] = c
+            m += 1
+        blk_eval[k] = n_eval - e0
+        if n_held < blk_active[k]:
+            # a contact of the last step among the rows skipped by the body bound: it ends
+            for jj in range(j, c1):
+                c = blk_order[jj]
+                if c_active[c]:
+                    c_overlap[c] = 0.0
+                    c_list[c0 + m] = c
+                    m += 1
+        # into row order (insertion sort: a block lists a few rows), the order of the sums
+        for a in range(c0 + 1, c0 + m):
+            c = c_list[a]
+            b = a - 1
+            while b >= c0 and c_list[b] > c:
+                c_list[b + 1] = c_list[b]
+                b -= 1
+            c_list[b + 1] = c
+        # pass 2: each new contact of the block (touching, not active, a plain contact) takes the
+        # shear force of the nearest contact of the block that stopped touching, within twice its
+        # node radius (both are listed rows)
+        if friction:
+            for j in range(c0, c0 + m):
+                c = c_list[j]
+                if not (c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, 6] > 0.0):
+                    continue
+                best = -1
+                best_d = (2.0 * node_radius[c_nodes[c, 0]]) ** 2
+                for jd in range(c0, c0 + m):
+                    d = c_list[jd]
+                    if c_active[d] == 1 and c_overlap[d] <= 0.0:
+                        dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
+                              + (c_point[d, 2] - c_geo[c, 5]) ** 2)
+                        if dd < best_d:
+                            best_d = dd
+                            best = d
+                if best >= 0:
+                    c_shear[c, 0] = c_shear[best, 0]
+                    c_shear[c, 1] = c_shear[best, 1]
+                    c_shear[c, 2] = c_shear[best, 2]
+                    c_active[best] = 0          # its history is taken (and its row cleared)
+                    c_fn[best] = 0.0
+                    c_shear[best, 0] = 0.0
+                    c_shear[best, 1] = 0.0
+                    c_shear[best, 2] = 0.0
+        # pass 3: forces of the touching rows, and the end of the contacts that stopped touching
+        held = 0
+        for j in range(c0, c0 + m):
+            c = c_list[j]
+            ov = c_overlap[c]
+            if ov <= 0.0:
+                _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
+                continue
+            energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
+                                    edge_radius, edge_inward, cand, c_phys, c_shear, c_active,
+                                    c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction,
+                                    force, torque, acc, node_omega)
+            held += 1
+        blk_active[k] = held
+    return energy, n_eval, n_touch
 
 
 @njit(parallel=True, **_NJ_NO_NRT)
-def _geometry_pass(n_chunks, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                   edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                   edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
-                   c_skip0, blk_ptr, blk_min, blk_live, counts):
-    """Pass 1 of :func:`contact_forces` in ``n_chunks`` parallel chunks of blocks (split at the
-    rows, so that each holds about as many candidates); chunk ch leaves its (rows evaluated, rows
-    touching) in ``counts[ch]``. Each block writes only its own rows and flag, and the counts are
-    integers: the result does not depend on the number of threads."""
-    nb = blk_ptr.shape[0] - 1
-    n = blk_ptr[nb]
+def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                    vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
+                    face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point,
+                    c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
+                    blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, node_omega, chunk_acc,
+                    chunk_force, chunk_torque, chunk_blocks, c_list, blk_order, skip_sorted,
+                    blk_eval):
+    """:func:`_block_range` in ``chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
+    the blocks ``chunk_blocks[ch]`` … ``chunk_blocks[ch + 1]`` − 1). Chunk 0 adds into ``force``/``torque``,
+    chunk ch > 0 into its own zeroed ``chunk_force[ch − 1]``/``chunk_torque[ch − 1]``; chunk ch
+    leaves (elastic energy, dissipation, rows evaluated, rows touching) in ``chunk_acc[ch]``. The
+    caller adds them up in chunk order, so the result depends on the number of chunks, never on the
+    number of threads or on which thread ran which chunk."""
+    n_chunks = chunk_acc.shape[0]
     for ch in prange(n_chunks):
-        k0 = np.searchsorted(blk_ptr[:nb], (n * ch) // n_chunks)
-        k1 = np.searchsorted(blk_ptr[:nb], (n * (ch + 1)) // n_chunks) if ch + 1 < n_chunks else nb
-        e, h = _geometry_range(k0, k1, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge,
-                               vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
-                               face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_overlap, c_nodes,
-                               c_w, c_geo, c_gap0, node_disp, body_disp, c_skip0, blk_ptr, blk_min, blk_live)
-        counts[ch, 0] = e
-        counts[ch, 1] = h
+        k0 = chunk_blocks[ch]
+        k1 = chunk_blocks[ch + 1]
+        chunk_acc[ch, 1] = 0.0
+        if ch == 0:
+            e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
+                                     vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
+                                     edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
+                                     face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes,
+                                     c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live,
+                                     blk_active, inv_mass, node_master, dt, friction, force, torque, chunk_acc[ch],
+                                     node_omega, c_list, blk_order, skip_sorted,
+                                     blk_eval)
+        else:
+            e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
+                                     vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
+                                     edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
+                                     face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes,
+                                     c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live,
+                                     blk_active, inv_mass, node_master, dt, friction, chunk_force[ch - 1],
+                                     chunk_torque[ch - 1], chunk_acc[ch], node_omega, c_list, blk_order,
+                                     skip_sorted, blk_eval)
+        chunk_acc[ch, 0] = e
+        chunk_acc[ch, 2] = ne
+        chunk_acc[ch, 3] = nt
 
 
 @njit(**_NJ_NO_NRT)
@@ -445,7 +552,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
                    rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
-                   geometry_counts):
+                   chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
+                    blk_eval):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -461,9 +569,15 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     -1 for none): the largest displacement of a body's nodes bounds that of any of its features,
     so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
     its features' nodes (the same decisions as the feature test, which runs when this one fails).
-    That body test reads ``c_skip0`` = max(gap, region slack) (:mod:`prism.contact.region_slack`):
+    That body test compares ``c_skip0`` = max(gap, region slack) (:mod:`prism.contact.region_slack`):
     while the two bodies' displacements sum to less than the slack, one of the pair's region tests
-    still fails, so most of the pairs of a face–face interface cost two loads and a comparison.
+    still fails. It reads the skip distances block by block in increasing order (``skip_sorted``,
+    rows ``blk_order``, from the refresh; ``c_skip0`` itself is not read here), so the rows it
+    skips are never touched: a row costs only if it is evaluated, and a contact that held at the
+    last step (``blk_active``) among the skipped rows is looked for only if the rows read hold
+    fewer contacts than that. ``c_list`` is a work array (one entry per row: each visited block's
+    rows for passes 2 and 3), ``blk_eval`` (per block: rows evaluated at the last step) the cost
+    estimate of the parallel chunks.
     A second body test bounds the approach by the relative motion instead: ``body_disp[b]`` =
     (largest displacement, common shift T (3), -, -, -, largest deviation r from T, smallest
     displacement), and the nodes of A and B approach by at most |T_A − T_B| + r_A + r_B (gap and
@@ -496,14 +610,15 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     bodies have long stopped (a pile that settled after falling), and the time loop refreshes when
     the excess reaches the budget (:data:`prism.contact.engine.STALE_BUDGET_PER_CANDIDATE`).
 
-    Pass 1, the candidates' geometry, runs in ``geometry_counts.shape[0]`` parallel chunks of blocks
-    if that is above 1 (Numba's threads; opt-in, ``ContactEngine.geometry_chunks``, used from
-    :data:`prism.contact.engine.PARALLEL_GEOMETRY_MIN_CANDIDATES` candidates on): each block
-    writes only its own rows, so the result is the same to the bit with any number of chunks.
-    Passes 2 and 3 (the history hand-over and the forces) add into shared nodes and stay serial.
-    Without the chunks, the three passes run block by block (pass 1 is :func:`_block_geometry`): a
-    block's rows are still in cache when their forces are computed (the same result to the bit:
-    each block's passes touch only its rows).
+    The three passes (geometry, history hand-over, forces) run block by block
+    (:func:`_block_range`). With ``chunk_acc.shape[0]`` = C > 1 (``ContactEngine.chunks``, from
+    :data:`prism.contact.engine.PARALLEL_MIN_CANDIDATES` candidates on) they run in C chunks of
+    blocks on Numba's threads (:func:`_chunked_blocks`): every block writes only its own rows, and
+    chunk ch > 0 adds its forces into its own buffers ``chunk_force[ch − 1]``, ``chunk_torque[ch −
+    1]`` (zero on entry and on return), which are added to ``force``/``torque`` in chunk order
+    afterwards, as are the chunks' energies and dissipations (``chunk_acc``: per chunk (elastic
+    energy, dissipation, rows evaluated, rows touching)). The result depends on C (the sums' order),
+    not on the number of threads. With C = 1 no buffer is read (they may have no rows).
     """
     for b in range(body_disp.shape[0]):
         body_disp[b, 0] = 0.0
@@ -552,12 +667,18 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     # which blocks are visited this step, and so which bodies need this step's surface frames
     for b in range(body_frames.shape[0]):
         body_frames[b] = 0
+    # (and the running cost of the blocks, by which the parallel chunks split them: a visited
+    # block costs about in proportion to the rows it evaluated at the last step)
+    cost = 0.0
     for k in range(blk_ptr.shape[0] - 1):
         A = cand[blk_ptr[k], 3]
         B = cand[blk_ptr[k], 4]
+        cost += 1.0
         if not blk_min[k] > _block_bound(body_disp, A, B):
             body_frames[A] = 1
             body_frames[B] = 1
+            cost += CHUNK_COST_PER_ROW * blk_eval[k]
+        blk_cost[k] = cost
     for b in range(body_frames.shape[0]):
         if not body_frames[b]:
             continue
@@ -575,90 +696,47 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = angular_velocity_xyz(
             q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2], inertia[j, 0], inertia[j, 1],
             inertia[j, 2])
-    # the three passes, block by block (one body pair's rows stay in cache from their geometry to
-    # their forces): 1, the geometry of every candidate that cannot be skipped; 2, the friction
-    # history of contacts that moved to a neighbouring feature pair; 3, the forces. Each block's
-    # passes read and write only that block's rows (and pass 3 the nodes' forces, which passes 1
-    # and 2 do not read), so this is the same, to the bit, as running each pass over all blocks.
-    # With parallel chunks, pass 1 runs over all blocks first.
-    n_chunks = geometry_counts.shape[0]
-    n_blocks = blk_ptr.shape[0] - 1
-    n_eval = 0
-    n_touch = 0
-    energy = 0.0
-    if n_chunks > 1:
-        _geometry_pass(n_chunks, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                       edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                       edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
-                       c_skip0, blk_ptr, blk_min, blk_live, geometry_counts)
+    n_chunks = chunk_acc.shape[0]
+    if n_chunks <= 1:
+        energy, n_eval, n_touch = _block_range(
+            0, blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
+            vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes,
+            face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
+            c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
+            blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list,
+            blk_order, skip_sorted, blk_eval)
+    else:
+        # chunks of about equal estimated cost (blk_cost is cumulative)
+        nb = blk_ptr.shape[0] - 1
+        chunk_blocks[0] = 0
+        for ch in range(1, n_chunks):
+            chunk_blocks[ch] = np.searchsorted(blk_cost, cost * ch / n_chunks, side="right")
+        chunk_blocks[n_chunks] = nb
+        _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                        vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
+                        face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
+                        c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
+                        blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque,
+                        node_omega, chunk_acc, chunk_force, chunk_torque, chunk_blocks, c_list, blk_order,
+                        skip_sorted, blk_eval)
+        # the chunks' sums, in chunk order (the same result on any number of threads)
+        energy = 0.0
+        n_eval = 0
+        n_touch = 0
         for ch in range(n_chunks):
-            n_eval += geometry_counts[ch, 0]
-            n_touch += geometry_counts[ch, 1]
-    for k in range(n_blocks):
-        # the rows of the next block that held a contact at the last step most likely hold one now:
-        # their physics and history lines are fetched while this block is worked on
-        if k + 1 < n_blocks and blk_active[k + 1]:
-            for c in range(blk_ptr[k + 1], blk_ptr[k + 2]):
-                if c_active[c]:
-                    prefetch(c_phys, c, False)
-                    prefetch(c_shear, c, True)
-                    prefetch(c_point, c, True)
-                    prefetch(c_fn, c, True)
-        if n_chunks <= 1:
-            e, h = _block_geometry(k, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
-                                   edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
-                                   face_edge_slot, edge_inward, face_normal, cand, c_overlap, c_nodes, c_w, c_geo,
-                                   c_gap0, node_disp, body_disp, c_skip0, blk_ptr, blk_min, blk_live)
-            n_eval += e
-            n_touch += h
-        c0 = blk_ptr[k]
-        c1 = blk_ptr[k + 1]
-        if not blk_live[k]:
-            # pass 3 of a skipped block: it touches nowhere now; only contacts that held until the
-            # last step end
-            if blk_active[k]:
-                for c in range(c0, c1):
-                    _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
-                blk_active[k] = 0
-            continue
-        # pass 2: each new contact of the block (touching, not active, a plain contact) takes the
-        # shear force of the nearest contact of the block that stopped touching, within twice its
-        # node radius
-        if friction:
-            for c in range(c0, c1):
-                if not (c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, 6] > 0.0):
-                    continue
-                best = -1
-                best_d = (2.0 * node_radius[c_nodes[c, 0]]) ** 2
-                for d in range(c0, c1):
-                    if c_active[d] == 1 and c_overlap[d] <= 0.0:
-                        dd = ((c_point[d, 0] - c_geo[c, 3]) ** 2 + (c_point[d, 1] - c_geo[c, 4]) ** 2
-                              + (c_point[d, 2] - c_geo[c, 5]) ** 2)
-                        if dd < best_d:
-                            best_d = dd
-                            best = d
-                if best >= 0:
-                    c_shear[c, 0] = c_shear[best, 0]
-                    c_shear[c, 1] = c_shear[best, 1]
-                    c_shear[c, 2] = c_shear[best, 2]
-                    c_active[best] = 0          # its history is taken (and its row cleared)
-                    c_fn[best] = 0.0
-                    c_shear[best, 0] = 0.0
-                    c_shear[best, 1] = 0.0
-                    c_shear[best, 2] = 0.0
-        # pass 3: forces of the touching rows, and the end of the contacts that stopped touching
-        held = 0
-        for c in range(c0, c1):
-            ov = c_overlap[c]
-            if ov <= 0.0:
-                _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
-                continue
-            energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
-                                    edge_radius, edge_inward, cand, c_phys, c_shear, c_active,
-                                    c_point, c_fn, c_nodes, c_w, c_geo, inv_mass, node_master, dt, friction,
-                                    force, torque, acc, node_omega)
-            held += 1
-        blk_active[k] = held
+            energy += chunk_acc[ch, 0]
+            acc[1] += chunk_acc[ch, 1]
+            n_eval += int(chunk_acc[ch, 2])
+            n_touch += int(chunk_acc[ch, 3])
+        for ch in range(n_chunks - 1):
+            cf = chunk_force[ch]
+            ct = chunk_torque[ch]
+            for i in range(cf.shape[0]):
+                for k in range(3):
+                    force[i, k] += cf[i, k]
+                    torque[i, k] += ct[i, k]
+                    cf[i, k] = 0.0
+                    ct[i, k] = 0.0
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
     if stale[0] < 0.0:
         stale[0] = n_eval

@@ -85,7 +85,9 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                node_master, dt, friction,
                                force, torque, acc, cargs[30], cargs[31], cargs[32], cargs[33], cargs[34],
                                cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40], cargs[41],
-                               cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47], cargs[48])
+                               cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47], cargs[48],
+                               cargs[49], cargs[50], cargs[51], cargs[52],
+                               cargs[53], cargs[54], cargs[55], cargs[56])
         energy[4] = e
         energy[5] = nt
     # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
