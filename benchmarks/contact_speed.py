@@ -31,6 +31,7 @@ if __package__ in (None, ""):     # run as a script: this worktree's prism, not 
 else:
     from ._common import nbytes, table, write  # noqa: E402
 
+from prism.contact.engine import PARALLEL_CHUNKS  # noqa: E402
 from prism.geometry import build_particle, cube_points  # noqa: E402
 from prism.model import Material  # noqa: E402
 from prism.scene import SceneBuilder  # noqa: E402
@@ -82,18 +83,19 @@ def settling_steps(n: int, quick: bool = False) -> int:
     return max(20, int((2000 if quick else 4000) * 8 / max(n, 8) ** 0.5))
 
 
-def bench_settling(n, steps, warm, rigid=False, fresh_runs=None, chunks=1):
+def bench_settling(n, steps, warm, rigid=False, fresh_runs=None, chunks=None):
     """Time ``steps`` steps after ``warm`` steps of warm-up: best of two consecutive windows, or with
     ``fresh_runs`` = k, best of k runs of the same window, each from a new scene (the scene is
     deterministic: the same state each time; for small n, whose window lasts a fraction of a second,
-    one scheduler hiccup would otherwise decide the figure). ``chunks`` > 1 runs the
-    contact kernel's block loop in that many parallel chunks (``ContactEngine.chunks``)."""
+    one scheduler hiccup would otherwise decide the figure). ``chunks``: the contact
+    kernel's parallel chunks (``ContactEngine.chunks``; None: the engine's default)."""
     best = np.inf
     for _ in range(fresh_runs or 1):
         t0 = time.perf_counter()
         model, state = settling_scene(n, rigid=rigid)
         sim = Simulation(model, state, dt="auto")
-        sim.contacts.chunks = chunks
+        if chunks is not None:
+            sim.contacts.chunks = chunks
         setup = time.perf_counter() - t0
         if warm:
             sim.run(n_steps=warm, chunk=warm)
@@ -126,10 +128,11 @@ def main(argv=None):
     ap.add_argument("--rigid", action="store_true", help="rigid cubes in the settling runs")
     ap.add_argument("--window", type=int, nargs=2, metavar=("WARM", "STEPS"), default=None,
                     help="the same warm-up and timed steps for every size (default: fewer for larger n)")
-    ap.add_argument("--chunks", type=int, default=1, metavar="K",
-                    help="parallel chunks of the contact kernel's block loop (default 1: serial)")
+    ap.add_argument("--chunks", type=int, default=None, metavar="K",
+                    help="parallel chunks of the contact kernel's block loop (default: the engine's, "
+                         "prism.contact.engine.PARALLEL_CHUNKS; 1: serial)")
     a = ap.parse_args(argv)
-    if a.chunks < 1:
+    if a.chunks is not None and a.chunks < 1:
         ap.error("--chunks needs K >= 1")
     if a.window is not None and (a.window[0] < 0 or a.window[1] < 1):
         ap.error("--window needs WARM >= 0 and STEPS >= 1")
@@ -173,7 +176,7 @@ def main(argv=None):
               + ("the same window for every size)" if a.window else "each size in its own window, see --window)"))
     out = write("contact_speed_rigid" if a.rigid else "contact_speed",
                 {"collision": coll, "settling": rows, "cost_growth_exponent": growth, "rigid": a.rigid,
-                                  "window": a.window, "chunks": a.chunks,
+                                  "window": a.window, "chunks": a.chunks if a.chunks is not None else PARALLEL_CHUNKS,
                                   "targets": {"body_steps_per_s_at_512": 250_000,
                                               "cost_per_body_step_4096_over_64": 1.5}}, a.json)
     print(f"written {out}")

@@ -153,9 +153,9 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=512, help="number of cubes")
     ap.add_argument("--rigid", action="store_true", help="rigid cubes (default deformable)")
     ap.add_argument("--steps", type=int, default=2000, help="steps profiled")
-    ap.add_argument("--chunks", type=int, default=1, metavar="K",
-                    help="parallel chunks of the contact kernel's block loop (ContactEngine.chunks; perf samples "
-                         "every thread, so the shares are of all threads' samples)")
+    ap.add_argument("--chunks", type=int, default=None, metavar="K",
+                    help="parallel chunks of the contact kernel's block loop (ContactEngine.chunks; default: the "
+                         "engine's; perf samples every thread, so the shares are of all threads' samples)")
     ap.add_argument("--frequency", type=int, default=1999, help="perf sampling frequency [Hz]")
     ap.add_argument("--json", default=None, help="output JSON (default benchmarks/results/profile_step.json)")
     ap.add_argument("--annotate", metavar="NAME", action="append", default=[],
@@ -168,7 +168,8 @@ def main(argv=None) -> int:
             ap.error(f"needs `{tool}` on the PATH")
     model, state = settling_scene(a.n, rigid=a.rigid)
     sim = Simulation(model, state, dt="auto")
-    sim.contacts.chunks = a.chunks
+    if a.chunks is not None:
+        sim.contacts.chunks = a.chunks
     w = max(200, settling_steps(a.n))                     # the settling benchmark's warm-up
     sim.run(n_steps=w, chunk=w)
     sim.run(n_steps=20, chunk=20)

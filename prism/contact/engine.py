@@ -21,7 +21,7 @@ from .narrowphase import rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
-__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_MIN_CANDIDATES"]
+__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_CHUNKS", "PARALLEL_MIN_CANDIDATES"]
 
 #: a refresh also runs when the skip bounds have grown stale: the contact kernel skips a candidate by
 #: bounds on its nodes' displacements since the last refresh, and these keep growing after the bodies
@@ -36,10 +36,16 @@ __all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_MIN_CANDIDAT
 #: the state only, not on timings: a run is reproducible.
 STALE_BUDGET_PER_CANDIDATE = 16.0
 
-#: with ``ContactEngine.chunks`` = C > 1 the contact kernel runs its block loop (geometry, history,
-#: forces) in C parallel chunks of candidate blocks (Numba's threads), from this many candidates
-#: on; below it the parallel region's start and the buffers' sums cost more than they save. The
-#: result depends on C (the order of the chunks' sums), not on the number of threads.
+#: the contact kernel runs its block loop (geometry, history, forces) in ``ContactEngine.chunks``
+#: chunks of candidate blocks on Numba's threads, by default this many, from
+#: ``PARALLEL_MIN_CANDIDATES`` candidates on (below it, serially: the parallel region's start and
+#: the buffers' sums cost more than they save on small scenes). The result depends on the number of
+#: chunks (the order of the chunks' sums), not on the number of threads: a fixed default, not one
+#: chunk per thread, so a scene gives the same result on every machine. In-process A/Bs on the
+#: 2-vCPU machine (``benchmarks/ab_trees.py . . --chunks 1 2``, settled 512 cubes): 1.34× rigid and
+#: 1.25× deformable (medians), but in one phase of the shared machine 0.97× (README, "Parallel
+#: chunks"). ``chunks = 1`` turns it off.
+PARALLEL_CHUNKS = 2
 PARALLEL_MIN_CANDIDATES = 20_000
 
 _NJ = dict(cache=True, error_model="numpy")
@@ -240,7 +246,7 @@ class ContactEngine:
         # on, else one (serial); chunk_acc holds each chunk's (elastic energy, dissipation, rows
         # evaluated, rows touching), chunk_force/chunk_torque the force buffers of chunks 1 …
         self.parallel_min_candidates = PARALLEL_MIN_CANDIDATES
-        self.chunks = 1
+        self.chunks = PARALLEL_CHUNKS
         self.chunk_acc = np.zeros((1, 4))
         self.chunk_blocks = np.zeros(2, dtype=np.int64)
         self.chunk_force = np.zeros((0, len(pos), 3))
