@@ -719,6 +719,15 @@ def test_parallel_chunks_give_one_result_on_any_number_of_threads(rigid):
         or rigid    # a deformable pile's nodes get forces from more than one chunk: the sums differ
 
 
+@pytest.mark.parametrize("bad", [0, -2, 1.5])
+def test_parallel_chunks_must_be_a_positive_integer(bad):
+    model, state = random_rock_scene(n=4, seed=2)
+    sim = Simulation(model, state, dt="auto")
+    sim.contacts.chunks = bad
+    with pytest.raises(ValueError, match="chunks must be a positive integer"):
+        sim.run(n_steps=1)
+
+
 @pytest.mark.parametrize("friction", [0.0, np.radians(30)])
 def test_random_rocks_conserve_momentum_in_parallel_chunks(friction):
     """24 rocks thrown together, as in test_random_rocks_conserve_momentum but closer (they collide

@@ -432,7 +432,9 @@ class ContactEngine:
     def kernel_args(self):
         """The arrays the compiled loop needs, in the order of leapfrog.contact_args."""
         t = self.topology
-        chunks = max(1, int(self.chunks)) if self.n_cand >= self.parallel_min_candidates else 1
+        if int(self.chunks) != self.chunks or self.chunks < 1:
+            raise ValueError(f"ContactEngine.chunks must be a positive integer, got {self.chunks!r}")
+        chunks = int(self.chunks) if self.n_cand >= self.parallel_min_candidates else 1
         if len(self.chunk_acc) != chunks:
             self.chunk_acc = np.zeros((chunks, 4))
             self.chunk_blocks = np.zeros(chunks + 1, dtype=np.int64)

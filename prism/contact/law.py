@@ -553,7 +553,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
                    rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
                    chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
-                    blk_eval):
+                   blk_eval):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
