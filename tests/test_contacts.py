@@ -751,7 +751,8 @@ def test_random_rocks_conserve_momentum_in_parallel_chunks(friction):
     assert np.abs(sim.angular_momentum() - L0).max() <= 1e-10 * scale_l
 
 
-def test_each_step_reads_surface_frames_computed_at_that_step():
+@pytest.mark.parametrize("chunks", [1, 3], ids=["serial", "3 chunks"])
+def test_each_step_reads_surface_frames_computed_at_that_step(chunks):
     """The law computes the surface frames only for the bodies of the blocks it visits
     (prism.contact.law.contact_forces): after every step of a falling pile of deformable and rigid
     cubes (flat quad faces: their diagonals are no features, but their faces' region tests read
@@ -760,11 +761,15 @@ def test_each_step_reads_surface_frames_computed_at_that_step():
     both bodies of every visited block are among them. Some bodies are left out (the saving is
     real) and their frames are stale (so the check can fail). A deformable body's frames are the
     positions' to the bit; a rigid body's are its body-frame ones turned by its master
-    (narrowphase.rigid_surface_frames_of_body): equal to the positions' up to round-off."""
+    (narrowphase.rigid_surface_frames_of_body): equal to the positions' up to round-off. With the
+    kernel's parallel chunks (forced on, 3), the frames are computed in as many ranges of bodies
+    on Numba's threads: the same frames."""
     from prism.contact.narrowphase import surface_frames
     model, state = cube_pile()
     sim = Simulation(model, state, dt="auto")
     eng = sim.contacts
+    eng.parallel_min_candidates = 0 if chunks > 1 else np.inf
+    eng.chunks = chunks
     t = eng.topology
     edge_body = t.node_body[t.edge_nodes[:, 0]]
     face_body = t.node_body[t.face_nodes[:, 0]]
@@ -796,6 +801,7 @@ def test_each_step_reads_surface_frames_computed_at_that_step():
         skipped_bodies += int((~flagged[:t.n_bodies]).sum())
         stale += int(np.any(eng.face_normal[~f] != normal[~f]))
     assert skipped_bodies > 0 and stale > 0
+    assert len(eng.chunk_acc) == chunks
 
 
 def test_edge_lying_on_a_face_across_its_boundary_keeps_the_contact_energy_continuous():

@@ -543,6 +543,38 @@ def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, ve
 
 
 @njit(**_NJ_NO_NRT)
+def _frames_of_bodies(b0, b1, pos, quat, body_frames, body_master, edge_nodes, edge_faces, edge_third, face_nodes,
+                      body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, edge_inward_body,
+                      face_normal_body, edge_inward, face_normal):
+    """This step's surface frames of the bodies b0 … b1 − 1 flagged in ``body_frames`` (a rigid
+    body's turned from its body-frame ones, see :func:`contact_forces`); each body writes only the
+    rows of its own edges and pfacets."""
+    for b in range(b0, b1):
+        if not body_frames[b]:
+            continue
+        if body_master[b] >= 0:
+            rigid_surface_frames_of_body(b, quat[body_master[b]], body_framed_edge_ptr, body_framed_edge,
+                                         body_face_ptr, body_face, edge_inward_body, face_normal_body, edge_inward,
+                                         face_normal)
+        else:
+            surface_frames_of_body(b, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
+                                   body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal)
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _frames_in_chunks(n_chunks, pos, quat, body_frames, body_master, edge_nodes, edge_faces, edge_third, face_nodes,
+                      body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, edge_inward_body,
+                      face_normal_body, edge_inward, face_normal):
+    """:func:`_frames_of_bodies` in ``n_chunks`` equal ranges of bodies on Numba's threads (the
+    same frames to the bit: each body's are computed alone)."""
+    nb = body_frames.shape[0]
+    for ch in prange(n_chunks):
+        _frames_of_bodies(nb * ch // n_chunks, nb * (ch + 1) // n_chunks, pos, quat, body_frames, body_master,
+                          edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge,
+                          body_face_ptr, body_face, edge_inward_body, face_normal_body, edge_inward, face_normal)
+
+
+@njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
@@ -679,16 +711,14 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             body_frames[B] = 1
             cost += CHUNK_COST_PER_ROW * blk_eval[k]
         blk_cost[k] = cost
-    for b in range(body_frames.shape[0]):
-        if not body_frames[b]:
-            continue
-        if body_master[b] >= 0:
-            rigid_surface_frames_of_body(b, quat[body_master[b]], body_framed_edge_ptr, body_framed_edge,
-                                         body_face_ptr, body_face, edge_inward_body, face_normal_body, edge_inward,
-                                         face_normal)
-        else:
-            surface_frames_of_body(b, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
-                                   body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal)
+    if chunk_acc.shape[0] > 1:
+        _frames_in_chunks(chunk_acc.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
+                          edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
+                          edge_inward_body, face_normal_body, edge_inward, face_normal)
+    else:
+        _frames_of_bodies(0, body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
+                          edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
+                          edge_inward_body, face_normal_body, edge_inward, face_normal)
     # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
     for k in range(rigid_masters.shape[0]):
         j = rigid_masters[k]
