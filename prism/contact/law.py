@@ -519,24 +519,15 @@ def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, ve
         k0 = chunk_blocks[ch]
         k1 = chunk_blocks[ch + 1]
         chunk_acc[ch, 1] = 0.0
-        if ch == 0:
-            e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
-                                     vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
-                                     edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
-                                     face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes,
-                                     c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live,
-                                     blk_active, inv_mass, node_master, dt, friction, force, torque, chunk_acc[ch],
-                                     node_omega, c_list, blk_order, skip_sorted,
-                                     blk_eval)
-        else:
-            e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
-                                     vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
-                                     edge_faces, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
-                                     face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes,
-                                     c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live,
-                                     blk_active, inv_mass, node_master, dt, friction, chunk_force[ch - 1],
-                                     chunk_torque[ch - 1], chunk_acc[ch], node_omega, c_list, blk_order,
-                                     skip_sorted, blk_eval)
+        f = force if ch == 0 else chunk_force[ch - 1]
+        t = torque if ch == 0 else chunk_torque[ch - 1]
+        e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
+                                 vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                 face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand,
+                                 c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0,
+                                 node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master,
+                                 dt, friction, f, t, chunk_acc[ch], node_omega, c_list, blk_order, skip_sorted,
+                                 blk_eval)
         chunk_acc[ch, 0] = e
         chunk_acc[ch, 2] = ne
         chunk_acc[ch, 3] = nt
