@@ -35,7 +35,7 @@ def _empty_contact_args():
             np.zeros((0, 3), np.int64), np.zeros((0, 5), np.int64), np.zeros((0, 4)), f2,
             np.zeros(0, np.uint8), f2, f1, f1, np.zeros((0, 6), np.int64), np.zeros((0, 6)),
             np.zeros((0, 9)), f2, f1, np.zeros((0, 3), np.int64), np.zeros((0, 2, 3)), np.zeros((0, 4)),
-            np.zeros(0, np.uint8), i1, f1, f1, i1, np.zeros((0, 9)), f1, np.zeros(1, np.int64), f1,
+            np.zeros(0, np.uint8), i1, f1, f1, i1, np.zeros((0, 9)), np.zeros(1, np.int64), f1,
             np.zeros(0, np.uint8), i1, i1, i1, i1, i1, np.zeros(0, np.uint8), i1, f2, i1, np.zeros((0, 2, 3)),
             np.zeros((0, 4)), np.array([-1.0, 0.0, np.inf, 0.0]), np.zeros((1, 4)), np.zeros((0, 0, 3)),
             np.zeros((0, 0, 3)), f1, np.zeros(2, np.int64),

@@ -446,7 +446,7 @@ class ContactEngine:
                 self.cand, self.phys, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
                 t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
-                self.gap0, self.node_disp, t.node_body, self.body_disp, self.skip0, self.blk_ptr, self.blk_min,
+                self.gap0, self.node_disp, t.node_body, self.body_disp, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
                 t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
                 self.edge_inward_body, self.face_normal_body, self.stale, self.chunk_acc,

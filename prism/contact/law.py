@@ -572,7 +572,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    edge_inward, face_normal,
                    n_cand, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
                    c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
-                   force, torque, acc, node_body, body_disp, c_skip0, blk_ptr, blk_min, blk_live,
+                   force, torque, acc, node_body, body_disp, blk_ptr, blk_min, blk_live,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
                    rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
                    chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
@@ -592,10 +592,10 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     -1 for none): the largest displacement of a body's nodes bounds that of any of its features,
     so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
     its features' nodes (the same decisions as the feature test, which runs when this one fails).
-    That body test compares ``c_skip0`` = max(gap, region slack) (:mod:`prism.contact.region_slack`):
+    That body test compares each row's skip distance, ``ContactEngine.skip0`` = max(gap, region slack) (:mod:`prism.contact.region_slack`):
     while the two bodies' displacements sum to less than the slack, one of the pair's region tests
     still fails. It reads the skip distances block by block in increasing order (``skip_sorted``,
-    rows ``blk_order``, from the refresh; ``c_skip0`` itself is not read here), so the rows it
+    rows ``blk_order``, sorted at the refresh), so the rows it
     skips are never touched: a row costs only if it is evaluated, and a contact that held at the
     last step (``blk_active``) among the skipped rows is looked for only if the rows read hold
     fewer contacts than that. ``c_list`` is a work array (one entry per row: each visited block's

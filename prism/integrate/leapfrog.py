@@ -83,11 +83,11 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[13], cargs[14], cargs[15], cargs[16], cargs[17],
                                cargs[18], cargs[19], cargs[20], cargs[28], cargs[29], cargs[21], cargs[22],
                                node_master, dt, friction,
-                               force, torque, acc, cargs[30], cargs[31], cargs[32], cargs[33], cargs[34],
-                               cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40], cargs[41],
-                               cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47], cargs[48],
-                               cargs[49], cargs[50], cargs[51], cargs[52],
-                               cargs[53], cargs[54], cargs[55], cargs[56])
+                               force, torque, acc, cargs[30], cargs[31], cargs[32], cargs[33],
+                               cargs[34], cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40],
+                               cargs[41], cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47],
+                               cargs[48], cargs[49], cargs[50], cargs[51],
+                               cargs[52], cargs[53], cargs[54], cargs[55])
         energy[4] = e
         energy[5] = nt
     # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
@@ -453,7 +453,7 @@ def advance(n_steps, dt, t0, step0,
         # a refresh when some node may have used up the margin, or when the skip bounds have grown
         # stale: the rows evaluated beyond the count after the last refresh reached their budget
         if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs[21], dt, half_margin)
-                                  or cargs[47][1] > cargs[47][2]):
+                                  or cargs[46][1] > cargs[46][2]):
             status[0] = STATUS_REFRESH
             status[1] = step0 + s + 1
             return s + 1
