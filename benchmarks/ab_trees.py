@@ -2,11 +2,12 @@
 does not decide.
 
     python benchmarks/ab_trees.py TREE_A TREE_B [--n 512] [--rigid] [--rounds 150] [--steps 100]
-                                  [--chunks KA KB] [--json FILE]
+                                  [--chunks KA KB] [--bond-chunks KA KB] [--json FILE]
 
 TREE_A and TREE_B are checkouts of this repository (``git worktree add /tmp/old <commit>``; one may
 be this one; the same tree twice with ``--chunks KA KB`` compares two settings of the contact
-kernel's parallel chunks, ``ContactEngine.chunks``, in one copy). Each tree's ``prism`` package is copied to ``<tmp>/prism_a`` and ``prism_b`` and
+kernel's parallel chunks, ``ContactEngine.chunks``, in one copy; ``--bond-chunks KA KB`` the same for
+``Simulation.bond_chunks``). Each tree's ``prism`` package is copied to ``<tmp>/prism_a`` and ``prism_b`` and
 imported under that name (the package imports itself relatively), so both versions' kernels run
 in one process: each copy compiles its own Numba cache the first time (minutes). Each version
 builds the settling benchmark's pile (``contact_speed.settling_scene``), runs the benchmark's
@@ -69,10 +70,13 @@ def main(argv=None) -> int:
     ap.add_argument("--chunks", type=int, nargs=2, default=None, metavar=("KA", "KB"),
                     help="ContactEngine.chunks of version A and B (the same tree twice: two settings of one "
                          "copy, compiled once)")
+    ap.add_argument("--bond-chunks", type=int, nargs=2, default=None, metavar=("KA", "KB"),
+                    help="Simulation.bond_chunks of version A and B (as --chunks, for the bond ranges)")
     ap.add_argument("--json", default=None, help="output JSON (default benchmarks/results/ab_trees.json)")
     a = ap.parse_args(argv)
-    if a.chunks is not None and min(a.chunks) < 1:
-        ap.error("--chunks needs KA, KB >= 1")
+    for opt in ("chunks", "bond_chunks"):
+        if getattr(a, opt) is not None and min(getattr(a, opt)) < 1:
+            ap.error(f"--{opt.replace('_', '-')} needs KA, KB >= 1")
     if a.rounds < 1 or a.steps < 1:
         ap.error("--rounds and --steps must be positive")
     where = Path(a.workdir or tempfile.mkdtemp(prefix="prism_ab_"))
@@ -87,6 +91,8 @@ def main(argv=None) -> int:
         sims[tag] = sim = sim_cls(model, state, dt="auto")
         if a.chunks is not None:
             sim.contacts.chunks = a.chunks[0 if tag == "a" else 1]
+        if a.bond_chunks is not None:
+            sim.bond_chunks = a.bond_chunks[0 if tag == "a" else 1]
         warm = max(200, settling_steps(a.n))
         t = time.perf_counter()
         sim.run(n_steps=warm, chunk=warm)
@@ -108,7 +114,8 @@ def main(argv=None) -> int:
               f"body-steps/s  ({tree}, {sims[tag].contacts.refreshes} refreshes)")
     print(f"time B/A per round: min {ratio.min():.3f}  median {np.median(ratio):.3f}  max {ratio.max():.3f}")
     out = write("ab_trees", {"tree_a": a.tree_a, "tree_b": a.tree_b, "n_cubes": a.n, "rigid": a.rigid,
-                             "rounds": a.rounds, "steps": a.steps, "chunks": a.chunks, "body_steps_per_s": rate,
+                             "rounds": a.rounds, "steps": a.steps, "chunks": a.chunks, "bond_chunks": a.bond_chunks,
+                             "body_steps_per_s": rate,
                              "ratio_b_over_a": {"min": float(ratio.min()), "median": float(np.median(ratio)),
                                                 "max": float(ratio.max())}}, a.json)
     print(f"written {out}")

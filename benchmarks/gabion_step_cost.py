@@ -25,7 +25,7 @@ if __package__ in (None, ""):     # run as a script: this worktree's prism, not 
 else:
     from ._common import table, write  # noqa: E402
 
-from prism.bonds import bond_forces  # noqa: E402
+from prism.bonds import bond_forces, bond_forces_in_chunks  # noqa: E402
 from prism.integrate.leapfrog import compute_forces  # noqa: E402
 from prism.scenes.gabion import GabionSetup, impact_simulation, load_fill, load_settled  # noqa: E402
 
@@ -74,17 +74,24 @@ def main(argv=None) -> int:
     broken = st.bond_broken.copy()
     plastic = tuple(x.copy() for x in pa)
     cargs = eng.kernel_args()
+    split, split_acc = (x.copy() for x in sim._bond_chunk_args())
 
     def forces(n_cand):
         return lambda: compute_forces(st.pos, st.vel, st.quat, st.angmom, m.node_inertia, m.node_aspherical,
                                       m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
                                       m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy,
-                                      st.time, log, n_cand, cargs, 0.0, eng.friction, acc, m.node_master, plastic)
+                                      st.time, log, n_cand, cargs, 0.0, eng.friction, acc, m.node_master, plastic,
+                                      split, split_acc)
 
-    def bonds():
-        bond_forces(st.pos, st.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
-                    m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy, st.time, log,
-                    *plastic, acc)
+    def bonds():                      # as compute_forces runs them (in parallel ranges if split)
+        if len(split) > 2:
+            bond_forces_in_chunks(split, split_acc, st.pos, st.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr,
+                                  m.bond_ktw, m.bond_length0, m.bond_attach, m.bond_rot0, m.bond_strength, broken,
+                                  force, torque, energy, st.time, log, *plastic, acc)
+        else:
+            bond_forces(st.pos, st.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
+                        m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy, st.time, log,
+                        *plastic, acc)
 
     with_contacts = best_of(forces(eng.n_cand))
     without = best_of(forces(0))

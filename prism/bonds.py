@@ -63,11 +63,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .geometry.rotation import rotate_xyz
 
-__all__ = ["default_bond_stiffness", "wire_bond_parameters", "bond_forces", "BOND_ENERGY_TERMS",
+__all__ = ["default_bond_stiffness", "wire_bond_parameters", "bond_forces", "bond_forces_in_chunks",
+           "bond_chunk_split", "PARALLEL_BOND_CHUNKS", "PARALLEL_MIN_BONDS", "BOND_ENERGY_TERMS",
            "BREAK_TENSION", "BREAK_SHEAR", "BREAK_BENDING", "BREAK_RUPTURE"]
 
 BREAK_TENSION = 1   #: break_log modes
@@ -119,12 +120,64 @@ def wire_bond_parameters(wire, radius, kn, length):
     return wire.yield_stress * area, area * young * et / (young - et), wire.rupture_strain
 
 
+#: the bonds are evaluated in ``Simulation.bond_chunks`` ranges on Numba's threads, by default this
+#: many, from ``PARALLEL_MIN_BONDS`` intact-or-not bonds on (below it serially: a parallel region's
+#: start and join cost about as much as a few hundred bonds). Fixed numbers, not the machine's thread
+#: count, so that results do not depend on the machine (see :func:`bond_forces_in_chunks`).
+PARALLEL_BOND_CHUNKS = 2
+PARALLEL_MIN_BONDS = 4096
+
+
+def bond_chunk_split(bond_nodes, n_chunks):
+    """Boundaries ``split`` (C + 1,) of C <= ``n_chunks`` consecutive bond ranges
+    ``split[c]:split[c+1]`` of about equal length such that no node has bonds in two ranges (so
+    they can run concurrently and add each node's terms in the same order as one serial pass).
+
+    A boundary s is allowed where no node's bonds straddle it (first bond < s <= last bond): between
+    particles, as the scene builder adds each particle's bonds together. For each wanted boundary
+    (c·n/C) the nearest allowed one is taken; where there is none (one connected wire mesh numbered
+    across), fewer ranges, down to one: ``[0, n]``."""
+    bond_nodes = np.asarray(bond_nodes, dtype=np.int64)
+    nb = len(bond_nodes)
+    n_chunks = int(n_chunks)
+    if n_chunks < 1:
+        raise ValueError(f"the number of bond chunks must be a positive integer, got {n_chunks!r}")
+    if n_chunks == 1 or nb < 2:
+        return np.array([0, nb], dtype=np.int64)
+    nodes = bond_nodes.ravel()
+    idx = np.repeat(np.arange(nb), 2)
+    n_nodes = int(nodes.max()) + 1
+    first = np.full(n_nodes, nb, dtype=np.int64)
+    last = np.full(n_nodes, -1, dtype=np.int64)
+    np.minimum.at(first, nodes, idx)
+    np.maximum.at(last, nodes, idx)
+    used = last >= 0
+    cover = np.zeros(nb + 2, dtype=np.int64)          # cover[s]: nodes with first < s <= last
+    np.add.at(cover, first[used] + 1, 1)
+    np.add.at(cover, last[used] + 1, -1)
+    cover = np.cumsum(cover)
+    allowed = np.flatnonzero(cover[1:nb] == 0) + 1
+    bounds = [0]
+    for c in range(1, n_chunks):
+        if not len(allowed):
+            break
+        want = nb * c / n_chunks
+        k = int(np.argmin(np.abs(allowed - want)))
+        if allowed[k] > bounds[-1]:
+            bounds.append(int(allowed[k]))
+    bounds.append(nb)
+    return np.array(bounds, dtype=np.int64)
+
+
 #: floating-point licence of the bond kernel: fused multiply–adds and reciprocals (no assumption
 #: that values are finite, no reassociation): 1.3–1.5× faster (benchmarks/bond_kernel.py)
 BOND_FASTMATH = {"contract", "arcp"}
 
 
-@njit(cache=True, error_model="numpy", _nrt=False, fastmath=BOND_FASTMATH)   # no NRT: see contact.law
+_BOND_NJ = dict(cache=True, error_model="numpy", _nrt=False, fastmath=BOND_FASTMATH)   # no NRT: see contact.law
+
+
+@njit(**_BOND_NJ)
 def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                 force, torque, energy, time, break_log, yield_force, hardening, rupture_strain,
                 u_p, kappa, axial, acc):
@@ -144,8 +197,49 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
     ruptures, ``acc[2]`` the plastic work.
     """
     energy[:] = 0.0
+    return _bond_range(0, bond_nodes.shape[0], pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0,
+                       strength, broken, force, torque, energy, time, break_log, yield_force, hardening,
+                       rupture_strain, u_p, kappa, axial, acc)
+
+
+@njit(parallel=True, **_BOND_NJ)
+def bond_forces_in_chunks(split, chunk_acc, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0,
+                          strength, broken, force, torque, energy, time, break_log, yield_force, hardening,
+                          rupture_strain, u_p, kappa, axial, acc):
+    """:func:`bond_forces` with the bonds in the C = ``len(split) − 1`` ranges ``split[c]:split[c+1]``
+    run on Numba's threads (:func:`bond_chunk_split`: no two ranges share a node, so the ranges write
+    disjoint rows of ``force``/``torque``, each node's terms added in bond order as by
+    :func:`bond_forces`: the same forces to the bit). ``chunk_acc`` (C, 8) is a work array: per
+    range (energies (4), −, dissipated, plastic work, bonds broken), summed in range order into
+    ``energy``, ``acc[1]``, ``acc[2]`` and the returned count (so energies and dissipation may
+    differ from the serial sums in the last bits; the result does not depend on the thread count)."""
+    n_chunks = split.shape[0] - 1
+    for ch in prange(n_chunks):
+        row = chunk_acc[ch]
+        for k in range(8):
+            row[k] = 0.0
+        row[7] = _bond_range(split[ch], split[ch + 1], pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
+                             rot0, strength, broken, force, torque, row[0:4], time, break_log, yield_force,
+                             hardening, rupture_strain, u_p, kappa, axial, row[4:7])
     n_broken = 0
-    for b in range(bond_nodes.shape[0]):
+    energy[:] = 0.0
+    for ch in range(n_chunks):
+        for k in range(4):
+            energy[k] += chunk_acc[ch, k]
+        acc[1] += chunk_acc[ch, 5]
+        acc[2] += chunk_acc[ch, 6]
+        n_broken += int(chunk_acc[ch, 7])
+    return n_broken
+
+
+@njit(**_BOND_NJ)
+def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                force, torque, energy, time, break_log, yield_force, hardening, rupture_strain, u_p, kappa,
+                axial, acc):
+    """The bonds b0 <= b < b1 of :func:`bond_forces`: forces added, ``energy[0:4]``, ``acc[1]``,
+    ``acc[2]`` accumulated (not zeroed); returns the number that broke."""
+    n_broken = 0
+    for b in range(b0, b1):
         if broken[b]:
             continue
         i = bond_nodes[b, 0]

@@ -13,6 +13,7 @@ import time as _time
 
 import numpy as np
 
+from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_chunk_split
 from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
                                  compute_forces, gravity_potential, kinetic_energies)
@@ -166,6 +167,11 @@ class Simulation:
                                       state.bond_axial_force)):
             raise ValueError("state does not match the model (bond plastic arrays have the wrong length)")
         self._acc = np.array([state.work_external, state.dissipated, state.plastic_work])
+        # the bonds in `bond_chunks` ranges on Numba's threads from `parallel_min_bonds` bonds on
+        # (prism.bonds.bond_forces_in_chunks; 1: serially); the split is cached per setting
+        self.bond_chunks = PARALLEL_BOND_CHUNKS
+        self.parallel_min_bonds = PARALLEL_MIN_BONDS
+        self._bond_split_key = None
         self.update_forces()
         e = self.energies()
         ug0 = e["gravity_potential"]
@@ -189,7 +195,7 @@ class Simulation:
                        m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
                        m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
                        self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc,
-                       m.node_master, self._plastic_args())
+                       m.node_master, self._plastic_args(), *self._bond_chunk_args())
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force
@@ -214,6 +220,18 @@ class Simulation:
         m, s = self.model, self.state
         return (m.bond_yield_force, m.bond_hardening, m.bond_rupture_strain,
                 s.bond_plastic_elongation, s.bond_plastic_path, s.bond_axial_force)
+
+    def _bond_chunk_args(self):
+        """(split, work array) of the bond ranges run in parallel (one range below the threshold)."""
+        c = self.bond_chunks
+        if isinstance(c, bool) or int(c) != c or c < 1:
+            raise ValueError(f"Simulation.bond_chunks must be a positive integer, got {c!r}")
+        c = int(c) if self.model.n_bonds >= self.parallel_min_bonds else 1
+        if self._bond_split_key != c:
+            self._bond_split = bond_chunk_split(self.model.bond_nodes, c)
+            self._bond_chunk_acc = np.zeros((len(self._bond_split) - 1, 8))
+            self._bond_split_key = c
+        return self._bond_split, self._bond_chunk_acc
 
     def _contact_args(self):
         c = self.contacts
@@ -282,7 +300,8 @@ class Simulation:
                        s.pos, s.vel, s.quat, s.angmom, s.bond_broken, self.break_log,
                        self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
                        self._energy_ref, self.check_every, self._status, *self._contact_args(),
-                       m.node_master, m.node_body_offset, m.node_body_qrel, self._plastic_args())
+                       m.node_master, m.node_body_offset, m.node_body_qrel, self._plastic_args(),
+                       *self._bond_chunk_args())
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
             writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:

@@ -125,6 +125,140 @@ def test_bond_breaks_at_its_tension_limit():
     assert np.abs(sim.force).max() == 0.0
 
 
+def rock_cluster(n=8, seed=0, speed=20.0, spacing=0.45):
+    """n deformable random rocks (sieve 0.2 m, 8-14 vertices) in a row, apart, thrown together
+    (neighbours approach at speed·spacing), spinning."""
+    rng = np.random.default_rng(seed)
+    sb = SceneBuilder()
+    mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30)))
+    for k in range(n):
+        pts = random_rock_points(int(rng.integers(1 << 30)), n_points=int(rng.integers(8, 15)), sieve=0.2)
+        x = np.array([spacing * k, 0.02 * (k % 2), 0.0])
+        sb.add_particle(build_particle(pts, 2500.0, 0.02, vertex_mass_fraction=0.1), mat, position=x,
+                        velocity=speed * (0.5 * spacing * (n - 1) - x[0]) * np.array([1.0, 0, 0]) + rng.normal(size=3),
+                        angular_velocity=rng.normal(scale=5, size=3))
+    return sb.build()
+
+
+def test_bond_chunk_split_ranges_share_no_node():
+    """The bond ranges run concurrently only where no node has bonds in two of them: boundaries
+    between particles, the nearest to equal lengths; none where one connected chain is numbered
+    across (then one range)."""
+    from prism.bonds import bond_chunk_split
+    model, _ = rock_cluster(n=7, seed=4)
+    bonds = model.bond_nodes
+    ends = np.cumsum(np.bincount(model.node_particle[bonds[:, 0]]))      # each particle's last bond + 1
+    for c in (1, 2, 3, 5, 7, 20):
+        split = bond_chunk_split(bonds, c)
+        assert split[0] == 0 and split[-1] == len(bonds) and np.all(np.diff(split) > 0)
+        assert len(split) - 1 == min(c, 7)
+        assert set(split[1:-1]) <= set(ends)
+        owner = np.full(model.n_nodes, -1)
+        for k in range(len(split) - 1):
+            nodes = np.unique(bonds[split[k]:split[k + 1]])
+            assert np.all(owner[nodes] == -1)                                # no node in two ranges
+            owner[nodes] = k
+        # each boundary is the particle end nearest to its equal share
+        for k, s in enumerate(split[1:-1], start=1):
+            want = len(bonds) * k / (len(split) - 1) if len(split) - 1 == c else None
+            if want is not None:
+                assert abs(s - want) == np.abs(ends[:-1] - want).min()
+    chain = np.array([[i, i + 1] for i in range(10)] + [[0, 10]])            # a ring: no boundary
+    np.testing.assert_array_equal(bond_chunk_split(chain, 4), [0, len(chain)])
+    np.testing.assert_array_equal(bond_chunk_split(np.zeros((0, 2), int), 3), [0, 0])
+    with pytest.raises(ValueError, match="positive integer"):
+        bond_chunk_split(bonds, 0)
+
+
+def test_bonds_in_parallel_ranges_give_the_serial_forces_to_the_bit():
+    """bond_forces_in_chunks (3 ranges, as many threads as Numba has) against the serial kernel on
+    a deformed cluster where bonds yield plastically, break by strength and rupture: the same
+    forces, torques, broken flags, break log and plastic state to the bit; energies and dissipation
+    (summed per range) to round-off."""
+    from prism.bonds import bond_chunk_split, bond_forces, bond_forces_in_chunks
+    rng = np.random.default_rng(7)
+    model, state = rock_cluster(n=9, seed=1)
+    nb = model.n_bonds
+    pos = state.pos + rng.normal(scale=2e-3, size=state.pos.shape)
+    quat = np.array([quat_mul(quat_from_axis_angle(rng.normal(size=3), rng.uniform(0, 0.05)), q)
+                     for q in state.quat])
+    kn = model.bond_kn
+    strength = np.full((nb, 3), np.inf)
+    pick = rng.random(nb) < 0.2
+    strength[pick, 0] = 0.5 * kn[pick] * 1e-3                                # some break in tension
+    yield_force = np.where(rng.random(nb) < 0.5, 0.3 * kn * 1e-3, np.inf)    # half of them yield
+    hardening = np.full(nb, 1e5)
+    rupture = np.where(rng.random(nb) < 0.1, 1e-3, np.inf)
+    results = []
+    split = bond_chunk_split(model.bond_nodes, 3)
+    assert len(split) == 4
+    for parallel in (False, True):
+        force, torque = np.zeros((model.n_nodes, 3)), np.zeros((model.n_nodes, 3))
+        energy, acc = np.zeros(6), np.zeros(3)
+        broken = np.zeros(nb, np.uint8)
+        log = np.full((nb, 2), np.nan)
+        u_p, kappa, axial = np.zeros(nb), np.zeros(nb), 0.1 * kn * 1e-3
+        args = (pos, quat, model.bond_nodes, kn, model.bond_ks, model.bond_kr, model.bond_ktw, model.bond_length0,
+                model.bond_attach, model.bond_rot0, strength, broken, force, torque, energy, 0.25, log, yield_force,
+                hardening, rupture, u_p, kappa, axial, acc)
+        if parallel:
+            n_broken = bond_forces_in_chunks(split, np.zeros((3, 8)), *args)
+        else:
+            n_broken = bond_forces(*args)
+        results.append((n_broken, force, torque, broken, log, u_p, kappa, axial, energy, acc))
+    (s, p) = results
+    assert s[0] == p[0] and 0 < s[0] < nb // 2
+    assert np.count_nonzero(s[5]) > 10 and set(np.unique(s[4][:, 1][s[3] == 1])) == {1.0, 4.0}
+    for a, b in zip(s[1:8], p[1:8]):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(p[8], s[8], rtol=1e-13, atol=0)
+    np.testing.assert_allclose(p[9], s[9], rtol=1e-13, atol=0)
+    assert s[9][1] > 0 and s[9][2] > 0
+
+
+def test_bonds_in_parallel_ranges_leave_the_trajectory_unchanged():
+    """A colliding cluster of deformable rocks run with its bonds in 3 parallel ranges (the
+    threshold lowered) and serially: the same trajectory to the bit on 1 thread and on 2, the same
+    energy balance to round-off; total momentum conserved."""
+    import numba
+    runs = []
+    for chunks, threads in ((1, 1), (3, 1), (3, min(2, numba.config.NUMBA_NUM_THREADS))):
+        model, state = rock_cluster(n=6, seed=2)
+        sim = Simulation(model, state, dt="auto")
+        sim.parallel_min_bonds = 0
+        sim.bond_chunks = chunks
+        p0 = sim.linear_momentum()
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        touching = 0
+        try:
+            for _ in range(30):
+                sim.run(n_steps=100)
+                touching = max(touching, sim.bond_energy[5])
+        finally:
+            numba.set_num_threads(before)
+        assert len(sim._bond_chunk_args()[0]) == chunks + 1
+        assert touching >= 5 and sim.energies()["bond_elastic"] > 100.0          # they collided
+        np.testing.assert_allclose(sim.linear_momentum(), p0, rtol=0, atol=1e-10 * np.abs(p0).max())
+        runs.append(sim)
+    ref = runs[0]
+    for sim in runs[1:]:
+        for name in ("pos", "vel", "angmom", "quat"):
+            np.testing.assert_array_equal(getattr(sim.state, name), getattr(ref.state, name))
+        np.testing.assert_allclose(sim.bond_energy[:4], ref.bond_energy[:4], rtol=1e-12)
+        assert abs(sim.energies()["balance"] - ref.energies()["balance"]) <= 1e-12 * ref.energies()["total"]
+    assert runs[1].bond_energy[4] == runs[2].bond_energy[4]
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, True])
+def test_bond_chunks_must_be_a_positive_integer(bad):
+    model, state = rock_cluster(n=2)
+    sim = Simulation(model, state, dt="auto")
+    sim.bond_chunks = bad
+    with pytest.raises(ValueError, match="bond_chunks must be a positive integer"):
+        sim.run(n_steps=1)
+
+
 # ----------------------------------------------------------------------------- free rigid rotation
 def single_aspherical(I, omega_body, q=(1.0, 0, 0, 0)):
     sb = SceneBuilder()

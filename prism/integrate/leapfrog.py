@@ -33,7 +33,7 @@ import math
 
 from numba import njit
 
-from ..bonds import bond_forces
+from ..bonds import bond_forces, bond_forces_in_chunks
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
 from ..contact.law import contact_forces
 
@@ -61,19 +61,26 @@ _NJ_NO_NRT = dict(cache=True, error_model="numpy", _nrt=False)
 @njit(**_NJ_NO_NRT)
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
-                   n_cand, cargs, dt, friction, acc, node_master, plastic):
+                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc):
     """Zero and accumulate all internal forces/torques at the current configuration.
 
     ``energy`` (6,) receives [bond axial, shear, bending, twisting, contact elastic, touching
     contacts]. ``n_cand`` = 0 skips contacts entirely; ``cargs`` is ContactEngine.kernel_args().
     ``plastic`` = (yield force, hardening, rupture strain, u_p, κ, axial force) of the bonds (see
-    :func:`prism.bonds.bond_forces`); ``acc[2]`` receives their plastic work.
+    :func:`prism.bonds.bond_forces`); ``acc[2]`` receives their plastic work. With ``bond_split``
+    (:func:`prism.bonds.bond_chunk_split`) of more than one range the bonds run in those ranges on
+    Numba's threads (:func:`prism.bonds.bond_forces_in_chunks`, work array ``bond_chunk_acc``).
     """
     force[:, :] = 0.0
     torque[:, :] = 0.0
-    nb = bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
-                     force, torque, energy, time, break_log, plastic[0], plastic[1], plastic[2],
-                     plastic[3], plastic[4], plastic[5], acc)
+    if bond_split.shape[0] > 2:
+        nb = bond_forces_in_chunks(bond_split, bond_chunk_acc, pos, quat, bond_nodes, kn, ks, kr, ktw, length0,
+                                   attach, rot0, strength, broken, force, torque, energy, time, break_log,
+                                   plastic[0], plastic[1], plastic[2], plastic[3], plastic[4], plastic[5], acc)
+    else:
+        nb = bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
+                         force, torque, energy, time, break_log, plastic[0], plastic[1], plastic[2],
+                         plastic[3], plastic[4], plastic[5], acc)
     energy[4] = 0.0
     energy[5] = 0.0
     if n_cand > 0:
@@ -407,7 +414,8 @@ def advance(n_steps, dt, t0, step0,
             load_node, load_force, load_window, load_frame_node,
             pos, vel, quat, angmom, broken, break_log,
             force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
-            n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, plastic):
+            n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, plastic, bond_split,
+            bond_chunk_acc):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
@@ -415,7 +423,7 @@ def advance(n_steps, dt, t0, step0,
 
     ``force``/``torque`` must hold the forces at the current state on entry (see compute_forces) and
     hold those of the final state on return. ``acc`` = [work_external, dissipated, plastic work]
-    running totals (the plastic work is part of the dissipated one); ``plastic``: see compute_forces.
+    running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``, ``bond_chunk_acc``: see compute_forces.
     ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
     STATUS_RUNAWAY if the energy magnitude exceeds 10 × (scale + |W_ext| + D + |ΔU_g|). Non-finite
     values stop it with STATUS_NONFINITE. ``status`` receives [code, step, node, quantity]; the
@@ -435,7 +443,7 @@ def advance(n_steps, dt, t0, step0,
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
-                       n_cand, cargs, dt, friction, acc, node_master, plastic)
+                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc)
         _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
               force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
         _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
