@@ -2,12 +2,13 @@
 does not decide.
 
     python benchmarks/ab_trees.py TREE_A TREE_B [--n 512] [--rigid] [--rounds 150] [--steps 100]
-                                  [--chunks KA KB] [--bond-chunks KA KB] [--json FILE]
+                                  [--chunks KA KB] [--bond-chunks KA KB]
+                                  [--node-chunks KA KB] [--json FILE]
 
 TREE_A and TREE_B are checkouts of this repository (``git worktree add /tmp/old <commit>``; one may
 be this one; the same tree twice with ``--chunks KA KB`` compares two settings of the contact
-kernel's parallel chunks, ``ContactEngine.chunks``, in one copy; ``--bond-chunks KA KB`` the same for
-``Simulation.bond_chunks``). Each tree's ``prism`` package is copied to ``<tmp>/prism_a`` and ``prism_b`` and
+kernel's parallel chunks, ``ContactEngine.chunks``, in one copy; ``--bond-chunks KA KB`` and ``--node-chunks KA KB``
+the same for ``Simulation.bond_chunks`` and ``node_chunks``). Each tree's ``prism`` package is copied to ``<tmp>/prism_a`` and ``prism_b`` and
 imported under that name (the package imports itself relatively), so both versions' kernels run
 in one process: each copy compiles its own Numba cache the first time (minutes). Each version
 builds the settling benchmark's pile (``contact_speed.settling_scene``), runs the benchmark's
@@ -72,9 +73,11 @@ def main(argv=None) -> int:
                          "copy, compiled once)")
     ap.add_argument("--bond-chunks", type=int, nargs=2, default=None, metavar=("KA", "KB"),
                     help="Simulation.bond_chunks of version A and B (as --chunks, for the bond ranges)")
+    ap.add_argument("--node-chunks", type=int, nargs=2, default=None, metavar=("KA", "KB"),
+                    help="Simulation.node_chunks of version A and B (as --chunks, for the node loops)")
     ap.add_argument("--json", default=None, help="output JSON (default benchmarks/results/ab_trees.json)")
     a = ap.parse_args(argv)
-    for opt in ("chunks", "bond_chunks"):
+    for opt in ("chunks", "bond_chunks", "node_chunks"):
         if getattr(a, opt) is not None and min(getattr(a, opt)) < 1:
             ap.error(f"--{opt.replace('_', '-')} needs KA, KB >= 1")
     if a.rounds < 1 or a.steps < 1:
@@ -93,6 +96,8 @@ def main(argv=None) -> int:
             sim.contacts.chunks = a.chunks[0 if tag == "a" else 1]
         if a.bond_chunks is not None:
             sim.bond_chunks = a.bond_chunks[0 if tag == "a" else 1]
+        if a.node_chunks is not None:
+            sim.node_chunks = a.node_chunks[0 if tag == "a" else 1]
         warm = max(200, settling_steps(a.n))
         t = time.perf_counter()
         sim.run(n_steps=warm, chunk=warm)
@@ -113,9 +118,13 @@ def main(argv=None) -> int:
         print(f"{tag}: best {r['best']:,.0f}  10th percentile {r['p10']:,.0f}  median {r['median']:,.0f} "
               f"body-steps/s  ({tree}, {sims[tag].contacts.refreshes} refreshes)")
     print(f"time B/A per round: min {ratio.min():.3f}  median {np.median(ratio):.3f}  max {ratio.max():.3f}")
+    same = all(np.array_equal(getattr(sims["a"].state, q), getattr(sims["b"].state, q))
+               for q in ("pos", "vel", "quat", "angmom"))
+    print(f"final states of A and B identical to the bit: {'yes' if same else 'no'}")
     out = write("ab_trees", {"tree_a": a.tree_a, "tree_b": a.tree_b, "n_cubes": a.n, "rigid": a.rigid,
                              "rounds": a.rounds, "steps": a.steps, "chunks": a.chunks, "bond_chunks": a.bond_chunks,
-                             "body_steps_per_s": rate,
+                             "node_chunks": a.node_chunks,
+                             "body_steps_per_s": rate, "states_identical": same,
                              "ratio_b_over_a": {"min": float(ratio.min()), "median": float(np.median(ratio)),
                                                 "max": float(ratio.max())}}, a.json)
     print(f"written {out}")

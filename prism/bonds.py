@@ -66,6 +66,7 @@ import numpy as np
 from numba import njit, prange
 
 from .geometry.rotation import rotate_xyz
+from .parallel import split_ranges
 
 __all__ = ["default_bond_stiffness", "wire_bond_parameters", "bond_forces", "bond_forces_in_chunks",
            "bond_chunk_split", "PARALLEL_BOND_CHUNKS", "PARALLEL_MIN_BONDS", "BOND_ENERGY_TERMS",
@@ -125,25 +126,22 @@ def wire_bond_parameters(wire, radius, kn, length):
 #: start and join cost about as much as a few hundred bonds). Fixed numbers, not the machine's thread
 #: count, so that results do not depend on the machine (see :func:`bond_forces_in_chunks`).
 PARALLEL_BOND_CHUNKS = 2
-PARALLEL_MIN_BONDS = 4096
+PARALLEL_MIN_BONDS = 1024
 
 
 def bond_chunk_split(bond_nodes, n_chunks):
     """Boundaries ``split`` (C + 1,) of C <= ``n_chunks`` consecutive bond ranges
     ``split[c]:split[c+1]`` of about equal length such that no node has bonds in two ranges (so
-    they can run concurrently and add each node's terms in the same order as one serial pass).
+    they can run concurrently and add each node's terms in the same order as one serial pass;
+    :func:`prism.parallel.split_ranges` with each node's first and last bond as a group).
 
-    A boundary s is allowed where no node's bonds straddle it (first bond < s <= last bond): between
-    particles, as the scene builder adds each particle's bonds together. For each wanted boundary
-    (c·n/C) the nearest allowed one is taken; where there is none (one connected wire mesh numbered
-    across), fewer ranges, down to one: ``[0, n]``."""
+    Boundaries fall between particles, as the scene builder adds each particle's bonds together;
+    where there is none (one connected wire mesh numbered across), fewer ranges, down to one:
+    ``[0, n]``."""
     bond_nodes = np.asarray(bond_nodes, dtype=np.int64)
     nb = len(bond_nodes)
-    n_chunks = int(n_chunks)
-    if n_chunks < 1:
-        raise ValueError(f"the number of bond chunks must be a positive integer, got {n_chunks!r}")
-    if n_chunks == 1 or nb < 2:
-        return np.array([0, nb], dtype=np.int64)
+    if not nb:
+        return split_ranges(0, [], [], n_chunks)
     nodes = bond_nodes.ravel()
     idx = np.repeat(np.arange(nb), 2)
     n_nodes = int(nodes.max()) + 1
@@ -152,21 +150,7 @@ def bond_chunk_split(bond_nodes, n_chunks):
     np.minimum.at(first, nodes, idx)
     np.maximum.at(last, nodes, idx)
     used = last >= 0
-    cover = np.zeros(nb + 2, dtype=np.int64)          # cover[s]: nodes with first < s <= last
-    np.add.at(cover, first[used] + 1, 1)
-    np.add.at(cover, last[used] + 1, -1)
-    cover = np.cumsum(cover)
-    allowed = np.flatnonzero(cover[1:nb] == 0) + 1
-    bounds = [0]
-    for c in range(1, n_chunks):
-        if not len(allowed):
-            break
-        want = nb * c / n_chunks
-        k = int(np.argmin(np.abs(allowed - want)))
-        if allowed[k] > bounds[-1]:
-            bounds.append(int(allowed[k]))
-    bounds.append(nb)
-    return np.array(bounds, dtype=np.int64)
+    return split_ranges(nb, first[used], last[used], n_chunks)
 
 
 #: floating-point licence of the bond kernel: fused multiply–adds and reciprocals (no assumption

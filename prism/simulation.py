@@ -15,8 +15,9 @@ import numpy as np
 
 from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_chunk_split
 from .geometry.rotation import quat_to_matrix
-from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
-                                 compute_forces, gravity_potential, kinetic_energies)
+from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANTITY_NAMES, STATUS_NONFINITE,
+                                 STATUS_OK, STATUS_REFRESH, advance, compute_forces, gravity_potential,
+                                 kinetic_energies, node_chunk_split)
 from .integrate.timestep import DEFAULT_SAFETY, critical_time_step, rigid_contact_compliance
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
 from .state import State
@@ -168,10 +169,13 @@ class Simulation:
             raise ValueError("state does not match the model (bond plastic arrays have the wrong length)")
         self._acc = np.array([state.work_external, state.dissipated, state.plastic_work])
         # the bonds in `bond_chunks` ranges on Numba's threads from `parallel_min_bonds` bonds on
-        # (prism.bonds.bond_forces_in_chunks; 1: serially); the split is cached per setting
+        # (prism.bonds.bond_forces_in_chunks), the node loops of a step in `node_chunks` ranges from
+        # `parallel_min_nodes` nodes on (prism.integrate.leapfrog); 1: serially. Splits cached per setting
         self.bond_chunks = PARALLEL_BOND_CHUNKS
         self.parallel_min_bonds = PARALLEL_MIN_BONDS
-        self._bond_split_key = None
+        self.node_chunks = PARALLEL_NODE_CHUNKS
+        self.parallel_min_nodes = PARALLEL_MIN_NODES
+        self._splits = {}
         self.update_forces()
         e = self.energies()
         ug0 = e["gravity_potential"]
@@ -221,17 +225,25 @@ class Simulation:
         return (m.bond_yield_force, m.bond_hardening, m.bond_rupture_strain,
                 s.bond_plastic_elongation, s.bond_plastic_path, s.bond_axial_force)
 
-    def _bond_chunk_args(self):
-        """(split, work array) of the bond ranges run in parallel (one range below the threshold)."""
-        c = self.bond_chunks
+    def _chunk_args(self, name, n_items, threshold, split):
+        """(split, per-range work array) of the loop run in ``self.<name>`` parallel ranges (one
+        range below ``threshold`` items); cached per setting."""
+        c = getattr(self, name)
         if isinstance(c, bool) or int(c) != c or c < 1:
-            raise ValueError(f"Simulation.bond_chunks must be a positive integer, got {c!r}")
-        c = int(c) if self.model.n_bonds >= self.parallel_min_bonds else 1
-        if self._bond_split_key != c:
-            self._bond_split = bond_chunk_split(self.model.bond_nodes, c)
-            self._bond_chunk_acc = np.zeros((len(self._bond_split) - 1, 8))
-            self._bond_split_key = c
-        return self._bond_split, self._bond_chunk_acc
+            raise ValueError(f"Simulation.{name} must be a positive integer, got {c!r}")
+        c = int(c) if n_items >= threshold else 1
+        if self._splits.get(name, (None,))[0] != c:
+            ranges = split(c)
+            self._splits[name] = (c, ranges, np.zeros((len(ranges) - 1, 8)))
+        return self._splits[name][1:]
+
+    def _bond_chunk_args(self):
+        return self._chunk_args("bond_chunks", self.model.n_bonds, self.parallel_min_bonds,
+                                lambda c: bond_chunk_split(self.model.bond_nodes, c))
+
+    def _node_chunk_args(self):
+        return self._chunk_args("node_chunks", self.model.n_nodes, self.parallel_min_nodes,
+                                lambda c: node_chunk_split(self.model.node_master, c))
 
     def _contact_args(self):
         c = self.contacts
@@ -301,7 +313,7 @@ class Simulation:
                        self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
                        self._energy_ref, self.check_every, self._status, *self._contact_args(),
                        m.node_master, m.node_body_offset, m.node_body_qrel, self._plastic_args(),
-                       *self._bond_chunk_args())
+                       *self._bond_chunk_args(), *self._node_chunk_args())
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
             writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:

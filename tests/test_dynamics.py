@@ -125,19 +125,38 @@ def test_bond_breaks_at_its_tension_limit():
     assert np.abs(sim.force).max() == 0.0
 
 
-def rock_cluster(n=8, seed=0, speed=20.0, spacing=0.45):
+def rock_cluster(n=8, seed=0, speed=20.0, spacing=0.45, rigid=(), loads=(), **scene):
     """n deformable random rocks (sieve 0.2 m, 8-14 vertices) in a row, apart, thrown together
-    (neighbours approach at speed·spacing), spinning."""
+    (neighbours approach at speed·spacing), spinning; the rocks numbered in ``rigid`` rigid.
+    ``loads``: (node, force) pairs, each for the first 10 ms; ``scene``: SceneBuilder arguments."""
     rng = np.random.default_rng(seed)
-    sb = SceneBuilder()
+    sb = SceneBuilder(**scene)
     mat = sb.add_material(Material("rock", young=1e9, density=2500.0, friction_angle=np.radians(30)))
     for k in range(n):
         pts = random_rock_points(int(rng.integers(1 << 30)), n_points=int(rng.integers(8, 15)), sieve=0.2)
         x = np.array([spacing * k, 0.02 * (k % 2), 0.0])
         sb.add_particle(build_particle(pts, 2500.0, 0.02, vertex_mass_fraction=0.1), mat, position=x,
                         velocity=speed * (0.5 * spacing * (n - 1) - x[0]) * np.array([1.0, 0, 0]) + rng.normal(size=3),
-                        angular_velocity=rng.normal(scale=5, size=3))
+                        angular_velocity=rng.normal(scale=5, size=3), rigid=k in rigid)
+    for node, force in loads:
+        sb.add_load(node, force, 0.0, 0.01)
     return sb.build()
+
+
+def run_on_threads(sim, threads, n_steps):
+    """Run ``n_steps`` on ``threads`` of Numba's threads, 100 at a time; returns the most touching
+    contacts seen at the ends of those runs."""
+    import numba
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    touching = 0
+    try:
+        for _ in range(n_steps // 100):
+            sim.run(n_steps=100)
+            touching = max(touching, sim.bond_energy[5])
+    finally:
+        numba.set_num_threads(before)
+    return touching
 
 
 def test_bond_chunk_split_ranges_share_no_node():
@@ -228,15 +247,7 @@ def test_bonds_in_parallel_ranges_leave_the_trajectory_unchanged():
         sim.parallel_min_bonds = 0
         sim.bond_chunks = chunks
         p0 = sim.linear_momentum()
-        before = numba.get_num_threads()
-        numba.set_num_threads(threads)
-        touching = 0
-        try:
-            for _ in range(30):
-                sim.run(n_steps=100)
-                touching = max(touching, sim.bond_energy[5])
-        finally:
-            numba.set_num_threads(before)
+        touching = run_on_threads(sim, threads, 3000)
         assert len(sim._bond_chunk_args()[0]) == chunks + 1
         assert touching >= 5 and sim.energies()["bond_elastic"] > 100.0          # they collided
         np.testing.assert_allclose(sim.linear_momentum(), p0, rtol=0, atol=1e-10 * np.abs(p0).max())
@@ -250,12 +261,61 @@ def test_bonds_in_parallel_ranges_leave_the_trajectory_unchanged():
     assert runs[1].bond_energy[4] == runs[2].bond_energy[4]
 
 
+def test_node_chunk_split_keeps_rigid_bodies_whole():
+    from prism.integrate.leapfrog import node_chunk_split
+    model, _ = rock_cluster(n=7, seed=4, rigid=(1, 2, 5))
+    m = model.node_master
+    for c in (1, 2, 3, 4, 9):
+        split = node_chunk_split(m, c)
+        assert split[0] == 0 and split[-1] == model.n_nodes and np.all(np.diff(split) > 0)
+        assert len(split) - 1 == c or (c == 9 and len(split) - 1 >= 6)   # two wanted bounds, one body end
+        where = np.searchsorted(split, np.arange(model.n_nodes), side="right")
+        slaves = np.flatnonzero(m >= 0)
+        assert len(slaves) > 20 and np.all(where[slaves] == where[m[slaves]])
+    free = node_chunk_split(np.full(10, -1), 3)
+    np.testing.assert_array_equal(free, [0, 3, 7, 10])          # nearest to 10/3 and 20/3 (ties low)
+
+
+def test_node_loops_in_parallel_ranges_leave_the_trajectory_unchanged():
+    """Rigid and deformable rocks colliding under gravity with local damping and loads on a rigid
+    surface node and a deformable node, the step's node loops in 3 parallel ranges (threshold
+    lowered) against serially: the same trajectory to the bit on 1 thread and on 2; the work and
+    dissipation, summed per range, to round-off; the same without loads (the kick and the surface
+    nodes' update fused per range)."""
+    import numba
+    probe, _ = rock_cluster(n=5, seed=3, rigid=(0, 3))
+    rigid_surface = int(np.flatnonzero(probe.node_master >= 0)[-1])
+    deformable = int(np.flatnonzero((probe.node_particle == 2))[0])
+    for loads in ([(rigid_surface, (0.0, 300.0, 50.0)), (deformable, (-200.0, 0.0, 100.0))], []):
+        runs = []
+        for chunks, threads in ((1, 1), (3, 1), (3, min(2, numba.config.NUMBA_NUM_THREADS))):
+            model, state = rock_cluster(n=5, seed=3, rigid=(0, 3), loads=loads, gravity=(0, 0, -9.81),
+                                        local_damping=0.1)
+            sim = Simulation(model, state, dt="auto")
+            sim.parallel_min_nodes = 0
+            sim.node_chunks = chunks
+            touching = run_on_threads(sim, threads, 2500)
+            assert len(sim._node_chunk_args()[0]) == chunks + 1
+            assert touching >= 3
+            runs.append(sim)
+        ref = runs[0]
+        e_ref = ref.energies()
+        assert e_ref["dissipated"] > 1.0 and (abs(e_ref["work_external"]) > 1.0) == bool(loads)
+        for sim in runs[1:]:
+            for name in ("pos", "vel", "angmom", "quat"):
+                np.testing.assert_array_equal(getattr(sim.state, name), getattr(ref.state, name))
+            e = sim.energies()
+            for k in ("work_external", "dissipated", "balance"):
+                assert abs(e[k] - e_ref[k]) <= 1e-12 * e_ref["total"] + 1e-12 * abs(e_ref[k])
+
+
 @pytest.mark.parametrize("bad", [0, -1, 2.5, True])
-def test_bond_chunks_must_be_a_positive_integer(bad):
+@pytest.mark.parametrize("setting", ["bond_chunks", "node_chunks"])
+def test_bond_and_node_chunks_must_be_positive_integers(setting, bad):
     model, state = rock_cluster(n=2)
     sim = Simulation(model, state, dt="auto")
-    sim.bond_chunks = bad
-    with pytest.raises(ValueError, match="bond_chunks must be a positive integer"):
+    setattr(sim, setting, bad)
+    with pytest.raises(ValueError, match=f"{setting} must be a positive integer"):
         sim.run(n_steps=1)
 
 

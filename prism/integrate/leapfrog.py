@@ -31,13 +31,16 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+import numpy as np
+from numba import njit, prange
 
 from ..bonds import bond_forces, bond_forces_in_chunks
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
 from ..contact.law import contact_forces
+from ..parallel import split_ranges
 
-__all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential",
+__all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential", "node_chunk_split",
+           "PARALLEL_NODE_CHUNKS", "PARALLEL_MIN_NODES",
            "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "STATUS_REFRESH", "QUANTITY_NAMES"]
 
 STATUS_OK = 0
@@ -50,12 +53,26 @@ FIX_T = 1
 FIX_R = 2
 SLAVE = 4
 MAX_MIDPOINT_ITERATIONS = 50
+#: the node loops of a step run in ``Simulation.node_chunks`` ranges on Numba's threads, by default
+#: this many, from ``PARALLEL_MIN_NODES`` nodes on (see "node loops on threads" below; fixed numbers,
+#: not the machine's thread count, so that results do not depend on the machine)
+PARALLEL_NODE_CHUNKS = 2
+PARALLEL_MIN_NODES = 2048
 
 #: the kernels here allocate nothing, so they are compiled without Numba's reference counting (as the
 #: contact and bond kernels, see :mod:`prism.contact.law`): with it, every view such as ``quat[i]``
 #: costs an atomic incref/decref pair per node. Measured (full gabion impact state, 2,884 nodes, 1,198
 #: rigid-body slaves): the slave updates 50 / 37 µs per call with it, 30 / 21 µs without.
 _NJ_NO_NRT = dict(cache=True, error_model="numpy", _nrt=False)
+
+
+def node_chunk_split(node_master, n_chunks):
+    """Node ranges (C + 1 boundaries, :func:`prism.parallel.split_ranges`) for the node loops on
+    threads: each rigid body's master node and surface nodes in one range."""
+    node_master = np.asarray(node_master, dtype=np.int64)
+    slaves = np.flatnonzero(node_master >= 0)
+    masters = node_master[slaves]
+    return split_ranges(len(node_master), np.minimum(slaves, masters), np.maximum(slaves, masters), n_chunks)
 
 
 @njit(**_NJ_NO_NRT)
@@ -122,9 +139,15 @@ def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, p
 
     The master's angular velocity is computed once for a run of consecutive slaves of one master
     (the scene builder adds a particle's nodes together), not once per slave."""
+    _update_slaves_range(0, node_master.shape[0], pos, vel, quat, angmom, inertia, node_master, offset, qrel,
+                         positions)
+
+
+@njit(**_NJ_NO_NRT)
+def _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, positions):
     last = -1
     wx = wy = wz = 0.0
-    for i in range(node_master.shape[0]):
+    for i in range(i0, i1):
         m = node_master[i]
         if m < 0:
             continue
@@ -176,14 +199,24 @@ def _sign(x):
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
           force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
-    n = mass.shape[0]
+    work, diss = _kick_nodes(0, mass.shape[0], hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom,
+                             quat, force, torque)
+    acc[0] += work
+    acc[1] += diss
+    _kick_loads(t_a, t_b, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
+                load_frame_node, acc, pos, node_master)
+
+
+@njit(**_NJ_NO_NRT)
+def _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat, force, torque):
+    """The node loop of :func:`_kick` over nodes i0 <= i < i1: returns (constraint work, dissipation)."""
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     # the work and dissipation of the node loop are summed in locals, added to acc once: ``acc[k] -=``
     # in the loop is a load–add–store chain the compiler cannot keep in a register (acc might alias
     # the state arrays), 6 per damped node
     work = 0.0
     diss = 0.0
-    for i in range(n):
+    for i in range(i0, i1):
         if fixed[i] & SLAVE:
             continue
         if fixed[i] & FIX_T:
@@ -223,9 +256,14 @@ def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel
             angmom[i, 0] += hdt * torque[i, 0]
             angmom[i, 1] += hdt * torque[i, 1]
             angmom[i, 2] += hdt * torque[i, 2]
-    acc[0] += work
-    acc[1] += diss
-    # external loads: exact impulse over the overlap of [t_a, t_b] with each load's window
+    return work, diss
+
+
+@njit(**_NJ_NO_NRT)
+def _kick_loads(t_a, t_b, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
+                load_frame_node, acc, pos, node_master):
+    """The external loads of :func:`_kick`: exact impulse over the overlap of [t_a, t_b] with each
+    load's window; acc[0] += their work."""
     for l in range(load_node.shape[0]):
         overlap = min(t_b, load_window[l, 1]) - max(t_a, load_window[l, 0])
         if overlap <= 0.0:
@@ -281,7 +319,12 @@ def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
 @njit(**_NJ_NO_NRT)
 def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
     """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
-    for i in range(quat.shape[0]):
+    _predict_range(0, quat.shape[0], dt, inertia, aspherical, quat, angmom, qhalf)
+
+
+@njit(**_NJ_NO_NRT)
+def _predict_range(i0, i1, dt, inertia, aspherical, quat, angmom, qhalf):
+    for i in range(i0, i1):
         if not aspherical[i]:
             continue
         q = quat[i]
@@ -297,7 +340,12 @@ def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
 
 @njit(**_NJ_NO_NRT)
 def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
-    for i in range(pos.shape[0]):
+    _drift_range(0, pos.shape[0], dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
+
+
+@njit(**_NJ_NO_NRT)
+def _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
+    for i in range(i0, i1):
         if fixed[i] & SLAVE:
             continue
         pos[i, 0] += dt * vel[i, 0]
@@ -360,6 +408,57 @@ def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
         q[3] = z * inv
 
 
+# ----------------------------------------------------------------------------- node loops on threads
+# With ``node_split`` (prism.parallel.split_ranges: a rigid body's master and surface nodes in one
+# range) of more than one range, advance runs the node loops of a step in those ranges on Numba's
+# threads, each range in node order: the same state to the bit as the serial loops. Three parallel
+# regions per step: (half-step predictor + first half kick), (drift + surface nodes placed),
+# (second half kick + surface nodes' velocities); the kicks' constraint work and dissipation are
+# summed per range (``node_chunk_acc``) and added in range order.
+@njit(parallel=True, **_NJ_NO_NRT)
+def _predict_and_kick_in_chunks(split, chunk_acc, dt, hdt, mass, inertia, aspherical, fixed, gravity, damping,
+                                vel, angmom, quat, qhalf, force, torque):
+    for ch in prange(split.shape[0] - 1):
+        i0 = split[ch]
+        i1 = split[ch + 1]
+        _predict_range(i0, i1, dt, inertia, aspherical, quat, angmom, qhalf)
+        w, d = _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+                           force, torque)
+        chunk_acc[ch, 0] = w
+        chunk_acc[ch, 1] = d
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _drift_and_place_in_chunks(split, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed, node_master,
+                               offset, qrel):
+    for ch in prange(split.shape[0] - 1):
+        i0 = split[ch]
+        i1 = split[ch + 1]
+        _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
+        _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, True)
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _kick_and_follow_in_chunks(split, chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel,
+                               angmom, quat, force, torque, pos, node_master, offset, qrel, follow):
+    for ch in prange(split.shape[0] - 1):
+        i0 = split[ch]
+        i1 = split[ch + 1]
+        w, d = _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+                           force, torque)
+        chunk_acc[ch, 0] = w
+        chunk_acc[ch, 1] = d
+        if follow:
+            _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, False)
+
+
+@njit(**_NJ_NO_NRT)
+def _add_chunk_work(chunk_acc, acc):
+    for ch in range(chunk_acc.shape[0]):
+        acc[0] += chunk_acc[ch, 0]
+        acc[1] += chunk_acc[ch, 1]
+
+
 @njit(**_NJ_NO_NRT)
 def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
     """(translational, rotational) kinetic energy [J] at the (synchronised) state."""
@@ -415,7 +514,7 @@ def advance(n_steps, dt, t0, step0,
             pos, vel, quat, angmom, broken, break_log,
             force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
             n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, plastic, bond_split,
-            bond_chunk_acc):
+            bond_chunk_acc, node_split, node_chunk_acc):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
@@ -423,7 +522,8 @@ def advance(n_steps, dt, t0, step0,
 
     ``force``/``torque`` must hold the forces at the current state on entry (see compute_forces) and
     hold those of the final state on return. ``acc`` = [work_external, dissipated, plastic work]
-    running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``, ``bond_chunk_acc``: see compute_forces.
+    running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``, ``bond_chunk_acc``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node
+    loops' ranges on the threads (see "node loops on threads" above; one range: serial).
     ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
     STATUS_RUNAWAY if the energy magnitude exceeds 10 × (scale + |W_ext| + D + |ΔU_g|). Non-finite
     values stop it with STATUS_NONFINITE. ``status`` receives [code, step, node, quantity]; the
@@ -434,19 +534,41 @@ def advance(n_steps, dt, t0, step0,
     t = t0 + step0 * dt          # time from the integer step: independent of how a run is chunked
     status[0] = STATUS_OK
     ug0 = energy_ref[2]
+    chunked = node_split.shape[0] > 2
+    loads = load_node.shape[0] > 0
     for s in range(n_steps):
-        _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf)
-        _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-              force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
-        _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
-        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, True)
+        if chunked:
+            _predict_and_kick_in_chunks(node_split, node_chunk_acc, dt, hdt, mass, inertia, aspherical, fixed,
+                                        gravity, damping, vel, angmom, quat, qhalf, force, torque)
+            _add_chunk_work(node_chunk_acc, acc)
+            _kick_loads(t, t + hdt, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
+                        load_frame_node, acc, pos, node_master)
+            _drift_and_place_in_chunks(node_split, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed,
+                                       node_master, body_offset, body_qrel)
+        else:
+            _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf)
+            _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+                  force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
+            _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
+            _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, True)
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
                        n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc)
-        _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-              force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
-        _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
+        if chunked:
+            # with loads, their impulses (on a rigid master too) come before the surface nodes follow
+            _kick_and_follow_in_chunks(node_split, node_chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity,
+                                       damping, vel, angmom, quat, force, torque, pos, node_master, body_offset,
+                                       body_qrel, not loads)
+            _add_chunk_work(node_chunk_acc, acc)
+            if loads:
+                _kick_loads(t - hdt, t, mass, inertia, fixed, vel, angmom, quat, load_node, load_force,
+                            load_window, load_frame_node, acc, pos, node_master)
+                _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
+        else:
+            _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
+                  force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
+            _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
         # cheap per-step finiteness check on one accumulated scalar
         chk = 0.0
         for i in range(pos.shape[0]):
