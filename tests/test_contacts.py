@@ -719,6 +719,41 @@ def test_parallel_chunks_give_one_result_on_any_number_of_threads(rigid):
         or rigid    # a deformable pile's nodes get forces from more than one chunk: the sums differ
 
 
+@pytest.mark.parametrize("chunks", [2, 3, 7])
+def test_refresh_in_parallel_ranges_gives_the_serial_candidates(chunks):
+    """With the kernel's parallel chunks on, a refresh finds the feature candidates in as many
+    ranges of body pairs on the threads (each range into its own arrays, then concatenated) and
+    computes the region slacks in ranges of candidates: the same candidates, in the same order,
+    with the same gaps and skip distances and the same carried-over history as the serial refresh
+    (a pile of rigid and deformable rocks after some steps of colliding; body grids included)."""
+    import numba
+    engines = []
+    for n_chunks, threads in ((1, 1), (chunks, 1), (chunks, min(2, numba.config.NUMBA_NUM_THREADS))):
+        model, state = random_rock_scene(n=20, seed=3, spacing=0.22, friction=0.5)
+        sim = Simulation(model, state, dt="auto")
+        eng = sim.contacts
+        sim.run(n_steps=300)                   # serially: the same state for the three refreshes
+        eng.parallel_min_candidates = 0
+        eng.chunks = n_chunks
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            eng.refresh(sim.state.pos, sim.state.quat)
+        finally:
+            numba.set_num_threads(before)
+        engines.append(eng)
+    ref = engines[0]
+    assert ref.n_pairs >= 2 * chunks and ref.n_cand > 100 and np.count_nonzero(ref.active[:ref.n_cand]) > 10
+    for eng in engines[1:]:
+        n = ref.n_cand
+        assert eng.n_cand == n
+        for name in ("cand", "gap0", "skip0", "shear", "active", "fn", "blk_ptr", "blk_order"):
+            a, b = getattr(ref, name), getattr(eng, name)
+            np.testing.assert_array_equal(a[:n] if len(a) >= n else a, b[:n] if len(b) >= n else b, err_msg=name)
+    # the chunked refresh ran: its work arrays exist (one row per range)
+    assert engines[1]._chunk_work is not None and len(engines[1]._chunk_work[0]) == chunks
+
+
 @pytest.mark.parametrize("bad", [0, -2, 1.5])
 def test_parallel_chunks_must_be_a_positive_integer(bad):
     model, state = random_rock_scene(n=4, seed=2)

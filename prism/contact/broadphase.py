@@ -24,12 +24,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .narrowphase import EE, EV, FV, VE, VF, VV, core_gap
 
-__all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "build_feature_grid", "max_displacement2",
-           "GRID_MIN_FEATURES"]
+__all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "feature_candidates_in_chunks",
+           "build_feature_grid", "max_displacement2", "GRID_MIN_FEATURES"]
 
 _NJ = dict(cache=True, error_model="numpy")
 _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see prism.contact.law
@@ -386,6 +386,36 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
     ``stamp`` (3 × max feature count, int64), ``query`` (1,) and ``ubox`` (2, 6) are work arrays.
     Returns the number of candidates written, or −(needed) if ``cand`` is too short.
     """
+    return _candidates_of_pairs(0, n_pairs, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
+                                body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius,
+                                vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0, body_grid, grid_geom,
+                                grid_dims, cell_ptr, items, stamp, query, ubox)
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def feature_candidates_in_chunks(pair_split, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
+                                 body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius,
+                                 vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0, body_grid, grid_geom,
+                                 grid_dims, cell_ptr, items, stamp, query, ubox, counts):
+    """:func:`feature_candidates` of the body pairs ``pair_split[c]:pair_split[c+1]`` for each
+    range c on Numba's threads, into range c's own arrays ``cand[c]``, ``gap0[c]`` with its own work
+    arrays ``scratch[c]``, ``stamp[c]``, ``query[c]``, ``ubox[c]``; ``counts[c]`` receives its
+    count (or −needed). Concatenated in range order they are the serial candidates, in the same
+    order."""
+    for ch in prange(pair_split.shape[0] - 1):
+        counts[ch] = _candidates_of_pairs(pair_split[ch], pair_split[ch + 1], pairs, bbox, body_vert_ptr, body_vert,
+                                          body_edge_ptr, body_edge, body_face_ptr, body_face, vbox, ebox, fbox,
+                                          scratch[ch], cand[ch], pos, node_radius, vert_node, edge_nodes,
+                                          edge_radius, face_nodes, margin, gap0[ch], body_grid, grid_geom,
+                                          grid_dims, cell_ptr, items, stamp[ch], query[ch], ubox[ch])
+
+
+@njit(**_NJ_NO_NRT)
+def _candidates_of_pairs(p0, p1, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,
+                         body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius, vert_node, edge_nodes,
+                         edge_radius, face_nodes, margin, gap0, body_grid, grid_geom, grid_dims, cell_ptr, items,
+                         stamp, query, ubox):
+    """The candidates of body pairs p0 <= p < p1 (see :func:`feature_candidates`)."""
     m = 0
     cap = cand.shape[0]
     nsc = scratch.shape[0] // 6
@@ -397,7 +427,7 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
     fb = scratch[5 * nsc:6 * nsc]
     ua = ubox[0]
     ub = ubox[1]
-    for p in range(n_pairs):
+    for p in range(p0, p1):
         A = pairs[p, 0]
         B = pairs[p, 1]
         nva, nea, nfa = _select_all(A, bbox[B], body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,

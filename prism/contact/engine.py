@@ -15,7 +15,7 @@ from numba import njit
 
 from ..model import FIX_TRANSLATION, Model
 from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
-                         sweep_and_prune)
+                         feature_candidates_in_chunks, sweep_and_prune)
 from .law import contact_physics
 from .narrowphase import rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
@@ -216,6 +216,7 @@ class ContactEngine:
         self.stamp = np.zeros((3, self.n_features if len(self.grid_bodies) else 1), dtype=np.int64)
         self.query = np.zeros(1, dtype=np.int64)
         self.ubox = np.zeros((2, 6))
+        self._chunk_work = None             # the work arrays of a refresh in parallel ranges
         self._alloc(256)
         self.n_cand = 0
         self.n_pairs = 0
@@ -332,20 +333,27 @@ class ContactEngine:
         grid_geom, grid_dims, cell_ptr, items = self._feature_grids()
         old = (self.cand, self.n_cand, self.shear, self.active, self.point, self.fn)
         cap = len(self.cand)
-        new_cand = np.zeros((cap, 5), dtype=np.int64)
-        new_gap0 = np.zeros(cap)
-        while True:
-            n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
-                                   t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
-                                   self.fbox, self.scratch, new_cand, pos, self.node_radius, t.vert_node,
-                                   t.edge_nodes, t.edge_radius, t.face_nodes, self.margin, new_gap0,
-                                   self.body_grid, grid_geom, grid_dims, cell_ptr, items, self.stamp, self.query,
-                                   self.ubox)
-            if n >= 0:
-                break
-            cap = 2 * -n
+        # with as many candidates as the kernel runs in parallel chunks, the refresh's two big loops
+        # run in as many ranges on the threads too (the same candidates in the same order)
+        n_chunks = int(self.chunks) if self.n_cand >= self.parallel_min_candidates and m >= 2 else 1
+        if n_chunks > 1:
+            n, cap, new_cand, new_gap0 = self._candidates_in_chunks(m, n_chunks, pos, cap, grid_geom, grid_dims,
+                                                                   cell_ptr, items)
+        else:
             new_cand = np.zeros((cap, 5), dtype=np.int64)
             new_gap0 = np.zeros(cap)
+            while True:
+                n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
+                                       t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
+                                       self.fbox, self.scratch, new_cand, pos, self.node_radius, t.vert_node,
+                                       t.edge_nodes, t.edge_radius, t.face_nodes, self.margin, new_gap0,
+                                       self.body_grid, grid_geom, grid_dims, cell_ptr, items, self.stamp,
+                                       self.query, self.ubox)
+                if n >= 0:
+                    break
+                cap = 2 * -n
+                new_cand = np.zeros((cap, 5), dtype=np.int64)
+                new_gap0 = np.zeros(cap)
         skip0 = new_gap0.copy()
         if self.region_prune and n:
             surface_frames(pos, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, self.edge_inward,
@@ -357,7 +365,7 @@ class ContactEngine:
             n = prune_by_region(n, new_cand, new_gap0, skip0, pos, t.vert_node, t.vert_nbr_ptr, t.vert_nbr,
                                 t.vert_wire, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, t.face_edges,
                                 t.face_flat_sign, t.face_edge_slot, self.edge_inward, self.face_normal,
-                                self.margin)
+                                self.margin, np.empty(n), n_chunks)
         if cap != len(self.cand):
             self._alloc(cap)
         shear = np.zeros((cap, 3))
@@ -380,6 +388,44 @@ class ContactEngine:
         if self.stale[1] > self.stale[2]:
             self.stale_refreshes += 1
         self.stale[:] = (-1.0, 0.0, self._stale_limit(), 0.0)
+
+    def _candidates_in_chunks(self, m, n_chunks, pos, cap, grid_geom, grid_dims, cell_ptr, items):
+        """The refresh's feature candidates of the ``m`` body pairs in ``n_chunks`` equal ranges of
+        pairs on the threads (:func:`feature_candidates_in_chunks`), each into its own arrays (not
+        zeroed: only the rows written are touched), concatenated in range order: (n, cap, cand,
+        gap0) as the serial loop gives them."""
+        t = self.topology
+        if self._chunk_work is None or len(self._chunk_work[0]) != n_chunks:
+            self._chunk_work = (np.zeros((n_chunks,) + self.scratch.shape, dtype=np.int64),
+                                np.zeros((n_chunks,) + self.stamp.shape, dtype=np.int64),
+                                np.zeros((n_chunks, 1), dtype=np.int64), np.zeros((n_chunks, 2, 6)))
+        scratch, stamp, query, ubox = self._chunk_work
+        split = (m * np.arange(n_chunks + 1, dtype=np.int64)) // n_chunks
+        counts = np.zeros(n_chunks, dtype=np.int64)
+        per = cap
+        while True:
+            cand = np.empty((n_chunks, per, 5), dtype=np.int64)
+            gap0 = np.empty((n_chunks, per))
+            feature_candidates_in_chunks(split, self.pairs, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
+                                         t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox, self.fbox,
+                                         scratch, cand, pos, self.node_radius, t.vert_node, t.edge_nodes,
+                                         t.edge_radius, t.face_nodes, self.margin, gap0, self.body_grid, grid_geom,
+                                         grid_dims, cell_ptr, items, stamp, query, ubox, counts)
+            if counts.min() >= 0:
+                break
+            per = 2 * int(np.abs(counts).max())
+        n = int(counts.sum())
+        if n > cap:
+            cap = 2 * n
+        new_cand = np.zeros((cap, 5), dtype=np.int64)
+        new_gap0 = np.zeros(cap)
+        at = 0
+        for c in range(n_chunks):
+            k = int(counts[c])
+            new_cand[at:at + k] = cand[c, :k]
+            new_gap0[at:at + k] = gap0[c, :k]
+            at += k
+        return n, cap, new_cand, new_gap0
 
     def _block_table(self, n, nb):
         """The candidates' body-pair blocks for the time loop: ``blk_ptr`` (first row of each block,

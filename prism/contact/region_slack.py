@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, prange
 
 from .narrowphase import EE, EV, FV, VE, VF, VV
 
@@ -53,7 +53,7 @@ __all__ = ["region_slack", "prune_by_region"]
 
 _NJ = dict(cache=True, error_model="numpy")
 #: the kernels allocate nothing: compiled without reference counting, and region_slack inlined into
-#: prune_by_region — a call of a Numba function with fifteen array arguments costs more than the
+#: prune_by_region's slack loop (_slacks_range) — a call of a Numba function with fifteen array arguments costs more than the
 #: slack itself (measured per candidate at the 512 settling rigid cubes: 93 against 325 ns for
 #: vertex–vertex pairs, 246 against 465 ns for edge–edge ones)
 _NJ_NO_NRT = dict(_NJ, _nrt=False)
@@ -258,17 +258,48 @@ def region_slack(kind, fa, fb, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire
 
 
 @njit(**_NJ_NO_NRT)
+def _slacks_range(c0, c1, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
+                  edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
+                  margin, slack):
+    """``slack[c]`` = the region slack of candidates c0 <= c < c1 (region_slack inlined here, its one
+    call site)."""
+    for c in range(c0, c1):
+        slack[c] = region_slack(cand[c, 0], cand[c, 1], cand[c, 2], pos, vert_node, vert_nbr_ptr, vert_nbr,
+                                vert_wire, edge_nodes, edge_faces, edge_third, face_nodes, face_edges,
+                                face_flat_sign, face_edge_slot, edge_inward, face_normal, margin)
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _slacks_in_chunks(n_chunks, n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
+                      edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
+                      face_normal, margin, slack):
+    for ch in prange(n_chunks):
+        _slacks_range(n * ch // n_chunks, n * (ch + 1) // n_chunks, cand, pos, vert_node, vert_nbr_ptr, vert_nbr,
+                      vert_wire, edge_nodes, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
+                      face_edge_slot, edge_inward, face_normal, margin, slack)
+
+
+@njit(**_NJ_NO_NRT)
 def prune_by_region(n, cand, gap0, skip0, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
                     edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
-                    face_normal, margin):
+                    face_normal, margin, slack, n_chunks):
     """Drop the first ``n`` candidates whose region slack reaches the margin (compacting ``cand`` and
     ``gap0`` in place, order kept) and set ``skip0`` = max(gap, slack) of the others: the
-    narrowphase skips a pair while its two bodies' displacements sum to less. Returns the new count."""
+    narrowphase skips a pair while its two bodies' displacements sum to less. Returns the new count.
+
+    ``slack`` is a work array (at least n); with ``n_chunks`` > 1 the slacks are computed in that
+    many equal ranges of candidates on Numba's threads (each candidate's alone: the same result)."""
+    if n_chunks > 1:
+        _slacks_in_chunks(n_chunks, n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
+                          edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                          edge_inward, face_normal, margin, slack)
+    else:
+        _slacks_range(0, n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
+                      edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
+                      margin, slack)
     m = 0
     for c in range(n):
-        s = region_slack(cand[c, 0], cand[c, 1], cand[c, 2], pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire,
-                         edge_nodes, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
-                         face_edge_slot, edge_inward, face_normal, margin)
+        s = slack[c]
         if s >= margin:
             continue
         for k in range(5):
