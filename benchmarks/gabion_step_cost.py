@@ -81,7 +81,7 @@ def main(argv=None) -> int:
                                       m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
                                       m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy,
                                       st.time, log, n_cand, cargs, 0.0, eng.friction, acc, m.node_master, plastic,
-                                      split, split_acc)
+                                      split, split_acc, False)
 
     def bonds():                      # as compute_forces runs them (in parallel ranges if split)
         if len(split) > 2:

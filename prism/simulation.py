@@ -199,7 +199,7 @@ class Simulation:
                        m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
                        m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
                        self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc,
-                       m.node_master, self._plastic_args(), *self._bond_chunk_args())
+                       m.node_master, self._plastic_args(), *self._bond_chunk_args(), False)
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force

@@ -78,8 +78,9 @@ def node_chunk_split(node_master, n_chunks):
 @njit(**_NJ_NO_NRT)
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
-                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc):
-    """Zero and accumulate all internal forces/torques at the current configuration.
+                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, zeroed):
+    """Zero (unless ``zeroed``: the caller did) and accumulate all internal forces/torques at the
+    current configuration.
 
     ``energy`` (6,) receives [bond axial, shear, bending, twisting, contact elastic, touching
     contacts]. ``n_cand`` = 0 skips contacts entirely; ``cargs`` is ContactEngine.kernel_args().
@@ -88,8 +89,9 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     (:func:`prism.bonds.bond_chunk_split`) of more than one range the bonds run in those ranges on
     Numba's threads (:func:`prism.bonds.bond_forces_in_chunks`, work array ``bond_chunk_acc``).
     """
-    force[:, :] = 0.0
-    torque[:, :] = 0.0
+    if not zeroed:
+        force[:, :] = 0.0
+        torque[:, :] = 0.0
     if bond_split.shape[0] > 2:
         nb = bond_forces_in_chunks(bond_split, bond_chunk_acc, pos, quat, bond_nodes, kn, ks, kr, ktw, length0,
                                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
@@ -412,7 +414,8 @@ def _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf,
 # With ``node_split`` (prism.parallel.split_ranges: a rigid body's master and surface nodes in one
 # range) of more than one range, advance runs the node loops of a step in those ranges on Numba's
 # threads, each range in node order: the same state to the bit as the serial loops. Three parallel
-# regions per step: (half-step predictor + first half kick), (drift + surface nodes placed),
+# regions per step: (half-step predictor + first half kick), (drift + surface nodes placed + the
+# range's forces zeroed for compute_forces, so their cache lines stay with the thread),
 # (second half kick + surface nodes' velocities); the kicks' constraint work and dissipation are
 # summed per range (``node_chunk_acc``) and added in range order.
 @njit(parallel=True, **_NJ_NO_NRT)
@@ -430,12 +433,17 @@ def _predict_and_kick_in_chunks(split, chunk_acc, dt, hdt, mass, inertia, aspher
 
 @njit(parallel=True, **_NJ_NO_NRT)
 def _drift_and_place_in_chunks(split, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed, node_master,
-                               offset, qrel):
+                               offset, qrel, force, torque):
     for ch in prange(split.shape[0] - 1):
         i0 = split[ch]
         i1 = split[ch + 1]
         _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
         _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, True)
+        # the step's forces start from zero, each range's rows zeroed by the thread that kicks them
+        for i in range(i0, i1):
+            for k in range(3):
+                force[i, k] = 0.0
+                torque[i, k] = 0.0
 
 
 @njit(parallel=True, **_NJ_NO_NRT)
@@ -544,7 +552,7 @@ def advance(n_steps, dt, t0, step0,
             _kick_loads(t, t + hdt, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
                         load_frame_node, acc, pos, node_master)
             _drift_and_place_in_chunks(node_split, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed,
-                                       node_master, body_offset, body_qrel)
+                                       node_master, body_offset, body_qrel, force, torque)
         else:
             _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf)
             _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
@@ -554,7 +562,7 @@ def advance(n_steps, dt, t0, step0,
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
-                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc)
+                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, chunked)
         if chunked:
             # with loads, their impulses (on a rigid master too) come before the surface nodes follow
             _kick_and_follow_in_chunks(node_split, node_chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity,
