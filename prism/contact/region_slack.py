@@ -53,9 +53,9 @@ __all__ = ["region_slack", "prune_by_region"]
 
 _NJ = dict(cache=True, error_model="numpy")
 #: the kernels allocate nothing: compiled without reference counting, and region_slack inlined into
-#: prune_by_region's slack loop (_slacks_range) — a call of a Numba function with fifteen array arguments costs more than the
-#: slack itself (measured per candidate at the 512 settling rigid cubes: 93 against 325 ns for
-#: vertex–vertex pairs, 246 against 465 ns for edge–edge ones)
+#: prune_by_region's slack loop (_slacks_range) — a call of a Numba function with fifteen array
+#: arguments costs more than the slack itself (measured per candidate at the 512 settling rigid
+#: cubes: 93 against 325 ns for vertex–vertex pairs, 246 against 465 ns for edge–edge ones)
 _NJ_NO_NRT = dict(_NJ, _nrt=False)
 
 #: a slack is reduced by this fraction of the lengths it is computed from (rounding allowance)

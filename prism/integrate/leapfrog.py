@@ -530,8 +530,9 @@ def advance(n_steps, dt, t0, step0,
 
     ``force``/``torque`` must hold the forces at the current state on entry (see compute_forces) and
     hold those of the final state on return. ``acc`` = [work_external, dissipated, plastic work]
-    running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``, ``bond_chunk_acc``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node
-    loops' ranges on the threads (see "node loops on threads" above; one range: serial).
+    running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``,
+    ``bond_chunk_acc``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node loops'
+    ranges on the threads (see "node loops on threads" above; one range: serial).
     ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
     STATUS_RUNAWAY if the energy magnitude exceeds 10 × (scale + |W_ext| + D + |ΔU_g|). Non-finite
     values stop it with STATUS_NONFINITE. ``status`` receives [code, step, node, quantity]; the
