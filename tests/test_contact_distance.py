@@ -123,19 +123,34 @@ def check_kkt(p, q, verts1, verts2, tol=1e-9):
 
     With r = q − p: r·(x − p) ≤ 0 for every vertex x of primitive 1 and r·(y − q) ≥ 0 for every
     vertex y of primitive 2. For these convex problems this proves (p, q) is a closest pair.
-    ``tol=None``: the looser bound that a near-tie allows (the kernels keep an earlier candidate
-    whose d2 is within a round-off margin δ ~ 1e-14·d·S of the best; its residual can then reach
-    ~ d·sqrt(δ), e.g. 6e-8 for a point against a 6e-8-thin triangle).
+    ``tol=None``: the looser bound that a near-tie allows. The kernels keep an earlier candidate
+    whose d2 is within their documented round-off margin δ = 1e-14·d·S + 1e-28·S² of the best (S²
+    ≤ the primitives' largest squared edges plus their largest squared vertex norms, twice), so the
+    returned d2 may exceed the minimum by δ. Moving p towards a vertex x lowers d² at the rate
+    2 r·(x − p) with curvature |x − p|², by (r·(x − p))²/|x − p|² at best: the residual can reach
+    |x − p|·√δ (a point 5e-5 from a 2.2 m edge it nearly lies on: 2.5e-9), and, for a nearly
+    degenerate primitive, ~ 1e-6·d·√(d·S) (e.g. 6e-8 for a point against a 6e-8-thin triangle).
     """
+    r = q - p
+    d = np.linalg.norm(r)
     if tol is None:
         S = 1.0 + max(np.abs(x).max() for x in list(verts1) + list(verts2))
-        d = np.linalg.norm(q - p)
-        tol = 1e-9 + 1e-6 * d * math.sqrt(d * S)
-    r = q - p
+
+        def edge2(vs):
+            return max((np.sum((a - b) ** 2) for a in vs for b in vs), default=0.0)
+
+        scale2 = edge2(verts1) + edge2(verts2) + 2.0 * max(np.sum(x ** 2) for x in list(verts1) + list(verts2))
+        delta = 1e-14 * math.sqrt(d * d * scale2) + 1e-28 * scale2
+
+        def bound(x, at):
+            return 1e-9 + max(1e-6 * d * math.sqrt(d * S), np.linalg.norm(x - at) * math.sqrt(delta))
+    else:
+        def bound(x, at):
+            return tol
     for x in verts1:
-        assert r @ (x - p) <= tol, ("primitive 1", r @ (x - p))
+        assert r @ (x - p) <= bound(x, p), ("primitive 1", r @ (x - p))
     for y in verts2:
-        assert r @ (y - q) >= -tol, ("primitive 2", r @ (y - q))
+        assert r @ (y - q) >= -bound(y, q), ("primitive 2", r @ (y - q))
 
 
 def check_bounds(d, upper_bounds, lower_bounds):
@@ -738,6 +753,8 @@ def test_property_segment_triangle_optimal(pts):
 @PROP
 @given(st.one_of(points(6, coord), points(6, grid)))
 @example([(0.0, 1.0, 0.0)] * 3 + [(0.0, 2.0 ** -24, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)])
+@example([(0.0, 0.0, 1.0), (0.0, 0.0, 5e-05), (1.0, 2.0, 0.0)] + [(0.0, 0.0, 0.0)] * 3)  # found by CI, 2026-12-18
+@example([(0.0, 0.0, 0.0)] * 3 + [(0.0, 0.0, 1.0), (0.0, 0.0, 5e-05), (1.0, 2.0, 0.0)])
 def test_property_triangle_triangle_optimal(pts):
     a, b, c, d, e, f = (F(x) for x in pts)
     u1, v1, w1, u2, v2, w2, px, py, pz, qx, qy, qz, d2 = closest_triangle_triangle(a, b, c, d, e, f)
