@@ -44,7 +44,8 @@ STALE_BUDGET_PER_CANDIDATE = 16.0
 #: chunk per thread, so a scene gives the same result on every machine. In-process A/Bs on the
 #: 2-vCPU machine (``benchmarks/ab_trees.py . . --chunks 1 2``, settled 512 cubes): 1.34× rigid and
 #: 1.25× deformable (medians), but in one phase of the shared machine 0.97× (README, "Parallel
-#: chunks"). ``chunks = 1`` turns it off.
+#: chunks"). ``chunks = 1`` turns it off. With the chunks on, a refresh runs its candidate search
+#: and region slacks in as many ranges on the threads too (the same candidates in the same order).
 PARALLEL_CHUNKS = 2
 PARALLEL_MIN_CANDIDATES = 20_000
 
