@@ -75,13 +75,14 @@ def main(argv=None) -> int:
     plastic = tuple(x.copy() for x in pa)
     cargs = eng.kernel_args()
     split, split_acc = (x.copy() for x in sim._bond_chunk_args())
+    node_split, _, body_split = sim._node_chunk_args()
 
     def forces(n_cand):
         return lambda: compute_forces(st.pos, st.vel, st.quat, st.angmom, m.node_inertia, m.node_aspherical,
                                       m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
                                       m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy,
                                       st.time, log, n_cand, cargs, 0.0, eng.friction, acc, m.node_master, plastic,
-                                      split, split_acc, False)
+                                      split, split_acc, False, node_split, body_split)
 
     def bonds():                      # as compute_forces runs them (in parallel ranges if split)
         if len(split) > 2:

@@ -17,7 +17,7 @@ from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_chunk_split
 from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANTITY_NAMES, STATUS_NONFINITE,
                                  STATUS_OK, STATUS_REFRESH, advance, compute_forces, gravity_potential,
-                                 kinetic_energies, node_chunk_split)
+                                 body_ranges, kinetic_energies, node_chunk_split)
 from .integrate.timestep import DEFAULT_SAFETY, critical_time_step, rigid_contact_compliance
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
 from .state import State
@@ -199,7 +199,8 @@ class Simulation:
                        m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
                        m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
                        self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc,
-                       m.node_master, self._plastic_args(), *self._bond_chunk_args(), False)
+                       m.node_master, self._plastic_args(), *self._bond_chunk_args(), False,
+                       *self._node_chunk_args()[::2])
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force
@@ -242,8 +243,17 @@ class Simulation:
                                 lambda c: bond_chunk_split(self.model.bond_nodes, c))
 
     def _node_chunk_args(self):
-        return self._chunk_args("node_chunks", self.model.n_nodes, self.parallel_min_nodes,
-                                lambda c: node_chunk_split(self.model.node_master, c))
+        """(node ranges, their work array, their contact bodies' ranges): see leapfrog.body_ranges."""
+        c = self.contacts
+        node_body = None if c is None else c.topology.node_body
+        split, work = self._chunk_args("node_chunks", self.model.n_nodes, self.parallel_min_nodes,
+                                       lambda k: node_chunk_split(self.model.node_master, k, node_body))
+        cached = self._splits.get("body_ranges")
+        if cached is None or cached[0] is not split:
+            bodies = np.array([0, 1], dtype=np.int64) if c is None else \
+                body_ranges(split, node_body, c.body_disp.shape[0])
+            self._splits["body_ranges"] = cached = (split, bodies)
+        return split, work, cached[1]
 
     def _contact_args(self):
         c = self.contacts

@@ -276,12 +276,44 @@ def test_node_chunk_split_keeps_rigid_bodies_whole():
     np.testing.assert_array_equal(free, [0, 3, 7, 10])          # nearest to 10/3 and 20/3 (ties low)
 
 
-def test_node_loops_in_parallel_ranges_leave_the_trajectory_unchanged():
+def test_node_chunk_split_keeps_contact_bodies_whole_and_gives_their_ranges():
+    from prism.integrate.leapfrog import body_ranges, node_chunk_split
+    node_body = np.repeat([0, 1, 2, 3], [3, 5, 2, 2])           # 12 nodes, bodies of 3, 5, 2, 2
+    split = node_chunk_split(np.full(12, -1), 2, node_body)
+    np.testing.assert_array_equal(split, [0, 8, 12])             # 6 is inside body 1: the nearest end
+    np.testing.assert_array_equal(body_ranges(split, node_body, 4), [0, 2, 4])
+    # bodies without nodes (4, 5) and nodes without a body (-1) fall into the ranges around them
+    nb = np.array([0, 0, -1, 1, 1, 3, 3, -1, 6, 6])
+    split = node_chunk_split(np.full(10, -1), 3, nb)
+    np.testing.assert_array_equal(split, [0, 3, 7, 10])
+    np.testing.assert_array_equal(body_ranges(split, nb, 8), [0, 1, 6, 8])
+    # one range, or bodies numbered against their nodes' order: the prologue runs serially
+    np.testing.assert_array_equal(body_ranges([0, 10], nb, 8), [0, 8])
+    np.testing.assert_array_equal(body_ranges([0, 2, 4], np.array([1, 1, 0, 0]), 2), [0, 2])
+    # a body split across ranges (a split made without node_body): serial
+    np.testing.assert_array_equal(body_ranges([0, 6, 12], node_body, 4), [0, 4])
+    model, state = rock_cluster(n=7, seed=4, rigid=(1, 2, 5))
+    sim = Simulation(model, state, dt="auto")
+    sim.parallel_min_nodes = 0
+    sim.node_chunks = 3
+    split, _, bodies = sim._node_chunk_args()
+    assert len(split) == 4 and len(bodies) == 4
+    nbody = sim.contacts.topology.node_body
+    where = np.searchsorted(split, np.arange(model.n_nodes), side="right")
+    body_where = np.searchsorted(bodies, nbody, side="right")
+    on = nbody >= 0
+    np.testing.assert_array_equal(where[on], body_where[on])    # each node's body in its node range
+
+
+@pytest.mark.parametrize("contact_chunks", [1, 3])
+def test_node_loops_in_parallel_ranges_leave_the_trajectory_unchanged(contact_chunks):
     """Rigid and deformable rocks colliding under gravity with local damping and loads on a rigid
     surface node and a deformable node, the step's node loops in 3 parallel ranges (threshold
     lowered) against serially: the same trajectory to the bit on 1 thread and on 2; the work and
     dissipation, summed per range, to round-off; the same without loads (the kick and the surface
-    nodes' update fused per range)."""
+    nodes' update fused per range). In the node ranges also run the contact kernel's prologue and
+    the rigid reduction, and with the contact kernel in 3 chunks (threshold lowered; in every run,
+    so the sums' order is the same) the chunks' buffers are added there."""
     import numba
     probe, _ = rock_cluster(n=5, seed=3, rigid=(0, 3))
     rigid_surface = int(np.flatnonzero(probe.node_master >= 0)[-1])
@@ -294,8 +326,12 @@ def test_node_loops_in_parallel_ranges_leave_the_trajectory_unchanged():
             sim = Simulation(model, state, dt="auto")
             sim.parallel_min_nodes = 0
             sim.node_chunks = chunks
+            sim.contacts.parallel_min_candidates = 0
+            sim.contacts.chunks = contact_chunks
             touching = run_on_threads(sim, threads, 2500)
-            assert len(sim._node_chunk_args()[0]) == chunks + 1
+            split, _, bodies = sim._node_chunk_args()
+            assert len(split) == len(bodies) == chunks + 1
+            assert len(sim.contacts.chunk_acc) == contact_chunks
             assert touching >= 3
             runs.append(sim)
         ref = runs[0]

@@ -566,6 +566,96 @@ def _frames_in_chunks(n_chunks, pos, quat, body_frames, body_master, edge_nodes,
 
 
 @njit(**_NJ_NO_NRT)
+def _displacements_range(i0, i1, b0, b1, pos, ref_pos, node_disp, node_body, body_disp, body_frames, rigid_masters,
+                         quat, angmom, inertia, node_omega):
+    """The prologue of :func:`contact_forces` for the nodes i0 … i1 − 1 and the bodies b0 … b1 − 1
+    (every node of those bodies among those nodes, and no other body's): each node's displacement
+    since the refresh (``node_disp``), each body's ``body_disp`` row, its ``body_frames`` flag
+    cleared, and the angular velocity of each rigid master among the nodes (``node_omega``)."""
+    for b in range(b0, b1):
+        body_disp[b, 0] = 0.0
+        for k in range(3):
+            body_disp[b, 1 + k] = math.inf
+            body_disp[b, 4 + k] = -math.inf
+        body_disp[b, 7] = 0.0
+        body_disp[b, 8] = math.inf
+    for i in range(i0, i1):
+        ux = pos[i, 0] - ref_pos[i, 0]
+        uy = pos[i, 1] - ref_pos[i, 1]
+        uz = pos[i, 2] - ref_pos[i, 2]
+        d = math.sqrt(ux * ux + uy * uy + uz * uz)
+        node_disp[i] = d
+        b = node_body[i]
+        if b >= 0:
+            if d > body_disp[b, 0]:
+                body_disp[b, 0] = d
+            if d < body_disp[b, 8]:
+                body_disp[b, 8] = d
+            body_disp[b, 1] = min(body_disp[b, 1], ux)
+            body_disp[b, 2] = min(body_disp[b, 2], uy)
+            body_disp[b, 3] = min(body_disp[b, 3], uz)
+            body_disp[b, 4] = max(body_disp[b, 4], ux)
+            body_disp[b, 5] = max(body_disp[b, 5], uy)
+            body_disp[b, 6] = max(body_disp[b, 6], uz)
+    # each body's common shift T (middle of its displacements' box) and the largest deviation r of
+    # a node's displacement from it: nodes of A and B approach each other by at most
+    # |T_A − T_B| + r_A + r_B (a stack creeping down together: far less than d_A + d_B)
+    for b in range(b0, b1):
+        if body_disp[b, 1] > body_disp[b, 4]:       # no nodes
+            for k in range(1, 7):
+                body_disp[b, k] = 0.0
+            body_disp[b, 8] = 0.0
+            continue
+        for k in range(3):
+            body_disp[b, 1 + k] = 0.5 * (body_disp[b, 1 + k] + body_disp[b, 4 + k])
+    for i in range(i0, i1):
+        b = node_body[i]
+        if b >= 0:
+            r = math.sqrt((pos[i, 0] - ref_pos[i, 0] - body_disp[b, 1]) ** 2
+                          + (pos[i, 1] - ref_pos[i, 1] - body_disp[b, 2]) ** 2
+                          + (pos[i, 2] - ref_pos[i, 2] - body_disp[b, 3]) ** 2)
+            if r > body_disp[b, 7]:
+                body_disp[b, 7] = r
+    # which blocks are visited this step, and so which bodies need this step's surface frames (set
+    # by the block loop)
+    for b in range(b0, b1):
+        body_frames[b] = 0
+    # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
+    for k in range(np.searchsorted(rigid_masters, i0), np.searchsorted(rigid_masters, i1)):
+        j = rigid_masters[k]
+        q = quat[j]
+        node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = angular_velocity_xyz(
+            q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2], inertia[j, 0], inertia[j, 1],
+            inertia[j, 2])
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _displacements_in_chunks(node_split, body_split, pos, ref_pos, node_disp, node_body, body_disp, body_frames,
+                             rigid_masters, quat, angmom, inertia, node_omega):
+    """:func:`_displacements_range` in the node ranges ``node_split`` and their bodies'
+    ranges ``body_split`` (:func:`prism.integrate.leapfrog.body_ranges`) on Numba's threads: each
+    body's values from its nodes in node order, the serial ones to the bit."""
+    for ch in prange(node_split.shape[0] - 1):
+        _displacements_range(node_split[ch], node_split[ch + 1], body_split[ch], body_split[ch + 1], pos, ref_pos,
+                             node_disp, node_body, body_disp, body_frames, rigid_masters, quat, angmom, inertia,
+                             node_omega)
+
+
+@njit(**_NJ_NO_NRT)
+def add_chunk_buffers(i0, i1, chunk_force, chunk_torque, n_buffers, force, torque):
+    """Add the first ``n_buffers`` parallel chunks' force/torque buffers (chunks 1 …, see
+    :func:`contact_forces`) into ``force``/``torque`` for the nodes i0 … i1 − 1, in chunk order, and
+    zero them."""
+    for i in range(i0, i1):
+        for ch in range(n_buffers):
+            for k in range(3):
+                force[i, k] += chunk_force[ch, i, k]
+                torque[i, k] += chunk_torque[ch, i, k]
+                chunk_force[ch, i, k] = 0.0
+                chunk_torque[ch, i, k] = 0.0
+
+
+@njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
@@ -576,7 +666,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
                    rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
                    chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
-                   blk_eval):
+                   blk_eval, node_split, body_split):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -642,54 +732,21 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     afterwards, as are the chunks' energies and dissipations (``chunk_acc``: per chunk (elastic
     energy, dissipation, rows evaluated, rows touching)). The result depends on C (the sums' order),
     not on the number of threads. With C = 1 no buffer is read (they may have no rows).
+
+    ``node_split`` (C' + 1,) and ``body_split``: the node ranges of the time loop's node loops
+    (:func:`prism.integrate.leapfrog.node_chunk_split`) and their bodies' ranges
+    (:func:`prism.integrate.leapfrog.body_ranges`). With more than one body range the prologue (the
+    nodes' and bodies' displacements, the rigid masters' angular velocities) runs in those ranges on
+    the threads (:func:`_displacements_in_chunks`, the same values); with more than one node range
+    the chunks' buffers are left for the caller to add (``compute_forces`` adds them with the rigid
+    reduction, in the node ranges: :func:`add_chunk_buffers`).
     """
-    for b in range(body_disp.shape[0]):
-        body_disp[b, 0] = 0.0
-        for k in range(3):
-            body_disp[b, 1 + k] = math.inf
-            body_disp[b, 4 + k] = -math.inf
-        body_disp[b, 7] = 0.0
-        body_disp[b, 8] = math.inf
-    for i in range(pos.shape[0]):
-        ux = pos[i, 0] - ref_pos[i, 0]
-        uy = pos[i, 1] - ref_pos[i, 1]
-        uz = pos[i, 2] - ref_pos[i, 2]
-        d = math.sqrt(ux * ux + uy * uy + uz * uz)
-        node_disp[i] = d
-        b = node_body[i]
-        if b >= 0:
-            if d > body_disp[b, 0]:
-                body_disp[b, 0] = d
-            if d < body_disp[b, 8]:
-                body_disp[b, 8] = d
-            body_disp[b, 1] = min(body_disp[b, 1], ux)
-            body_disp[b, 2] = min(body_disp[b, 2], uy)
-            body_disp[b, 3] = min(body_disp[b, 3], uz)
-            body_disp[b, 4] = max(body_disp[b, 4], ux)
-            body_disp[b, 5] = max(body_disp[b, 5], uy)
-            body_disp[b, 6] = max(body_disp[b, 6], uz)
-    # each body's common shift T (middle of its displacements' box) and the largest deviation r of
-    # a node's displacement from it: nodes of A and B approach each other by at most
-    # |T_A − T_B| + r_A + r_B (a stack creeping down together: far less than d_A + d_B)
-    for b in range(body_disp.shape[0]):
-        if body_disp[b, 1] > body_disp[b, 4]:       # no nodes
-            for k in range(1, 7):
-                body_disp[b, k] = 0.0
-            body_disp[b, 8] = 0.0
-            continue
-        for k in range(3):
-            body_disp[b, 1 + k] = 0.5 * (body_disp[b, 1 + k] + body_disp[b, 4 + k])
-    for i in range(pos.shape[0]):
-        b = node_body[i]
-        if b >= 0:
-            r = math.sqrt((pos[i, 0] - ref_pos[i, 0] - body_disp[b, 1]) ** 2
-                          + (pos[i, 1] - ref_pos[i, 1] - body_disp[b, 2]) ** 2
-                          + (pos[i, 2] - ref_pos[i, 2] - body_disp[b, 3]) ** 2)
-            if r > body_disp[b, 7]:
-                body_disp[b, 7] = r
-    # which blocks are visited this step, and so which bodies need this step's surface frames
-    for b in range(body_frames.shape[0]):
-        body_frames[b] = 0
+    if body_split.shape[0] > 2:
+        _displacements_in_chunks(node_split, body_split, pos, ref_pos, node_disp, node_body, body_disp,
+                                 body_frames, rigid_masters, quat, angmom, inertia, node_omega)
+    else:
+        _displacements_range(0, pos.shape[0], 0, body_disp.shape[0], pos, ref_pos, node_disp, node_body,
+                             body_disp, body_frames, rigid_masters, quat, angmom, inertia, node_omega)
     # (and the running cost of the blocks, by which the parallel chunks split them: a visited
     # block costs about in proportion to the rows it evaluated at the last step)
     cost = 0.0
@@ -710,13 +767,6 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         _frames_of_bodies(0, body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
                           edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
                           edge_inward_body, face_normal_body, edge_inward, face_normal)
-    # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
-    for k in range(rigid_masters.shape[0]):
-        j = rigid_masters[k]
-        q = quat[j]
-        node_omega[j, 0], node_omega[j, 1], node_omega[j, 2] = angular_velocity_xyz(
-            q[0], q[1], q[2], q[3], angmom[j, 0], angmom[j, 1], angmom[j, 2], inertia[j, 0], inertia[j, 1],
-            inertia[j, 2])
     n_chunks = chunk_acc.shape[0]
     if n_chunks <= 1:
         energy, n_eval, n_touch = _block_range(
@@ -749,15 +799,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             acc[1] += chunk_acc[ch, 1]
             n_eval += int(chunk_acc[ch, 2])
             n_touch += int(chunk_acc[ch, 3])
-        for ch in range(n_chunks - 1):
-            cf = chunk_force[ch]
-            ct = chunk_torque[ch]
-            for i in range(cf.shape[0]):
-                for k in range(3):
-                    force[i, k] += cf[i, k]
-                    torque[i, k] += ct[i, k]
-                    cf[i, k] = 0.0
-                    ct[i, k] = 0.0
+        if node_split.shape[0] <= 2:
+            add_chunk_buffers(0, force.shape[0], chunk_force, chunk_torque, n_chunks - 1, force, torque)
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
     if stale[0] < 0.0:
         stale[0] = n_eval

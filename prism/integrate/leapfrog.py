@@ -36,10 +36,10 @@ from numba import njit, prange
 
 from ..bonds import bond_forces, bond_forces_in_chunks
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
-from ..contact.law import contact_forces
+from ..contact.law import add_chunk_buffers, contact_forces
 from ..parallel import split_ranges
 
-__all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential", "node_chunk_split",
+__all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential", "node_chunk_split", "body_ranges",
            "PARALLEL_NODE_CHUNKS", "PARALLEL_MIN_NODES",
            "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "STATUS_REFRESH", "QUANTITY_NAMES"]
 
@@ -66,19 +66,61 @@ PARALLEL_MIN_NODES = 2048
 _NJ_NO_NRT = dict(cache=True, error_model="numpy", _nrt=False)
 
 
-def node_chunk_split(node_master, n_chunks):
+def node_chunk_split(node_master, n_chunks, node_body=None):
     """Node ranges (C + 1 boundaries, :func:`prism.parallel.split_ranges`) for the node loops on
-    threads: each rigid body's master node and surface nodes in one range."""
+    threads: each rigid body's master node and surface nodes in one range, and with ``node_body``
+    (the contact topology's body of each node, -1 for none) each contact body's nodes too (the
+    contact kernel's prologue then runs in the same ranges, see :func:`body_ranges`)."""
     node_master = np.asarray(node_master, dtype=np.int64)
     slaves = np.flatnonzero(node_master >= 0)
     masters = node_master[slaves]
-    return split_ranges(len(node_master), np.minimum(slaves, masters), np.maximum(slaves, masters), n_chunks)
+    first, last = np.minimum(slaves, masters), np.maximum(slaves, masters)
+    if node_body is not None:
+        node_body = np.asarray(node_body, dtype=np.int64)
+        on = np.flatnonzero(node_body >= 0)
+        if len(on):
+            nb = int(node_body[on].max()) + 1
+            lo = np.full(nb, len(node_body), dtype=np.int64)
+            hi = np.full(nb, -1, dtype=np.int64)
+            np.minimum.at(lo, node_body[on], on)
+            np.maximum.at(hi, node_body[on], on)
+            has = hi >= 0
+            first, last = np.concatenate([first, lo[has]]), np.concatenate([last, hi[has]])
+    return split_ranges(len(node_master), first, last, n_chunks)
+
+
+def body_ranges(split, node_body, n_bodies):
+    """The contact bodies' ranges (C + 1 boundaries over 0 … ``n_bodies``) that go with the node
+    ranges ``split``, for the contact kernel's prologue (:func:`prism.contact.law.contact_forces`):
+    range c holds the bodies of the nodes of node range c (and bodies without nodes before the next
+    range's first). Only if every body's nodes lie in one range and the bodies' numbers grow with
+    their nodes' (particles built one after the other); otherwise, or with one node range,
+    ``[0, n_bodies]``: the prologue runs serially."""
+    split = np.asarray(split, dtype=np.int64)
+    serial = np.array([0, n_bodies], dtype=np.int64)
+    node_body = np.asarray(node_body, dtype=np.int64)
+    on = node_body >= 0
+    if len(split) <= 2 or np.any(np.diff(node_body[on]) < 0):
+        return serial
+    out = np.empty(len(split), dtype=np.int64)
+    out[0], out[-1] = 0, n_bodies
+    for c in range(len(split) - 2, 0, -1):
+        bodies = node_body[split[c]:split[c + 1]]
+        bodies = bodies[bodies >= 0]
+        out[c] = bodies[0] if len(bodies) else out[c + 1]
+    for c in range(1, len(split) - 1):
+        bodies = node_body[split[c - 1]:split[c]]
+        bodies = bodies[bodies >= 0]
+        if len(bodies) and bodies[-1] >= out[c]:
+            return serial                               # a body's nodes in two ranges
+    return out
 
 
 @njit(**_NJ_NO_NRT)
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
-                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, zeroed):
+                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, zeroed,
+                   node_split, body_split):
     """Zero (unless ``zeroed``: the caller did) and accumulate all internal forces/torques at the
     current configuration.
 
@@ -88,6 +130,10 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     :func:`prism.bonds.bond_forces`); ``acc[2]`` receives their plastic work. With ``bond_split``
     (:func:`prism.bonds.bond_chunk_split`) of more than one range the bonds run in those ranges on
     Numba's threads (:func:`prism.bonds.bond_forces_in_chunks`, work array ``bond_chunk_acc``).
+    With ``node_split`` (:func:`node_chunk_split`) of more than one range, the contact kernel's
+    prologue runs in those ranges (``body_split``: :func:`body_ranges`), and its parallel chunks'
+    force buffers are added, and the rigid particles' forces reduced to their masters, in those
+    ranges on the threads (:func:`_reduce_in_chunks`): the same forces to the bit.
     """
     if not zeroed:
         force[:, :] = 0.0
@@ -113,11 +159,24 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[34], cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40],
                                cargs[41], cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47],
                                cargs[48], cargs[49], cargs[50], cargs[51],
-                               cargs[52], cargs[53], cargs[54], cargs[55])
+                               cargs[52], cargs[53], cargs[54], cargs[55], node_split, body_split)
         energy[4] = e
         energy[5] = nt
-    # rigid particles: the forces and moments on surface nodes reduce exactly to the master node
-    for i in range(node_master.shape[0]):
+    if node_split.shape[0] > 2:
+        # the contact chunks' buffers (chunks 1 …), if the kernel ran in chunks, then the reduction
+        n_buffers = cargs[47].shape[0] - 1 if n_cand > 0 else 0
+        _reduce_in_chunks(node_split, cargs[48], cargs[49], n_buffers, pos, node_master, force, torque)
+    else:
+        _reduce_range(0, node_master.shape[0], pos, node_master, force, torque)
+    return nb
+
+
+@njit(**_NJ_NO_NRT)
+def _reduce_range(i0, i1, pos, node_master, force, torque):
+    """Rigid particles: the forces and moments on the surface nodes among i0 … i1 − 1 reduce
+    exactly to their master node (in the same range), in node order; the surface nodes' rows are
+    zeroed."""
+    for i in range(i0, i1):
         m = node_master[i]
         if m < 0:
             continue
@@ -131,7 +190,16 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
         torque[m, 2] += rx * fy - ry * fx + torque[i, 2]
         force[i, 0] = force[i, 1] = force[i, 2] = 0.0
         torque[i, 0] = torque[i, 1] = torque[i, 2] = 0.0
-    return nb
+
+
+@njit(parallel=True, **_NJ_NO_NRT)
+def _reduce_in_chunks(split, chunk_force, chunk_torque, n_buffers, pos, node_master, force, torque):
+    """Per node range of ``split`` on the threads: the contact chunks' buffers added
+    (:func:`prism.contact.law.add_chunk_buffers`), then the rigid reduction (:func:`_reduce_range`);
+    each node's and each master's sums in the serial order."""
+    for ch in prange(split.shape[0] - 1):
+        add_chunk_buffers(split[ch], split[ch + 1], chunk_force, chunk_torque, n_buffers, force, torque)
+        _reduce_range(split[ch], split[ch + 1], pos, node_master, force, torque)
 
 
 @njit(**_NJ_NO_NRT)
@@ -522,7 +590,7 @@ def advance(n_steps, dt, t0, step0,
             pos, vel, quat, angmom, broken, break_log,
             force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
             n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, plastic, bond_split,
-            bond_chunk_acc, node_split, node_chunk_acc):
+            bond_chunk_acc, node_split, node_chunk_acc, body_split):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
@@ -532,7 +600,8 @@ def advance(n_steps, dt, t0, step0,
     hold those of the final state on return. ``acc`` = [work_external, dissipated, plastic work]
     running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``,
     ``bond_chunk_acc``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node loops'
-    ranges on the threads (see "node loops on threads" above; one range: serial).
+    ranges on the threads (see "node loops on threads" above; one range: serial); ``body_split``:
+    their contact bodies (see compute_forces).
     ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
     STATUS_RUNAWAY if the energy magnitude exceeds 10 × (scale + |W_ext| + D + |ΔU_g|). Non-finite
     values stop it with STATUS_NONFINITE. ``status`` receives [code, step, node, quantity]; the
@@ -563,7 +632,8 @@ def advance(n_steps, dt, t0, step0,
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
-                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, chunked)
+                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, chunked,
+                       node_split, body_split)
         if chunked:
             # with loads, their impulses (on a rigid master too) come before the surface nodes follow
             _kick_and_follow_in_chunks(node_split, node_chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity,
