@@ -340,6 +340,7 @@ def test_node_loops_in_parallel_ranges_leave_the_trajectory_unchanged(contact_ch
         for sim in runs[1:]:
             for name in ("pos", "vel", "angmom", "quat"):
                 np.testing.assert_array_equal(getattr(sim.state, name), getattr(ref.state, name))
+            assert sim.contacts.refreshes == ref.contacts.refreshes > 1     # the margin test per range
             e = sim.energies()
             for k in ("work_external", "dissipated", "balance"):
                 assert abs(e[k] - e_ref[k]) <= 1e-12 * e_ref["total"] + 1e-12 * abs(e_ref[k])

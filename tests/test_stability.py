@@ -175,6 +175,28 @@ def test_unstable_dt_is_reported_and_no_garbage_reaches_the_state(factor, caught
     assert quaternion_error(sim) < 1e-12
 
 
+@pytest.mark.parametrize("factor", [1.5, 3.0])
+def test_blow_up_is_caught_at_the_same_step_with_the_node_loops_in_ranges(factor):
+    """With the node loops in 3 parallel ranges (threshold lowered) the finiteness check runs per
+    range inside the second kick's region: the same blow-up is reported at the same step, node and
+    quantity as serially, from the same rolled-back state (3 ×: non-finite values; 1.5 ×: the
+    runaway-energy check)."""
+    model, state = vibrating_cube()
+    crit = Simulation(model, state.copy()).critical.dt_crit
+    seen = []
+    for chunks in (1, 3):
+        sim = Simulation(model, state.copy(), dt=factor * crit, force_dt=True)
+        sim.parallel_min_nodes = 0
+        sim.node_chunks = chunks
+        assert len(sim._node_chunk_args()[0]) == chunks + 1
+        with pytest.raises(SimulationUnstable) as exc:
+            sim.run(n_steps=100_000, chunk=500)
+        seen.append(((exc.value.step, exc.value.node, exc.value.quantity), sim.state.pos.copy()))
+    assert seen[0][0] == seen[1][0]
+    assert (seen[0][0][2] == "energy") == (factor < 2)        # which check caught it
+    np.testing.assert_array_equal(seen[0][1], seen[1][1])
+
+
 # ----------------------------------------------------------------------------- 2. 50 m/s impacts
 DEFORMABLE_IMPACT_GAINS = ("deformable rocks gain energy at 50 m/s vertex-on (contacts of the deformed, no "
                            "longer convex cubes appear and vanish at non-zero overlap): max balance "
