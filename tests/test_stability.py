@@ -177,10 +177,9 @@ def test_unstable_dt_is_reported_and_no_garbage_reaches_the_state(factor, caught
 
 @pytest.mark.parametrize("factor", [1.5, 3.0])
 def test_blow_up_is_caught_at_the_same_step_with_the_node_loops_in_ranges(factor):
-    """With the node loops in 3 parallel ranges (threshold lowered) the finiteness check runs per
-    range inside the second kick's region: the same blow-up is reported at the same step, node and
-    quantity as serially, from the same rolled-back state (3 ×: non-finite values; 1.5 ×: the
-    runaway-energy check)."""
+    """With the node loops in 3 parallel ranges (threshold lowered) the same blow-up is reported at
+    the same step, node and quantity as serially, from the same rolled-back state (3 ×: non-finite
+    values caught by the per-step finiteness check; 1.5 ×: the runaway-energy check)."""
     model, state = vibrating_cube()
     crit = Simulation(model, state.copy()).critical.dt_crit
     seen = []

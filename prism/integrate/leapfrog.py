@@ -242,15 +242,14 @@ def _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, o
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _moved_beyond(i0, i1, pos, vel, ref, dt, limit):
-    """True if some node of i0 … i1 − 1, after one more drift, could be further than ``limit`` from
-    ``ref``.
+def _moved_beyond(pos, vel, ref, dt, limit):
+    """True if some node, after one more drift, could be further than ``limit`` from ``ref``.
 
     The test is ``|x − ref| + |v|·dt > limit``; a node with both terms below 0.49·limit cannot pass
     it (whatever the rounding), so its square roots are skipped."""
     safe = (0.49 * limit) ** 2
     dt2 = dt * dt
-    for i in range(i0, i1):
+    for i in range(pos.shape[0]):
         d2 = (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2 + (pos[i, 2] - ref[i, 2]) ** 2
         v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2
         if d2 <= safe and v2 * dt2 <= safe:
@@ -258,16 +257,6 @@ def _moved_beyond(i0, i1, pos, vel, ref, dt, limit):
         if math.sqrt(d2) + math.sqrt(v2) * dt > limit:
             return True
     return False
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _finiteness_sum(i0, i1, vel, angmom):
-    """The sum of the velocities' and angular momenta's components of nodes i0 … i1 − 1: one
-    scalar, non-finite if any of them is (the per-step finiteness check)."""
-    chk = 0.0
-    for i in range(i0, i1):
-        chk += vel[i, 0] + vel[i, 1] + vel[i, 2] + angmom[i, 0] + angmom[i, 1] + angmom[i, 2]
-    return chk
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -527,11 +516,7 @@ def _drift_and_place_in_chunks(split, dt, inertia, aspherical, pos, vel, quat, a
 
 @njit(parallel=True, **_NJ_NO_NRT)
 def _kick_and_follow_in_chunks(split, chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel,
-                               angmom, quat, force, torque, pos, node_master, offset, qrel, follow, ref, dt,
-                               half_margin):
-    # with ``follow`` (no loads: the range's nodes are final) also the range's finiteness sum
-    # (chunk_acc[ch, 2]) and, with contacts (half_margin > 0), whether one of its nodes may leave
-    # the margin (chunk_acc[ch, 3]: 1.0)
+                               angmom, quat, force, torque, pos, node_master, offset, qrel, follow):
     for ch in prange(split.shape[0] - 1):
         i0 = split[ch]
         i1 = split[ch + 1]
@@ -541,9 +526,6 @@ def _kick_and_follow_in_chunks(split, chunk_acc, hdt, mass, inertia, aspherical,
         chunk_acc[ch, 1] = d
         if follow:
             _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, False)
-            chunk_acc[ch, 2] = _finiteness_sum(i0, i1, vel, angmom)
-            moved = half_margin > 0.0 and _moved_beyond(i0, i1, pos, vel, ref, dt, half_margin)
-            chunk_acc[ch, 3] = 1.0 if moved else 0.0
 
 
 @njit(**_NJ_NO_NRT)
@@ -656,7 +638,7 @@ def advance(n_steps, dt, t0, step0,
             # with loads, their impulses (on a rigid master too) come before the surface nodes follow
             _kick_and_follow_in_chunks(node_split, node_chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity,
                                        damping, vel, angmom, quat, force, torque, pos, node_master, body_offset,
-                                       body_qrel, not loads, cargs[21], dt, half_margin)
+                                       body_qrel, not loads)
             _add_chunk_work(node_chunk_acc, acc)
             if loads:
                 _kick_loads(t - hdt, t, mass, inertia, fixed, vel, angmom, quat, load_node, load_force,
@@ -666,17 +648,10 @@ def advance(n_steps, dt, t0, step0,
             _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
                   force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
             _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
-        # cheap per-step finiteness check on one accumulated scalar (and the margin test), from the
-        # node ranges where they ran there
-        in_ranges = chunked and not loads
-        if in_ranges:
-            chk = 0.0
-            moved = False
-            for ch in range(node_chunk_acc.shape[0]):
-                chk += node_chunk_acc[ch, 2]
-                moved = moved or node_chunk_acc[ch, 3] > 0.0
-        else:
-            chk = _finiteness_sum(0, pos.shape[0], vel, angmom)
+        # cheap per-step finiteness check on one accumulated scalar
+        chk = 0.0
+        for i in range(pos.shape[0]):
+            chk += vel[i, 0] + vel[i, 1] + vel[i, 2] + angmom[i, 0] + angmom[i, 1] + angmom[i, 2]
         if not math.isfinite(chk) or not math.isfinite(bond_energy[0] + bond_energy[1] + bond_energy[4]):
             node, qty = _find_bad(pos, vel, angmom)
             status[0] = STATUS_NONFINITE
@@ -686,9 +661,8 @@ def advance(n_steps, dt, t0, step0,
             return s + 1
         # a refresh when some node may have used up the margin, or when the skip bounds have grown
         # stale: the rows evaluated beyond the count after the last refresh reached their budget
-        if not in_ranges:
-            moved = half_margin > 0.0 and _moved_beyond(0, pos.shape[0], pos, vel, cargs[21], dt, half_margin)
-        if half_margin > 0.0 and (moved or cargs[46][1] > cargs[46][2]):
+        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs[21], dt, half_margin)
+                                  or cargs[46][1] > cargs[46][2]):
             status[0] = STATUS_REFRESH
             status[1] = step0 + s + 1
             return s + 1
