@@ -181,7 +181,7 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
     ruptures, ``acc[2]`` the plastic work.
     """
     energy[:] = 0.0
-    return _bond_range(0, bond_nodes.shape[0], pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0,
+    return _bond_range(np.int64(0), bond_nodes.shape[0], pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0,
                        strength, broken, force, torque, energy, time, break_log, yield_force, hardening,
                        rupture_strain, u_p, kappa, axial, acc)
 

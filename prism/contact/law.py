@@ -745,7 +745,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         _displacements_in_chunks(node_split, body_split, pos, ref_pos, node_disp, node_body, body_disp,
                                  body_frames, rigid_masters, quat, angmom, inertia, node_omega)
     else:
-        _displacements_range(0, pos.shape[0], 0, body_disp.shape[0], pos, ref_pos, node_disp, node_body,
+        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), body_disp.shape[0], pos, ref_pos, node_disp, node_body,
                              body_disp, body_frames, rigid_masters, quat, angmom, inertia, node_omega)
     # (and the running cost of the blocks, by which the parallel chunks split them: a visited
     # block costs about in proportion to the rows it evaluated at the last step)
@@ -764,13 +764,16 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                           edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
                           edge_inward_body, face_normal_body, edge_inward, face_normal)
     else:
-        _frames_of_bodies(0, body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
+        _frames_of_bodies(np.int64(0), body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
                           edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
                           edge_inward_body, face_normal_body, edge_inward, face_normal)
     n_chunks = chunk_acc.shape[0]
     if n_chunks <= 1:
+        # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for
+        # its serial call (Literal[int](0) against the parallel callers' int64): _block_range took
+        # ~55 s of a cold compile twice. The same at the other serial calls of range functions
         energy, n_eval, n_touch = _block_range(
-            0, blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
+            np.int64(0), blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
             vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes,
             face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
             c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
@@ -800,7 +803,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             n_eval += int(chunk_acc[ch, 2])
             n_touch += int(chunk_acc[ch, 3])
         if node_split.shape[0] <= 2:
-            add_chunk_buffers(0, force.shape[0], chunk_force, chunk_torque, n_chunks - 1, force, torque)
+            add_chunk_buffers(np.int64(0), force.shape[0], chunk_force, chunk_torque, n_chunks - 1, force, torque)
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
     if stale[0] < 0.0:
         stale[0] = n_eval

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from .narrowphase import EE, EV, FV, VE, VF, VV
@@ -294,7 +295,7 @@ def prune_by_region(n, cand, gap0, skip0, pos, vert_node, vert_nbr_ptr, vert_nbr
                           edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                           edge_inward, face_normal, margin, slack)
     else:
-        _slacks_range(0, n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
+        _slacks_range(np.int64(0), n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
                       edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
                       margin, slack)
     m = 0

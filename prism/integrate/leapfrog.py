@@ -167,7 +167,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
         n_buffers = cargs[47].shape[0] - 1 if n_cand > 0 else 0
         _reduce_in_chunks(node_split, cargs[48], cargs[49], n_buffers, pos, node_master, force, torque)
     else:
-        _reduce_range(0, node_master.shape[0], pos, node_master, force, torque)
+        _reduce_range(np.int64(0), node_master.shape[0], pos, node_master, force, torque)
     return nb
 
 
@@ -209,7 +209,7 @@ def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, p
 
     The master's angular velocity is computed once for a run of consecutive slaves of one master
     (the scene builder adds a particle's nodes together), not once per slave."""
-    _update_slaves_range(0, node_master.shape[0], pos, vel, quat, angmom, inertia, node_master, offset, qrel,
+    _update_slaves_range(np.int64(0), node_master.shape[0], pos, vel, quat, angmom, inertia, node_master, offset, qrel,
                          positions)
 
 
@@ -269,7 +269,7 @@ def _sign(x):
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
           force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
-    work, diss = _kick_nodes(0, mass.shape[0], hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom,
+    work, diss = _kick_nodes(np.int64(0), mass.shape[0], hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom,
                              quat, force, torque)
     acc[0] += work
     acc[1] += diss
@@ -389,7 +389,7 @@ def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
 @njit(**_NJ_NO_NRT)
 def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
     """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
-    _predict_range(0, quat.shape[0], dt, inertia, aspherical, quat, angmom, qhalf)
+    _predict_range(np.int64(0), quat.shape[0], dt, inertia, aspherical, quat, angmom, qhalf)
 
 
 @njit(**_NJ_NO_NRT)
@@ -410,7 +410,7 @@ def _predict_range(i0, i1, dt, inertia, aspherical, quat, angmom, qhalf):
 
 @njit(**_NJ_NO_NRT)
 def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
-    _drift_range(0, pos.shape[0], dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
+    _drift_range(np.int64(0), pos.shape[0], dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
 
 
 @njit(**_NJ_NO_NRT)
