@@ -745,8 +745,8 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         _displacements_in_chunks(node_split, body_split, pos, ref_pos, node_disp, node_body, body_disp,
                                  body_frames, rigid_masters, quat, angmom, inertia, node_omega)
     else:
-        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), body_disp.shape[0], pos, ref_pos, node_disp, node_body,
-                             body_disp, body_frames, rigid_masters, quat, angmom, inertia, node_omega)
+        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), body_disp.shape[0], pos, ref_pos, node_disp,
+                             node_body, body_disp, body_frames, rigid_masters, quat, angmom, inertia, node_omega)
     # (and the running cost of the blocks, by which the parallel chunks split them: a visited
     # block costs about in proportion to the rows it evaluated at the last step)
     cost = 0.0
@@ -764,9 +764,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                           edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
                           edge_inward_body, face_normal_body, edge_inward, face_normal)
     else:
-        _frames_of_bodies(np.int64(0), body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
-                          edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
-                          edge_inward_body, face_normal_body, edge_inward, face_normal)
+        _frames_of_bodies(np.int64(0), body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes,
+                          edge_faces, edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr,
+                          body_face, edge_inward_body, face_normal_body, edge_inward, face_normal)
     n_chunks = chunk_acc.shape[0]
     if n_chunks <= 1:
         # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for

@@ -269,8 +269,8 @@ def _sign(x):
 def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
           force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
     """Half kick over [t_a, t_b] (= hdt long). acc[0] += load/constraint work, acc[1] += dissipation."""
-    work, diss = _kick_nodes(np.int64(0), mass.shape[0], hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom,
-                             quat, force, torque)
+    work, diss = _kick_nodes(np.int64(0), mass.shape[0], hdt, mass, inertia, aspherical, fixed, gravity, damping, vel,
+                             angmom, quat, force, torque)
     acc[0] += work
     acc[1] += diss
     _kick_loads(t_a, t_b, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
