@@ -386,7 +386,7 @@ def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge
     ``stamp`` (3 × max feature count, int64), ``query`` (1,) and ``ubox`` (2, 6) are work arrays.
     Returns the number of candidates written, or −(needed) if ``cand`` is too short.
     """
-    return _candidates_of_pairs(0, n_pairs, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
+    return _candidates_of_pairs(np.int64(0), n_pairs, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
                                 body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius,
                                 vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0, body_grid, grid_geom,
                                 grid_dims, cell_ptr, items, stamp, query, ubox)
