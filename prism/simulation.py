@@ -41,7 +41,7 @@ def _empty_contact_args():
             np.zeros(0, np.uint8), i1, i1, i1, i1, i1, np.zeros(0, np.uint8), i1, f2, i1, np.zeros((0, 2, 3)),
             np.zeros((0, 4)), np.array([-1.0, 0.0, np.inf, 0.0]), np.zeros((1, 4)), np.zeros((0, 0, 3)),
             np.zeros((0, 0, 3)), f1, np.zeros(2, np.int64),
-            np.zeros(0, np.int32), np.zeros(0, np.int32), f1, i1)
+            np.zeros(0, np.int32), np.zeros(0, np.int32), f1, i1, np.zeros(0, np.int32), np.zeros(0, np.uint8))
 
 
 _EMPTY_CONTACT_ARGS = _empty_contact_args()
@@ -180,7 +180,10 @@ class Simulation:
         e = self.energies()
         ug0 = e["gravity_potential"]
         self._e0 = e["total"]
-        scale = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"]
+        # the energy the blow-up guard compares against: all the kinetic and elastic energy at the
+        # start, the contacts' too (a scene that starts with overlaps, rocks pressed into a net, has
+        # no other, and would be stopped as a runaway at its first check)
+        scale = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"] + e["contact_elastic"]
         self._energy_ref = np.array([self._e0, scale, ug0])
         self.wall_time = 0.0
         self.steps_run = 0

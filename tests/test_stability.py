@@ -196,6 +196,39 @@ def test_blow_up_is_caught_at_the_same_step_with_the_node_loops_in_ranges(factor
     np.testing.assert_array_equal(seen[0][1], seen[1][1])
 
 
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
+def test_a_scene_that_starts_with_overlaps_is_no_runaway(rigid):
+    """Two cubes at rest pressed 1 mm into each other (200 J of contact energy, nothing else, no
+    gravity): the blow-up guard measures against all the starting energy, the contacts' included
+    (before, against the kinetic and bond energy only, 0 here: the run was stopped as a "runaway"
+    at its first check, step 100, as was a run of rocks pressed into a wire net). They push apart:
+    momentum stays zero to round-off, and the energy balance after the separation is the leapfrog's
+    second-order error (measured: -0.51 J rigid, -7.98 J deformable at dt auto; -0.042 and -0.094 J
+    at dt/4)."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e10, density=2500.0))
+    part = build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1)
+    sb.add_particle(part, m, position=(0, 0, 0), rigid=rigid)
+    sb.add_particle(part, m, position=(SIDE + 2 * SKIN - 1e-3, 0.01, 0.0), rigid=rigid)
+    model, state = sb.build()
+    errors = []
+    for refine in (1, 4):
+        sim = Simulation(model, state.copy(), dt="auto")
+        if refine > 1:
+            sim = Simulation(model, state.copy(), dt=sim.dt / refine, force_dt=True)
+        e0 = sim.energies()
+        assert e0["contact_elastic"] == pytest.approx(200.0, rel=1e-9) and kinetic(sim) == 0.0
+        sim.run(n_steps=4000 * refine)
+        e = sim.energies()
+        assert sim.bond_energy[5] == 0 and e["contact_elastic"] == 0.0          # apart
+        p = (model.node_mass[:, None] * sim.state.vel).sum(axis=0)
+        v = np.abs(sim.state.vel).max()
+        assert np.abs(p).max() <= 1e-12 * model.node_mass.sum() * v
+        errors.append(abs(e["balance"]))
+    assert errors[0] < 0.05 * e0["contact_elastic"]
+    assert errors[1] < errors[0] / 8                       # second order in dt
+
+
 # ----------------------------------------------------------------------------- 2. 50 m/s impacts
 DEFORMABLE_IMPACT_GAINS = ("deformable rocks gain energy at 50 m/s vertex-on (contacts of the deformed, no "
                            "longer convex cubes appear and vanish at non-zero overlap): max balance "
