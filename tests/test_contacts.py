@@ -110,11 +110,10 @@ def test_feature_candidates_match_brute_force():
     assert near <= got
 
 
-def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
-    """Rocks dropped onto a sagging welded mesh (one body of several hundred features, searched
-    through its grid of feature boxes): the candidate list equals, row for row and in order, the
-    one found by scanning every feature of the net, and the grid is really used."""
-    from prism.contact.broadphase import feature_candidates
+def rocks_on_a_net(height, rigid_every=1):
+    """Six random rocks (sieve 0.12 m) over a welded mesh (0.6 m, 0.05 m pitch, border fixed),
+    their lowest points ``height`` above the wires (negative: pressed into them), every
+    ``rigid_every``-th rigid."""
     from prism.geometry import welded_square_panel
 
     sb = SceneBuilder(gravity=(0, 0, -9.81))
@@ -127,10 +126,19 @@ def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
     rng = np.random.default_rng(4)
     for k in range(6):
         pts = random_rock_points(int(rng.integers(1 << 30)), n_points=14, sieve=0.12)
-        z = 0.01 + net.segment_radius.max() + 2e-3 - pts[:, 2].min()      # 2 mm above the wires
+        z = 0.01 + net.segment_radius.max() + height - pts[:, 2].min()
         sb.add_particle(build_particle(pts, 2500.0, 0.01, vertex_mass_fraction=0.1), rock,
-                        position=(0.12 + 0.18 * (k % 3), 0.18 + 0.24 * (k // 3), z), rigid=True)
-    model, state = sb.build()
+                        position=(0.12 + 0.18 * (k % 3), 0.18 + 0.24 * (k // 3), z), rigid=(k % rigid_every == 0))
+    return sb.build()
+
+
+def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
+    """Rocks dropped onto a sagging welded mesh (one body of several hundred features, searched
+    through its grid of feature boxes): the candidate list equals, row for row and in order, the
+    one found by scanning every feature of the net, and the grid is really used."""
+    from prism.contact.broadphase import feature_candidates
+
+    model, state = rocks_on_a_net(height=2e-3)
     sim = Simulation(model, state, dt="auto")
     sim.run(duration=0.04)
     c, t = sim.contacts, sim.contacts.topology
@@ -717,6 +725,53 @@ def test_parallel_chunks_give_one_result_on_any_number_of_threads(rigid):
         assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
     assert not all(np.array_equal(getattr(s1.state, n), getattr(s2.state, n)) for n in ("vel", "angmom")) \
         or rigid    # a deformable pile's nodes get forces from more than one chunk: the sums differ
+
+
+@pytest.mark.parametrize("scene", ["thrown rocks", "cube pile", "rocks on a net"])
+def test_vertex_edge_rows_find_their_edge_edge_rows(scene):
+    """The vertex weight of a vertex–edge row reads the decision of the edge–edge rows of the
+    vertex's connections with the row's edge (narrowphase.vertex_weight) through the table built
+    at each refresh (ContactEngine.ee_ptr, ee_pos): checked against a search of every row of the
+    block, connection by connection, side A's edge first, and -1 exactly where the block has no
+    such row or the connection is flat. (That the decisions are those of evaluating the pair
+    again: the trajectories are bit-identical to the code before the table, README "Where a rigid
+    step goes"; the handover tests above and the pruned/unpruned comparison exercise them.)"""
+    from prism.contact.narrowphase import EE, EV, VE
+
+    if scene == "thrown rocks":
+        model, state = random_rock_scene(n=20, seed=3, spacing=0.22)
+    elif scene == "cube pile":
+        model, state = cube_pile()
+    else:
+        model, state = rocks_on_a_net(height=-5e-4, rigid_every=2)       # 0.5 mm into the wires
+    sim = Simulation(model, state, dt="auto")
+    sim.run(n_steps=300)
+    c, t = sim.contacts, sim.contacts.topology
+    n = c.n_cand
+    cand = c.cand[:n]
+    position = np.empty(n, dtype=np.int64)
+    position[c.blk_order[:n]] = np.arange(n)
+    assert len(c.ee_ptr) == n + 1 and c.ee_ptr[-1] == len(c.ee_pos)
+    found = checked = 0
+    for k in range(len(c.blk_ptr) - 1):
+        rows = range(c.blk_ptr[k], c.blk_ptr[k + 1])
+        ee = {(int(cand[r, 1]), int(cand[r, 2])): r for r in rows if cand[r, 0] == EE}
+        for r in rows:
+            kind = cand[r, 0]
+            slots = c.ee_pos[c.ee_ptr[r]:c.ee_ptr[r + 1]]
+            if kind not in (VE, EV):
+                assert len(slots) == 0
+                continue
+            v, e = (cand[r, 1], cand[r, 2]) if kind == VE else (cand[r, 2], cand[r, 1])
+            nbr_edges = t.vert_nbr_edge[t.vert_nbr_ptr[v]:t.vert_nbr_ptr[v + 1]]
+            assert len(slots) == len(nbr_edges)
+            for ed, p in zip(nbr_edges, slots):
+                key = (int(ed), int(e)) if kind == VE else (int(e), int(ed))
+                want = position[ee[key]] if ed >= 0 and key in ee else -1
+                assert p == want, (r, ed, p, want)
+                checked += 1
+                found += want >= 0
+    assert found > 10 and checked > found
 
 
 @pytest.mark.parametrize("chunks", [2, 3, 7])

@@ -17,7 +17,7 @@ from ..model import FIX_TRANSLATION, Model
 from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
                          feature_candidates_in_chunks, sweep_and_prune)
 from .law import contact_physics
-from .narrowphase import rigid_surface_frames, surface_frames
+from .narrowphase import EE, EV, VE, rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
@@ -99,6 +99,61 @@ def _order_by_skip(start, skip0, order, skip_sorted):
         for j in range(c1 - c0):
             order[c0 + j] = c0 + idx[j]
             skip_sorted[c0 + j] = skip0[c0 + idx[j]]
+
+
+@njit(**_NJ)
+def _vertex_edge_ee_rows(cand, n, blk_ptr, blk_order, vert_nbr_ptr, vert_nbr_edge):
+    """Where the vertex weights of the vertex–edge rows find their edge–edge decisions
+    (:func:`prism.contact.narrowphase.vertex_weight`): for each VE/EV row c and each connection i
+    of its vertex v (``vert_nbr_ptr[v]`` + i), ``ee_pos[ee_ptr[c] + i]`` is the position in the
+    block's visiting order (``blk_order``) of the block's edge–edge row of that connection's edge
+    and c's edge (side A's edge first), -1 where there is none (a flat connection, or a pair that
+    is not a candidate). Other rows have no entries. A block's edge–edge rows are its last (kinds
+    in increasing order), sorted by (feature of A, feature of B) (:func:`feature_candidates`), so
+    each is found by bisection. Returns (ee_ptr (n + 1,) int64, ee_pos int32)."""
+    ee_ptr = np.zeros(n + 1, dtype=np.int64)
+    for c in range(n):
+        kind = cand[c, 0]
+        d = 0
+        if kind == VE:
+            d = vert_nbr_ptr[cand[c, 1] + 1] - vert_nbr_ptr[cand[c, 1]]
+        elif kind == EV:
+            d = vert_nbr_ptr[cand[c, 2] + 1] - vert_nbr_ptr[cand[c, 2]]
+        ee_ptr[c + 1] = ee_ptr[c] + d
+    ee_pos = np.full(ee_ptr[n], -1, dtype=np.int32)
+    at = np.empty(n, dtype=np.int64)
+    for j in range(n):
+        at[blk_order[j]] = j
+    for k in range(blk_ptr.shape[0] - 1):
+        c0 = blk_ptr[k]
+        c1 = blk_ptr[k + 1]
+        r0 = c1
+        while r0 > c0 and cand[r0 - 1, 0] == EE:
+            r0 -= 1
+        if r0 == c1:
+            continue
+        for c in range(c0, r0):
+            kind = cand[c, 0]
+            if kind != VE and kind != EV:
+                continue
+            v = cand[c, 1] if kind == VE else cand[c, 2]
+            e = cand[c, 2] if kind == VE else cand[c, 1]
+            for i in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
+                ed = vert_nbr_edge[i]
+                if ed < 0:
+                    continue
+                fa, fb = (ed, e) if kind == VE else (e, ed)
+                lo = r0
+                hi = c1
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    if cand[mid, 1] < fa or (cand[mid, 1] == fa and cand[mid, 2] < fb):
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                if lo < c1 and cand[lo, 1] == fa and cand[lo, 2] == fb:
+                    ee_pos[ee_ptr[c] + i - vert_nbr_ptr[v]] = at[lo]
+    return ee_ptr, ee_pos
 
 
 @njit(inline="always", **_NJ)
@@ -271,6 +326,7 @@ class ContactEngine:
         self.gap0 = np.zeros(cap)          # core gap at the last refresh (see broadphase)
         self.skip0 = np.zeros(cap)         # max(gap0, region slack): the bodies' skip distance
         self.c_list = np.zeros(cap, dtype=np.int32)   # kernel work array: each block's rows to see
+        self.ee_ok = np.zeros(cap, dtype=np.uint8)    # kernel work array: edge–edge decisions by position
 
     @property
     def kn(self) -> np.ndarray:
@@ -452,6 +508,9 @@ class ContactEngine:
         self.blk_order = np.zeros(n, dtype=np.int32)
         self.skip_sorted = np.zeros(n)
         _order_by_skip(start, self.skip0, self.blk_order, self.skip_sorted)
+        t = self.topology
+        self.ee_ptr, self.ee_pos = _vertex_edge_ee_rows(self.cand, n, start, self.blk_order, t.vert_nbr_ptr,
+                                                        t.vert_nbr_edge)
 
     def _feature_grids(self):
         """The grids of the bodies in ``grid_bodies`` at the current boxes, concatenated:
@@ -492,13 +551,13 @@ class ContactEngine:
                 t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
                 self.cand, self.phys, self.shear, self.active, self.point,
                 self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
-                t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, t.vert_nbr_edge,
+                t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, self.ee_ptr,
                 self.gap0, self.node_disp, t.node_body, self.body_disp, self.blk_ptr, self.blk_min,
                 self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
                 t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
                 self.edge_inward_body, self.face_normal_body, self.stale, self.chunk_acc,
                 self.chunk_force, self.chunk_torque, self.blk_cost, self.chunk_blocks,
-                self.c_list, self.blk_order, self.skip_sorted, self.blk_eval)
+                self.c_list, self.blk_order, self.skip_sorted, self.blk_eval, self.ee_pos, self.ee_ok)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

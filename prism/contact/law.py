@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..geometry.rotation import angular_velocity_xyz
-from .narrowphase import ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
+from .narrowphase import EE, ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
 from .prefetch import prefetch
 
 __all__ = ["contact_forces", "contact_physics"]
@@ -164,17 +164,17 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
 
 
 @njit(inline="always", **_NJ_NO_NRT)
-def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire,
+def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_wire,
                         edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-                        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c_overlap):
+                        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c_overlap, ee_ptr, ee_pos, ee_ok, at,
+                        visited_end):
     """The narrowphase of candidate c into its rows of ``c_overlap`` and ``c_geo`` (1 if touching).
     Inlined into the candidate loop: an out-of-line call measured slower there (5.9 against 9.7 ms
     for pass 1 of the 512 rigid settling cubes, alternating rounds)."""
     ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
-        cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-        vert_nbr_edge, vert_wire,
+        cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_wire,
         edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c)
+        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c, ee_ptr, ee_pos, ee_ok, at, visited_end)
     if not ok:
         c_overlap[c] = 0.0
         return 0
@@ -358,11 +358,11 @@ def _block_bound(body_disp, A, B):
 
 @njit(**_NJ_NO_NRT)
 def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                 vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
+                 ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
                  face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
                  c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active,
                  inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list, blk_order,
-                 skip_sorted, blk_eval):
+                 skip_sorted, blk_eval, ee_pos, ee_ok):
     """The three passes of :func:`contact_forces`, block by block, for the blocks k0 … k1 − 1 (one
     body pair's rows stay in cache from their geometry to their forces): 1, the geometry of every
     candidate that cannot be skipped; 2, the friction history of contacts
@@ -407,42 +407,51 @@ def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radiu
         # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
         feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
         # pass 1: the geometry of every row that cannot be skipped. The rows are read by increasing
-        # skip distance (blk_order, skip_sorted: the rows the body bound skips are never read). The
-        # rows that passes 2 and 3 must see, those evaluated and those skipped that held a contact
-        # at the last step (which end now), are listed in c_list[c0:c0 + m], then sorted into row
-        # order; the other rows neither touch nor held a contact (their overlap is 0 already:
-        # only a touching row, which is then active, has a non-zero one), and those passes would
-        # do nothing with them
+        # skip distance (blk_order, skip_sorted: the rows the body bound skips, from position j_end
+        # on, are never read), the edge–edge rows first: each leaves its decision in ee_ok at its
+        # position, where the vertex weights of the vertex–edge rows look it up (ee_ptr, ee_pos,
+        # see narrowphase.vertex_weight; a row skipped here cannot touch: not ok). The rows that
+        # passes 2 and 3 must see, those evaluated and those skipped that held a contact at the
+        # last step (which end now), are listed in c_list[c0:c0 + m], then sorted into row order
+        # (so the order of evaluation changes no sum); the other rows neither touch nor held a
+        # contact (their overlap is 0 already: only a touching row, which is then active, has a
+        # non-zero one), and those passes would do nothing with them
         m = 0
         n_held = 0
         e0 = n_eval
-        j = c0
-        while j < c1 and not skip_sorted[j] > lim:
-            c = blk_order[j]
-            j += 1
-            if c_active[c]:
-                n_held += 1
-            if feature_test:
+        j_end = c0
+        while j_end < c1 and not skip_sorted[j_end] > lim:
+            j_end += 1
+        for edges_first in (True, False):
+            for j in range(c0, j_end):
+                c = blk_order[j]
                 kind = cand[c, 0]
-                reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                         + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes, face_nodes))
-                if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
-                    if c_active[c]:
-                        c_overlap[c] = 0.0
-                        c_list[c0 + m] = c
-                        m += 1
+                if (kind == EE) != edges_first:
                     continue
-            n_eval += 1
-            n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                                           vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
-                                           edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                                           face_normal, c_nodes, c_w, c_geo, c_overlap)
-            c_list[c0 + m] = c
-            m += 1
+                if c_active[c]:
+                    n_held += 1
+                if feature_test:
+                    reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
+                             + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes,
+                                             face_nodes))
+                    if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                        ee_ok[j] = 0
+                        if c_active[c]:
+                            c_overlap[c] = 0.0
+                            c_list[c0 + m] = c
+                            m += 1
+                        continue
+                n_eval += 1
+                n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
+                                               vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward,
+                                               face_nodes, face_edges, face_flat_sign, face_edge_slot, face_normal,
+                                               c_nodes, c_w, c_geo, c_overlap, ee_ptr, ee_pos, ee_ok, j, j_end)
+                c_list[c0 + m] = c
+                m += 1
         blk_eval[k] = n_eval - e0
         if n_held < blk_active[k]:
             # a contact of the last step among the rows skipped by the body bound: it ends
-            for jj in range(j, c1):
+            for jj in range(j_end, c1):
                 c = blk_order[jj]
                 if c_active[c]:
                     c_overlap[c] = 0.0
@@ -502,12 +511,12 @@ def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radiu
 
 @njit(parallel=True, **_NJ_NO_NRT)
 def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                    vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
+                    ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
                     face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point,
                     c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
                     blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, node_omega, chunk_acc,
                     chunk_force, chunk_torque, chunk_blocks, c_list, blk_order, skip_sorted,
-                    blk_eval):
+                    blk_eval, ee_pos, ee_ok):
     """:func:`_block_range` in ``chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
     the blocks ``chunk_blocks[ch]`` … ``chunk_blocks[ch + 1]`` − 1). Chunk 0 adds into ``force``/``torque``,
     chunk ch > 0 into its own zeroed ``chunk_force[ch − 1]``/``chunk_torque[ch − 1]``; chunk ch
@@ -522,12 +531,12 @@ def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, ve
         f = force if ch == 0 else chunk_force[ch - 1]
         t = torque if ch == 0 else chunk_torque[ch - 1]
         e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
-                                 vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces,
+                                 vert_nbr_ptr, vert_nbr, ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces,
                                  face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand,
                                  c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0,
                                  node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master,
                                  dt, friction, f, t, chunk_acc[ch], node_omega, c_list, blk_order, skip_sorted,
-                                 blk_eval)
+                                 blk_eval, ee_pos, ee_ok)
         chunk_acc[ch, 0] = e
         chunk_acc[ch, 2] = ne
         chunk_acc[ch, 3] = nt
@@ -657,7 +666,7 @@ def add_chunk_buffers(i0, i1, chunk_force, chunk_torque, n_buffers, force, torqu
 
 @njit(**_NJ_NO_NRT)
 def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
-                   vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
+                   vert_node, vert_nbr_ptr, vert_nbr, ee_ptr, vert_wire, edge_nodes, edge_radius,
                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
                    edge_inward, face_normal,
                    n_cand, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
@@ -666,7 +675,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
                    rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
                    chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
-                   blk_eval, node_split, body_split):
+                   blk_eval, ee_pos, ee_ok, node_split, body_split):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -774,11 +783,11 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
         # ~55 s of a cold compile twice. The same at the other serial calls of range functions
         energy, n_eval, n_touch = _block_range(
             np.int64(0), blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
-            vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes,
+            vert_nbr_ptr, vert_nbr, ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes,
             face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
             c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
             blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list,
-            blk_order, skip_sorted, blk_eval)
+            blk_order, skip_sorted, blk_eval, ee_pos, ee_ok)
     else:
         # chunks of about equal estimated cost (blk_cost is cumulative)
         nb = blk_ptr.shape[0] - 1
@@ -787,12 +796,12 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             chunk_blocks[ch] = np.searchsorted(blk_cost, cost * ch / n_chunks, side="right")
         chunk_blocks[n_chunks] = nb
         _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                        vert_nbr_edge, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
+                        ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
                         face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
                         c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
                         blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque,
                         node_omega, chunk_acc, chunk_force, chunk_torque, chunk_blocks, c_list, blk_order,
-                        skip_sorted, blk_eval)
+                        skip_sorted, blk_eval, ee_pos, ee_ok)
         # the chunks' sums, in chunk order (the same result on any number of threads)
         energy = 0.0
         n_eval = 0

@@ -32,7 +32,8 @@ vertex–edge pair yields to an edge–edge contact that one of the vertex's own
 edge (an edge crossing an edge near its end vertex is one contact, not two; its test at the vertex's
 end is the vertex's cone test, so the handover is exact), but not to a crossing that is no contact:
 two nearly parallel edges lying on each other touch through the vertex–edge pairs at the two ends
-of their overlap.
+of their overlap. The vertex–edge pair reads that decision from the edge–edge pair's own candidate
+row (evaluated first in its block), so the two cannot disagree and the decision is made once.
 
 Wire junctions. A net has no pfacets, so the regions of two wires meeting at a node at an angle
 below 180° overlap (the slab over one wire's interior and the slab over the other's): a point inside
@@ -76,8 +77,8 @@ def _inward(pos, lo, hi, third):
 
 
 @njit(inline="always", **_NJ)
-def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes, edge_radius,
-                  edge_faces, edge_inward, v, e, px, py, pz):
+def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, e, px, py, pz, ee_ptr, ee_pos, ee_ok,
+                  row, visited_end):
     """Weight of the contact of vertex v with the other feature's closest point P.
 
     The other feature a point (``e < 0``): 1 in v's region, ``(P − x_v)·(x_nbr − x_v) ≤ 0`` for every
@@ -87,6 +88,17 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wi
     handover is exact), else 1 — only a crossing that is itself a contact counts, so two nearly
     parallel edges lying on each other keep the vertex–edge contacts at both ends of their overlap.
 
+    "Makes an edge–edge contact" is the decision of that pair's own candidate row (the ``ok`` of
+    :func:`_ee_closest` with the edges in the row's order, side A first), not a second evaluation:
+    ``ee_pos[ee_ptr[row] + i]`` is the position (in the block's visiting order, see
+    :func:`prism.contact.law.contact_forces`) of the edge–edge row of v's i-th connection and e in
+    this vertex–edge row's block, -1 where there is none (a flat edge, or a pair the broadphase
+    dropped: it cannot touch before the next refresh); ``ee_ok[p]`` that row's ``ok`` at this step
+    for the positions ``p < visited_end`` evaluated before (a row skipped there cannot touch: not
+    ok). The one decision serves both contacts, so the handover holds to the bit, and the vertex
+    row costs a look-up instead of the edge–edge test (the dearest one: in a settled pile of
+    cubes about 1,400 vertex–edge rows a step reached it, for none touching).
+
     At a wire vertex (a net junction, no pfacets) P can lie in the regions of ``n`` ≥ 2 of its
     connections at once (inside the angle between two wires): the weight is then ``1 − n``, and the
     ``n`` wire contacts and this vertex's count the one touching point once (inclusion–exclusion;
@@ -95,17 +107,15 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wi
     x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
     dx, dy, dz = px - x0, py - x1, pz - x2
     n_in = 0
-    for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
+    k0 = vert_nbr_ptr[v]
+    for k in range(k0, vert_nbr_ptr[v + 1]):
         j = vert_nbr[k]
         if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) <= 0.0:
             continue
         if e >= 0:
-            ed = vert_nbr_edge[k]
-            if ed < 0:
-                continue                    # a flat edge: no feature, no edge–edge contact
-            ok = _ee_closest(pos, edge_nodes, edge_radius, edge_faces, edge_inward, ed, e)[0]
-            if not ok:
-                continue
+            p = ee_pos[ee_ptr[row] + k - k0]
+            if p < 0 or p >= visited_end or not ee_ok[p]:
+                continue                    # no edge–edge contact of that connection with e
         if not vert_wire[v]:
             return 0.0
         n_in += 1
@@ -516,9 +526,9 @@ def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, 
 
 
 @njit(inline="always", **_NJ)
-def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge,
-                  vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-                  face_edge_slot, face_normal, c_nodes, c_w, c_geo, row):
+def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
+                  edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
+                  face_normal, c_nodes, c_w, c_geo, row, ee_ptr, ee_pos, ee_ok, at, visited_end):
     """Geometry of candidate pair ``(kind, fa, fb)``; ``edge_inward``/``face_normal`` from
     :func:`surface_frames` at the current positions.
 
@@ -530,11 +540,14 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     ``c_nodes``/``c_w`` gets the nodes and weights (slots 0–2: side A, 3–5: side B; unused slots
     node -1, weight 0), and ``c_geo[row, 7:9]`` the clip slots of an edge–edge contact at a patch
     corner (``slot_B``, ``slot_A`` of :func:`_ee_closest`, -1 for none; see :func:`ee_clip_terms`).
+    An edge–edge row, at position ``at`` of its block's visiting order, leaves its ``ok`` in
+    ``ee_ok[at]`` for the vertex weights of the block's vertex–edge rows evaluated after it
+    (``ee_ptr``, ``ee_pos``, ``visited_end``: see :func:`vertex_weight`).
     """
     slot_b = -1
     slot_a = -1
     # vertex weights to take (VV: two, VE/EV: one): one call site of vertex_weight, so that its
-    # inlined body (with _ee_closest's) appears once in the compiled kernel, not three times
+    # inlined body appears once in the compiled kernel, not three times
     n_w = 0
     wv0 = -1
     we0 = -1
@@ -611,6 +624,7 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     else:  # EE
         ok, s, t, pax, pay, paz, pbx, pby, pbz, slot_b, slot_a = _ee_closest(
             pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb)
+        ee_ok[at] = ok
         if not ok:
             return _miss()
         a0 = edge_nodes[fa, 0]
@@ -624,8 +638,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     for k in range(n_w):
         if k == 1:
             wv0, we0, wx0, wy0, wz0 = wv1, -1, wx1, wy1, wz1
-        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire, edge_nodes,
-                                edge_radius, edge_faces, edge_inward, wv0, we0, wx0, wy0, wz0)
+        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, wv0, we0, wx0, wy0, wz0,
+                                ee_ptr, ee_pos, ee_ok, row, visited_end)
         if weight == 0.0:
             return _miss()
     dx, dy, dz = pbx - pax, pby - pay, pbz - paz
