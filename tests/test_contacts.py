@@ -730,7 +730,7 @@ def test_parallel_chunks_give_one_result_on_any_number_of_threads(rigid):
 @pytest.mark.parametrize("scene", ["thrown rocks", "cube pile", "rocks on a net"])
 def test_vertex_edge_rows_find_their_edge_edge_rows(scene):
     """The vertex weight of a vertex–edge row reads the decision of the edge–edge rows of the
-    vertex's connections with the row's edge (narrowphase.vertex_weight) through the table built
+    vertex's connections with the row's edge (narrowphase.crossing_weight) through the table built
     at each refresh (ContactEngine.ee_ptr, ee_pos): checked against a search of every row of the
     block, connection by connection, side A's edge first, and -1 exactly where the block has no
     such row or the connection is flat. (That the decisions are those of evaluating the pair

@@ -104,7 +104,7 @@ def _order_by_skip(start, skip0, order, skip_sorted):
 @njit(**_NJ)
 def _vertex_edge_ee_rows(cand, n, blk_ptr, blk_order, vert_nbr_ptr, vert_nbr_edge):
     """Where the vertex weights of the vertex–edge rows find their edge–edge decisions
-    (:func:`prism.contact.narrowphase.vertex_weight`): for each VE/EV row c and each connection i
+    (:func:`prism.contact.narrowphase.crossing_weight`): for each VE/EV row c and each connection i
     of its vertex v (``vert_nbr_ptr[v]`` + i), ``ee_pos[ee_ptr[c] + i]`` is the position in the
     block's visiting order (``blk_order``) of the block's edge–edge row of that connection's edge
     and c's edge (side A's edge first), -1 where there is none (a flat connection, or a pair that

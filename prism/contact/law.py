@@ -410,7 +410,7 @@ def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radiu
         # skip distance (blk_order, skip_sorted: the rows the body bound skips, from position j_end
         # on, are never read), the edge–edge rows first: each leaves its decision in ee_ok at its
         # position, where the vertex weights of the vertex–edge rows look it up (ee_ptr, ee_pos,
-        # see narrowphase.vertex_weight; a row skipped here cannot touch: not ok). The rows that
+        # see narrowphase.crossing_weight; a row skipped here cannot touch: not ok). The rows that
         # passes 2 and 3 must see, those evaluated and those skipped that held a contact at the
         # last step (which end now), are listed in c_list[c0:c0 + m], then sorted into row order
         # (so the order of evaluation changes no sum); the other rows neither touch nor held a

@@ -57,7 +57,7 @@ from .distance import _pt_seg, _pt_tri, _seg_seg
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
            "surface_frames", "surface_frames_of_body", "rigid_surface_frames", "rigid_surface_frames_of_body",
-           "vertex_weight", "edge_region", "face_region", "face_height"]
+           "vertex_weight", "crossing_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
 PAIR_NAMES = ("vertex-vertex", "vertex-edge", "edge-vertex", "vertex-face", "face-vertex", "edge-edge")
@@ -77,27 +77,10 @@ def _inward(pos, lo, hi, third):
 
 
 @njit(inline="always", **_NJ)
-def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, e, px, py, pz, ee_ptr, ee_pos, ee_ok,
-                  row, visited_end):
-    """Weight of the contact of vertex v with the other feature's closest point P.
-
-    The other feature a point (``e < 0``): 1 in v's region, ``(P − x_v)·(x_nbr − x_v) ≤ 0`` for every
-    neighbour along connections, else 0 (one of v's edges or faces owns P). The other feature an
-    edge e (P its point closest to v): 0 where an edge of v makes an edge–edge contact with e (a
-    crossing near v owns the touching point; that pair's test at v's end is this cone test, so the
-    handover is exact), else 1 — only a crossing that is itself a contact counts, so two nearly
-    parallel edges lying on each other keep the vertex–edge contacts at both ends of their overlap.
-
-    "Makes an edge–edge contact" is the decision of that pair's own candidate row (the ``ok`` of
-    :func:`_ee_closest` with the edges in the row's order, side A first), not a second evaluation:
-    ``ee_pos[ee_ptr[row] + i]`` is the position (in the block's visiting order, see
-    :func:`prism.contact.law.contact_forces`) of the edge–edge row of v's i-th connection and e in
-    this vertex–edge row's block, -1 where there is none (a flat edge, or a pair the broadphase
-    dropped: it cannot touch before the next refresh); ``ee_ok[p]`` that row's ``ok`` at this step
-    for the positions ``p < visited_end`` evaluated before (a row skipped there cannot touch: not
-    ok). The one decision serves both contacts, so the handover holds to the bit, and the vertex
-    row costs a look-up instead of the edge–edge test (the dearest one: in a settled pile of
-    cubes about 1,400 vertex–edge rows a step reached it, for none touching).
+def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, px, py, pz):
+    """Weight of the contact of vertex v with a point P of the other feature's (a vertex): 1 in v's
+    region, ``(P − x_v)·(x_nbr − x_v) ≤ 0`` for every neighbour along connections, else 0 (one of
+    v's edges or faces owns P).
 
     At a wire vertex (a net junction, no pfacets) P can lie in the regions of ``n`` ≥ 2 of its
     connections at once (inside the angle between two wires): the weight is then ``1 − n``, and the
@@ -107,15 +90,45 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, e, px, p
     x0, x1, x2 = pos[i, 0], pos[i, 1], pos[i, 2]
     dx, dy, dz = px - x0, py - x1, pz - x2
     n_in = 0
-    k0 = vert_nbr_ptr[v]
-    for k in range(k0, vert_nbr_ptr[v + 1]):
+    for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
         j = vert_nbr[k]
         if dx * (pos[j, 0] - x0) + dy * (pos[j, 1] - x1) + dz * (pos[j, 2] - x2) <= 0.0:
             continue
-        if e >= 0:
-            p = ee_pos[ee_ptr[row] + k - k0]
-            if p < 0 or p >= visited_end or not ee_ok[p]:
-                continue                    # no edge–edge contact of that connection with e
+        if not vert_wire[v]:
+            return 0.0
+        n_in += 1
+    return 1.0 - n_in
+
+
+@njit(inline="always", **_NJ)
+def crossing_weight(vert_nbr_ptr, vert_wire, v, ee_ptr, ee_pos, ee_ok, row, visited_end):
+    """Weight of the contact of vertex v with an edge e (vertex–edge row ``row``): 0 where an edge
+    of v makes an edge–edge contact with e (a crossing near v owns the touching point), else 1 —
+    only a crossing that is itself a contact counts, so two nearly parallel edges lying on each
+    other keep the vertex–edge contacts at both ends of their overlap. At a wire vertex ``1 − n``
+    for ``n`` such crossings (as in :func:`vertex_weight`).
+
+    "Makes an edge–edge contact" is the decision of that pair's own candidate row (the ``ok`` of
+    :func:`_ee_closest` with the edges in the row's order, side A first), not a second evaluation:
+    ``ee_pos[ee_ptr[row] + i]`` is the position (in the block's visiting order, see
+    :func:`prism.contact.law.contact_forces`) of the edge–edge row of v's i-th connection and e in
+    this row's block, -1 where there is none (a flat edge, or a pair the broadphase dropped: it
+    cannot touch before the next refresh); ``ee_ok[p]`` that row's ``ok`` at this step for the
+    positions ``p < visited_end``, evaluated before (a row skipped there cannot touch: not ok).
+
+    No cone test of v is needed: an edge–edge pair is ok only if its closest points lie at neither
+    end of either edge, and its test at v's end is v's cone test for that connection, the same
+    expression of the same numbers ((Q − x_v)·(x_nbr − x_v) > 0, Q the point of e closest to v, by
+    the same :func:`prism.contact.distance._pt_seg` call): a crossing that is ok lies in v's cone.
+    So the weight needs no geometry and is taken first: the vertex–edge rows that yield to a
+    crossing (in a settled pile of cubes about 1,400 a step, for none touching) cost a few
+    look-ups, and the handover is exact (one decision serves both rows)."""
+    n_in = 0
+    k0 = vert_nbr_ptr[v]
+    for k in range(k0, vert_nbr_ptr[v + 1]):
+        p = ee_pos[ee_ptr[row] + k - k0]
+        if p < 0 or p >= visited_end or not ee_ok[p]:
+            continue                    # no edge–edge contact of that connection with e
         if not vert_wire[v]:
             return 0.0
         n_in += 1
@@ -533,7 +546,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     :func:`surface_frames` at the current positions.
 
     Returns ``(touching, overlap, nx, ny, nz, cx, cy, cz, weight)``; ``weight`` is 1 except for a
-    wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`); ``touching`` is False
+    wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`, :func:`crossing_weight`);
+    ``touching`` is False
     when a closest point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0. The
     cheapest test that can reject a pair runs first (distance or plane height, then region tests),
     so the many candidates that do not touch cost little. For a touching pair row ``row`` of
@@ -541,19 +555,11 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
     node -1, weight 0), and ``c_geo[row, 7:9]`` the clip slots of an edge–edge contact at a patch
     corner (``slot_B``, ``slot_A`` of :func:`_ee_closest`, -1 for none; see :func:`ee_clip_terms`).
     An edge–edge row, at position ``at`` of its block's visiting order, leaves its ``ok`` in
-    ``ee_ok[at]`` for the vertex weights of the block's vertex–edge rows evaluated after it
-    (``ee_ptr``, ``ee_pos``, ``visited_end``: see :func:`vertex_weight`).
+    ``ee_ok[at]`` for the weights of the block's vertex–edge rows evaluated after it (``ee_ptr``,
+    ``ee_pos``, ``visited_end``: see :func:`crossing_weight`).
     """
     slot_b = -1
     slot_a = -1
-    # vertex weights to take (VV: two, VE/EV: one): one call site of vertex_weight, so that its
-    # inlined body appears once in the compiled kernel, not three times
-    n_w = 0
-    wv0 = -1
-    we0 = -1
-    wx0 = wy0 = wz0 = 0.0
-    wv1 = -1
-    wx1 = wy1 = wz1 = 0.0
     weight = 1.0
     if kind == VV:
         ia = vert_node[fa]
@@ -564,14 +570,21 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         rb = node_radius[ib]
         if (pbx - pax) ** 2 + (pby - pay) ** 2 + (pbz - paz) ** 2 >= (ra + rb) ** 2:
             return _miss()
-        # the two weights (fb's at a, then fa's at b) are taken after the branches
-        n_w = 2
-        wv0, we0, wx0, wy0, wz0 = fb, -1, pax, pay, paz
-        wv1, wx1, wy1, wz1 = fa, pbx, pby, pbz
+        # the two weights, fb's at a then fa's at b (one call site: one inlined copy)
+        for k in range(2):
+            wv, wx, wy, wz = (fb, pax, pay, paz) if k == 0 else (fa, pbx, pby, pbz)
+            weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, wv, wx, wy, wz)
+            if weight == 0.0:
+                return _miss()
         na0, na1, na2, wa0, wa1, wa2 = ia, -1, -1, 1.0, 0.0, 0.0
         nb0, nb1, nb2, wb0, wb1, wb2 = ib, -1, -1, 1.0, 0.0, 0.0
     elif kind == VE or kind == EV:
         v, e = (fa, fb) if kind == VE else (fb, fa)
+        # an edge crossing one of v's edges near v is one contact, the edge–edge one: decided first,
+        # without geometry (crossing_weight)
+        weight = crossing_weight(vert_nbr_ptr, vert_wire, v, ee_ptr, ee_pos, ee_ok, row, visited_end)
+        if weight == 0.0:
+            return _miss()
         iv = vert_node[v]
         px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
         if not edge_region(pos, edge_nodes, edge_faces, edge_inward, e, px, py, pz):
@@ -582,12 +595,8 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
                                     pos[e1, 0], pos[e1, 1], pos[e1, 2])
         rv = node_radius[iv]
         re = edge_radius[e]
-        if d2 > (rv + re) * (rv + re) * (1.0 + 1e-12):      # out of reach: skip the weight's tests
+        if d2 > (rv + re) * (rv + re) * (1.0 + 1e-12):      # out of reach
             return _miss()
-        # an edge crossing one of v's edges near v is one contact, the edge–edge one (v's weight at q,
-        # taken after the branches)
-        n_w = 1
-        wv0, we0, wx0, wy0, wz0 = v, e, qx, qy, qz
         if kind == VE:
             pax, pay, paz, ra, pbx, pby, pbz, rb = px, py, pz, node_radius[iv], qx, qy, qz, edge_radius[e]
             na0, na1, na2, wa0, wa1, wa2 = iv, -1, -1, 1.0, 0.0, 0.0
@@ -635,13 +644,6 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
         rb = edge_radius[fb]
         na0, na1, na2, wa0, wa1, wa2 = a0, a1, -1, 1.0 - s, s, 0.0
         nb0, nb1, nb2, wb0, wb1, wb2 = b0, b1, -1, 1.0 - t, t, 0.0
-    for k in range(n_w):
-        if k == 1:
-            wv0, we0, wx0, wy0, wz0 = wv1, -1, wx1, wy1, wz1
-        weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, wv0, we0, wx0, wy0, wz0,
-                                ee_ptr, ee_pos, ee_ok, row, visited_end)
-        if weight == 0.0:
-            return _miss()
     dx, dy, dz = pbx - pax, pby - pay, pbz - paz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     overlap = ra + rb - d
