@@ -198,12 +198,13 @@ class Simulation:
         m, s = self.model, self.state
         n_cand, cargs, friction, _ = self._contact_args()
         acc = self._acc.copy()     # a re-evaluation must not count dissipation twice
+        node_split, _, body_split = self._node_chunk_args()
         compute_forces(s.pos, s.vel, s.quat, s.angmom, m.node_inertia, m.node_aspherical, m.bond_nodes,
                        m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
                        m.bond_rot0, m.bond_strength, s.bond_broken, self.force, self.torque,
                        self.bond_energy, s.time, self.break_log, n_cand, cargs, 0.0, friction, acc,
-                       m.node_master, self._plastic_args(), *self._bond_chunk_args(), False,
-                       *self._node_chunk_args()[::2])
+                       m.node_master, self._plastic_args(), *self._bond_chunk_args(), False, node_split,
+                       body_split)
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force
