@@ -14,7 +14,8 @@ piles are timed in different states (the 64 pile long settled, the 4096 one stil
 state; best of min(10, max(2, 4096 // n)) runs from a new scene each): the fair measure of how the
 cost per body-step grows with n. Reported: body-steps/s, touching contacts, contact-steps/s,
 candidate pairs per touching contact, bytes per body (model + state + contact arrays), the cost
-growth exponent in n and the cost per body-step over that at 64.
+growth exponent in n and the cost per body-step over that at 64, and a probe of the machine's speed
+before and after the runs (``machine_probe.py``: a shared VM's speed varies in time).
 """
 from __future__ import annotations
 
@@ -28,8 +29,10 @@ import numpy as np
 if __package__ in (None, ""):     # run as a script: this worktree's prism, not an installed one
     sys.path[:0] = [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
     from _common import nbytes, table, write  # noqa: E402
+    from machine_probe import probe  # noqa: E402
 else:
     from ._common import nbytes, table, write  # noqa: E402
+    from .machine_probe import probe  # noqa: E402
 
 from prism.contact.engine import PARALLEL_CHUNKS  # noqa: E402
 from prism.geometry import build_particle, cube_points  # noqa: E402
@@ -137,6 +140,8 @@ def main(argv=None):
     if a.window is not None and (a.window[0] < 0 or a.window[1] < 1):
         ap.error("--window needs WARM >= 0 and STEPS >= 1")
     sizes = a.sizes or ([8, 64, 512] if a.quick else [8, 64, 512, 4096])
+    probe_before = probe()
+    print(f"machine probe: {probe_before} (benchmarks/machine_probe.py)")
     # collision scene (a first run compiles the kernels; the second is timed)
     run_collision(dt="auto")
     r = run_collision(dt="auto")
@@ -174,8 +179,10 @@ def main(argv=None):
         print(f"cost per body-step at n = {rows[-1]['n_cubes']}: {rows[-1]['cost_per_body_step_over_64']:.2f} x "
               f"that at n = 64 (target 1.5 x; "
               + ("the same window for every size)" if a.window else "each size in its own window, see --window)"))
+    probe_after = probe()
+    print(f"machine probe after the runs: {probe_after}")
     out = write("contact_speed_rigid" if a.rigid else "contact_speed",
-                {"collision": coll, "settling": rows, "cost_growth_exponent": growth, "rigid": a.rigid,
+                {"probe_before": probe_before, "probe_after": probe_after, "collision": coll, "settling": rows, "cost_growth_exponent": growth, "rigid": a.rigid,
                                   "window": a.window, "chunks": a.chunks if a.chunks is not None else PARALLEL_CHUNKS,
                                   "targets": {"body_steps_per_s_at_512": 250_000,
                                               "cost_per_body_step_4096_over_64": 1.5}}, a.json)
