@@ -131,3 +131,16 @@ def test_section_findings_synthetic():
     notes = section_findings("collision", col)
     assert any("not in its asymptotic range" in n and "without a trend" in n for n in notes)
     assert any("round-off (1.0e-12–1.0e-12" in n for n in notes)
+
+
+def test_machine_probe_chase_ring_is_one_cycle_through_every_line():
+    # the 4 MiB pointer chase must visit every cache line once per lap (a shorter cycle would time a
+    # smaller, cache-resident loop and report a latency that is not the 4 MiB one)
+    from benchmarks.machine_probe import _LINES, _RING
+    i, seen = 0, np.zeros(_LINES, bool)
+    for _ in range(_LINES):
+        assert i % 8 == 0 and not seen[i // 8]
+        seen[i // 8] = True
+        i = int(_RING[i])
+    assert i == 0 and seen.all()
+    assert _RING.nbytes == 4 * 2 ** 20 and _LINES * 64 == _RING.nbytes
