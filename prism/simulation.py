@@ -41,7 +41,8 @@ def _empty_contact_args():
             np.zeros(0, np.uint8), i1, i1, i1, i1, i1, np.zeros(0, np.uint8), i1, f2, i1, np.zeros((0, 2, 3)),
             np.zeros((0, 4)), np.array([-1.0, 0.0, np.inf, 0.0]), np.zeros((1, 4)), np.zeros((0, 0, 3)),
             np.zeros((0, 0, 3)), f1, np.zeros(2, np.int64),
-            np.zeros(0, np.int32), np.zeros(0, np.int32), f1, i1, np.zeros(0, np.int32), np.zeros(0, np.uint8))
+            np.zeros(0, np.int32), np.zeros(0, np.int32), f1, i1, np.zeros(0, np.int32), np.zeros(0, np.uint8),
+            np.zeros((0, 2), np.int32), f1)
 
 
 _EMPTY_CONTACT_ARGS = _empty_contact_args()

@@ -505,6 +505,11 @@ class ContactEngine:
         self.blk_live = np.zeros(len(start) - 1, dtype=np.uint8)
         self.blk_cost = np.zeros(len(start) - 1)
         self.blk_eval = np.zeros(len(start) - 1, dtype=np.int64)
+        # each block's body pair, packed (the kernel's per-block loops read it, not a row of cand per
+        # block), and a work array: the body bound of each block at this step, computed once in the
+        # cost loop of contact_forces and read by the block loop
+        self.blk_bodies = np.ascontiguousarray(self.cand[start[:-1], 3:5], dtype=np.int32)
+        self.blk_lim = np.zeros(len(start) - 1)
         self.blk_order = np.zeros(n, dtype=np.int32)
         self.skip_sorted = np.zeros(n)
         _order_by_skip(start, self.skip0, self.blk_order, self.skip_sorted)
@@ -557,7 +562,8 @@ class ContactEngine:
                 t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
                 self.edge_inward_body, self.face_normal_body, self.stale, self.chunk_acc,
                 self.chunk_force, self.chunk_torque, self.blk_cost, self.chunk_blocks,
-                self.c_list, self.blk_order, self.skip_sorted, self.blk_eval, self.ee_pos, self.ee_ok)
+                self.c_list, self.blk_order, self.skip_sorted, self.blk_eval, self.ee_pos, self.ee_ok,
+                self.blk_bodies, self.blk_lim)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

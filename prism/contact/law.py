@@ -362,7 +362,7 @@ def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radiu
                  face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
                  c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active,
                  inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list, blk_order,
-                 skip_sorted, blk_eval, ee_pos, ee_ok):
+                 skip_sorted, blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim):
     """The three passes of :func:`contact_forces`, block by block, for the blocks k0 … k1 − 1 (one
     body pair's rows stay in cache from their geometry to their forces): 1, the geometry of every
     candidate that cannot be skipped; 2, the friction history of contacts
@@ -385,9 +385,7 @@ def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radiu
                     prefetch(c_fn, c, True)
         c0 = blk_ptr[k]
         c1 = blk_ptr[k + 1]
-        A = cand[c0, 3]
-        B = cand[c0, 4]
-        lim = _block_bound(body_disp, A, B)
+        lim = blk_lim[k]            # the block's body bound at this step (contact_forces' cost loop)
         if blk_min[k] > lim:
             # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
             # are cleared once, when it stops being live); only contacts that held until the last
@@ -403,6 +401,8 @@ def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radiu
             blk_eval[k] = 0
             continue
         blk_live[k] = 1
+        A = blk_bodies[k, 0]
+        B = blk_bodies[k, 1]
         # the feature test can skip a row only if its reach, at least the two bodies' smallest
         # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
         feature_test = (body_disp[A, 8] + body_disp[B, 8]) * (1.0 + 1e-9) + 1e-15 < lim
@@ -516,7 +516,7 @@ def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, ve
                     c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
                     blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, node_omega, chunk_acc,
                     chunk_force, chunk_torque, chunk_blocks, c_list, blk_order, skip_sorted,
-                    blk_eval, ee_pos, ee_ok):
+                    blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim):
     """:func:`_block_range` in ``chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
     the blocks ``chunk_blocks[ch]`` … ``chunk_blocks[ch + 1]`` − 1). Chunk 0 adds into ``force``/``torque``,
     chunk ch > 0 into its own zeroed ``chunk_force[ch − 1]``/``chunk_torque[ch − 1]``; chunk ch
@@ -536,7 +536,7 @@ def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, ve
                                  c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0,
                                  node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master,
                                  dt, friction, f, t, chunk_acc[ch], node_omega, c_list, blk_order, skip_sorted,
-                                 blk_eval, ee_pos, ee_ok)
+                                 blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim)
         chunk_acc[ch, 0] = e
         chunk_acc[ch, 2] = ne
         chunk_acc[ch, 3] = nt
@@ -675,7 +675,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                    blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
                    rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
                    chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
-                   blk_eval, ee_pos, ee_ok, node_split, body_split):
+                   blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim, node_split, body_split):
     """Add all contact forces and moments for the first ``n_cand`` candidates.
 
     Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
@@ -760,10 +760,12 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     # block costs about in proportion to the rows it evaluated at the last step)
     cost = 0.0
     for k in range(blk_ptr.shape[0] - 1):
-        A = cand[blk_ptr[k], 3]
-        B = cand[blk_ptr[k], 4]
+        A = blk_bodies[k, 0]
+        B = blk_bodies[k, 1]
+        lim = _block_bound(body_disp, A, B)
+        blk_lim[k] = lim
         cost += 1.0
-        if not blk_min[k] > _block_bound(body_disp, A, B):
+        if not blk_min[k] > lim:
             body_frames[A] = 1
             body_frames[B] = 1
             cost += CHUNK_COST_PER_ROW * blk_eval[k]
@@ -787,7 +789,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
             face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
             c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
             blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list,
-            blk_order, skip_sorted, blk_eval, ee_pos, ee_ok)
+            blk_order, skip_sorted, blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim)
     else:
         # chunks of about equal estimated cost (blk_cost is cumulative)
         nb = blk_ptr.shape[0] - 1
@@ -801,7 +803,7 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
                         c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
                         blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque,
                         node_omega, chunk_acc, chunk_force, chunk_torque, chunk_blocks, c_list, blk_order,
-                        skip_sorted, blk_eval, ee_pos, ee_ok)
+                        skip_sorted, blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim)
         # the chunks' sums, in chunk order (the same result on any number of threads)
         energy = 0.0
         n_eval = 0

@@ -159,7 +159,8 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
                                cargs[34], cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40],
                                cargs[41], cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47],
                                cargs[48], cargs[49], cargs[50], cargs[51],
-                               cargs[52], cargs[53], cargs[54], cargs[55], cargs[56], cargs[57], node_split,
+                               cargs[52], cargs[53], cargs[54], cargs[55], cargs[56], cargs[57], cargs[58], cargs[59],
+                               node_split,
                                body_split)
         energy[4] = e
         energy[5] = nt
