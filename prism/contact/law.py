@@ -712,8 +712,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     Both bounds are per body pair, so the candidates are visited by body-pair blocks (``blk_ptr``,
     see ContactEngine._block_table; ``blk_bodies``: each block's body pair): a block whose
     smallest skip distance ``blk_min`` exceeds the bound (``blk_lim``, a work array: computed once
-    per block and step, by the loop that estimates the chunks' cost) is skipped whole (two cubes 0.5 mm apart side by side), and pass 3 visits such a block
-    only if it held contacts at the last step (``blk_active``), to end them.
+    per block and step, by the loop that estimates the chunks' cost) is skipped whole (two cubes
+    0.5 mm apart side by side), and pass 3 visits such a block only if it held contacts at the
+    last step (``blk_active``), to end them.
 
     The surface frames (``edge_inward``, ``face_normal``) that the region tests and the clip terms
     read are computed only for the bodies of the blocks that are visited (``body_frames``: a work
