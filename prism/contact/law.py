@@ -691,8 +691,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     -1 for none): the largest displacement of a body's nodes bounds that of any of its features,
     so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
     its features' nodes (the same decisions as the feature test, which runs when this one fails).
-    That body test compares each row's skip distance, ``ContactEngine.skip0`` = max(gap, region slack) (:mod:`prism.contact.region_slack`):
-    while the two bodies' displacements sum to less than the slack, one of the pair's region tests
+    That body test compares each row's skip distance, ``ContactEngine.skip0`` = max(gap, region
+    slack) (:mod:`prism.contact.region_slack`): while the two bodies' displacements sum to less
+    than the slack, one of the pair's region tests
     still fails. It reads the skip distances block by block in increasing order (``skip_sorted``,
     rows ``blk_order``, sorted at the refresh), so the rows it
     skips are never touched: a row costs only if it is evaluated, and a contact that held at the
