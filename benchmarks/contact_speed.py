@@ -183,10 +183,10 @@ def main(argv=None):
     print(f"machine probe after the runs: {probe_after}")
     out = write("contact_speed_rigid" if a.rigid else "contact_speed",
                 {"probe_before": probe_before, "probe_after": probe_after, "collision": coll, "settling": rows,
-                 "cost_growth_exponent": growth, "rigid": a.rigid,
-                                  "window": a.window, "chunks": a.chunks if a.chunks is not None else PARALLEL_CHUNKS,
-                                  "targets": {"body_steps_per_s_at_512": 250_000,
-                                              "cost_per_body_step_4096_over_64": 1.5}}, a.json)
+                 "cost_growth_exponent": growth, "rigid": a.rigid, "window": a.window,
+                 "chunks": a.chunks if a.chunks is not None else PARALLEL_CHUNKS,
+                 "targets": {"body_steps_per_s_at_512": 250_000, "cost_per_body_step_4096_over_64": 1.5}},
+                a.json)
     print(f"written {out}")
 
 

@@ -547,10 +547,10 @@ def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_
 
     Returns ``(touching, overlap, nx, ny, nz, cx, cy, cz, weight)``; ``weight`` is 1 except for a
     wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`, :func:`crossing_weight`);
-    ``touching`` is False
-    when a closest point lies outside the other feature's region, the cores coincide, or the overlap is ≤ 0. The
-    cheapest test that can reject a pair runs first (distance or plane height, then region tests),
-    so the many candidates that do not touch cost little. For a touching pair row ``row`` of
+    ``touching`` is False when a closest point lies outside the other feature's region, the cores
+    coincide, or the overlap is ≤ 0. The cheapest test that can reject a pair runs first (distance
+    or plane height, then region tests), so the many candidates that do not touch cost little. For
+    a touching pair row ``row`` of
     ``c_nodes``/``c_w`` gets the nodes and weights (slots 0–2: side A, 3–5: side B; unused slots
     node -1, weight 0), and ``c_geo[row, 7:9]`` the clip slots of an edge–edge contact at a patch
     corner (``slot_B``, ``slot_A`` of :func:`_ee_closest`, -1 for none; see :func:`ee_clip_terms`).
