@@ -14,6 +14,7 @@ import time as _time
 import numpy as np
 
 from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_chunk_split
+from .contact.kernel_arrays import empty_contact_arrays
 from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANTITY_NAMES, STATUS_NONFINITE,
                                  STATUS_OK, STATUS_REFRESH, advance, compute_forces, gravity_potential,
@@ -30,22 +31,8 @@ CONTACTS_PER_NODE = 2
 #: the same for each vertex of a rigid particle (its edges and faces load the same master)
 RIGID_CONTACTS_PER_VERTEX = 8
 
-
-def _empty_contact_args():
-    i1, i2, f1, f2 = (np.zeros(0, np.int64), np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, 3)))
-    return (f1, i1, i1, i1, i2, f1, i2, i2, np.zeros((0, 3), np.int64), np.zeros((0, 3), np.int64),
-            np.zeros((0, 3), np.int64), np.zeros((0, 5), np.int64), np.zeros((0, 4)), f2,
-            np.zeros(0, np.uint8), f2, f1, f1, np.zeros((0, 6), np.int64), np.zeros((0, 6)),
-            np.zeros((0, 9)), f2, f1, np.zeros((0, 3), np.int64), np.zeros((0, 2, 3)), np.zeros((0, 4)),
-            np.zeros(0, np.uint8), i1, f1, f1, i1, np.zeros((0, 9)), np.zeros(1, np.int64), f1,
-            np.zeros(0, np.uint8), i1, i1, i1, i1, i1, np.zeros(0, np.uint8), i1, f2, i1, np.zeros((0, 2, 3)),
-            np.zeros((0, 4)), np.array([-1.0, 0.0, np.inf, 0.0]), np.zeros((1, 4)), np.zeros((0, 0, 3)),
-            np.zeros((0, 0, 3)), f1, np.zeros(2, np.int64),
-            np.zeros(0, np.int32), np.zeros(0, np.int32), f1, i1, np.zeros(0, np.int32), np.zeros(0, np.uint8),
-            np.zeros((0, 2), np.int32), f1)
-
-
-_EMPTY_CONTACT_ARGS = _empty_contact_args()
+#: the contact kernel's arrays of a scene without contacts (the same Numba types as an engine's)
+_EMPTY_CONTACT_ARGS = empty_contact_arrays()
 
 
 class TimeStepTooLarge(ValueError):

@@ -16,6 +16,7 @@ from numba import njit
 from ..model import FIX_TRANSLATION, Model
 from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
                          feature_candidates_in_chunks, sweep_and_prune)
+from .kernel_arrays import ContactArrays
 from .law import contact_physics
 from .narrowphase import EE, EV, VE, rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
@@ -541,7 +542,7 @@ class ContactEngine:
 
     # ------------------------------------------------------------------ for the time loop
     def kernel_args(self):
-        """The arrays the compiled loop needs, in the order of leapfrog.contact_args."""
+        """The arrays the compiled loop needs, by name (:class:`prism.contact.kernel_arrays.ContactArrays`)."""
         t = self.topology
         if int(self.chunks) != self.chunks or self.chunks < 1:
             raise ValueError(f"ContactEngine.chunks must be a positive integer, got {self.chunks!r}")
@@ -552,18 +553,25 @@ class ContactEngine:
             n_nodes = self.chunk_force.shape[1]
             self.chunk_force = np.zeros((chunks - 1, n_nodes, 3))
             self.chunk_torque = np.zeros((chunks - 1, n_nodes, 3))
-        return (self.node_radius, t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.edge_nodes, t.edge_radius,
-                t.edge_faces, t.edge_third, t.face_nodes, t.face_edges, t.face_flat_sign,
-                self.cand, self.phys, self.shear, self.active, self.point,
-                self.overlap, self.fn, self.nodes, self.weights, self.geo, self.ref_pos, self.inv_mass,
-                t.face_edge_slot, self.edge_inward, self.face_normal, t.vert_wire, self.ee_ptr,
-                self.gap0, self.node_disp, t.node_body, self.body_disp, self.blk_ptr, self.blk_min,
-                self.blk_live, self.blk_active, t.body_framed_edge_ptr, t.body_framed_edge, t.body_face_ptr,
-                t.body_face, self.body_frames, self.rigid_masters, self.node_omega, self.body_master,
-                self.edge_inward_body, self.face_normal_body, self.stale, self.chunk_acc,
-                self.chunk_force, self.chunk_torque, self.blk_cost, self.chunk_blocks,
-                self.c_list, self.blk_order, self.skip_sorted, self.blk_eval, self.ee_pos, self.ee_ok,
-                self.blk_bodies, self.blk_lim)
+        return ContactArrays(
+            node_radius=self.node_radius, vert_node=t.vert_node, vert_nbr_ptr=t.vert_nbr_ptr, vert_nbr=t.vert_nbr,
+            vert_wire=t.vert_wire, edge_nodes=t.edge_nodes, edge_radius=t.edge_radius, edge_faces=t.edge_faces,
+            edge_third=t.edge_third, face_nodes=t.face_nodes, face_edges=t.face_edges,
+            face_flat_sign=t.face_flat_sign, face_edge_slot=t.face_edge_slot, node_body=t.node_body,
+            body_framed_edge_ptr=t.body_framed_edge_ptr, body_framed_edge=t.body_framed_edge,
+            body_face_ptr=t.body_face_ptr, body_face=t.body_face, inv_mass=self.inv_mass,
+            rigid_masters=self.rigid_masters, body_master=self.body_master, edge_inward_body=self.edge_inward_body,
+            face_normal_body=self.face_normal_body,
+            cand=self.cand, c_phys=self.phys, c_shear=self.shear, c_active=self.active, c_point=self.point,
+            c_overlap=self.overlap, c_fn=self.fn, c_nodes=self.nodes, c_w=self.weights, c_geo=self.geo,
+            c_gap0=self.gap0, ee_ptr=self.ee_ptr, ee_pos=self.ee_pos, ee_ok=self.ee_ok, c_list=self.c_list,
+            ref_pos=self.ref_pos, node_disp=self.node_disp, body_disp=self.body_disp, body_frames=self.body_frames,
+            edge_inward=self.edge_inward, face_normal=self.face_normal, node_omega=self.node_omega,
+            blk_ptr=self.blk_ptr, blk_bodies=self.blk_bodies, blk_min=self.blk_min, blk_order=self.blk_order,
+            skip_sorted=self.skip_sorted, blk_live=self.blk_live, blk_active=self.blk_active,
+            blk_eval=self.blk_eval, blk_lim=self.blk_lim, blk_cost=self.blk_cost,
+            stale=self.stale, chunk_acc=self.chunk_acc, chunk_blocks=self.chunk_blocks,
+            chunk_force=self.chunk_force, chunk_torque=self.chunk_torque)
 
     def max_stiffness_per_node(self, n_nodes: int) -> np.ndarray:
         """Largest contact kn any surface node could get (against any material in the scene) [N/m]."""

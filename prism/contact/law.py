@@ -665,20 +665,13 @@ def add_chunk_buffers(i0, i1, chunk_force, chunk_torque, n_buffers, force, torqu
 
 
 @njit(**_NJ_NO_NRT)
-def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
-                   vert_node, vert_nbr_ptr, vert_nbr, ee_ptr, vert_wire, edge_nodes, edge_radius,
-                   edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                   edge_inward, face_normal,
-                   n_cand, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn,
-                   c_nodes, c_w, c_geo, c_gap0, node_disp, ref_pos, inv_mass, node_master, dt, friction,
-                   force, torque, acc, node_body, body_disp, blk_ptr, blk_min, blk_live,
-                   blk_active, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, body_frames,
-                   rigid_masters, node_omega, body_master, edge_inward_body, face_normal_body, stale,
-                   chunk_acc, chunk_force, chunk_torque, blk_cost, chunk_blocks, c_list, blk_order, skip_sorted,
-                   blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim, node_split, body_split):
-    """Add all contact forces and moments for the first ``n_cand`` candidates.
+def contact_forces(pos, vel, quat, angmom, inertia, aspherical, ca, node_master, dt, friction, force, torque, acc,
+                   node_split, body_split):
+    """Add all contact forces and moments of the candidates (the rows of the blocks ``ca.blk_ptr``).
 
-    Returns (elastic energy [J], number of touching contacts). Dissipation (viscous and friction
+    ``ca`` holds the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`, from
+    ``ContactEngine.kernel_args()``); the names below are its fields. Returns (elastic energy [J],
+    number of touching contacts). Dissipation (viscous and friction
     slip) is added to ``acc[1]``. ``c_phys`` holds each candidate's (kn, ks, tan φ, ζ)
     (:func:`contact_physics`). ``c_active`` (1 a touching contact, 2 a wire junction's
     correction term, 0 none), ``c_shear`` and ``c_point`` carry the history.
@@ -754,74 +747,79 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, node_radius,
     reduction, in the node ranges: :func:`add_chunk_buffers`).
     """
     if body_split.shape[0] > 2:
-        _displacements_in_chunks(node_split, body_split, pos, ref_pos, node_disp, node_body, body_disp,
-                                 body_frames, rigid_masters, quat, angmom, inertia, node_omega)
+        _displacements_in_chunks(node_split, body_split, pos, ca.ref_pos, ca.node_disp, ca.node_body, ca.body_disp,
+                                 ca.body_frames, ca.rigid_masters, quat, angmom, inertia, ca.node_omega)
     else:
-        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), body_disp.shape[0], pos, ref_pos, node_disp,
-                             node_body, body_disp, body_frames, rigid_masters, quat, angmom, inertia, node_omega)
+        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), ca.body_disp.shape[0], pos, ca.ref_pos,
+                             ca.node_disp, ca.node_body, ca.body_disp, ca.body_frames, ca.rigid_masters, quat, angmom,
+                             inertia, ca.node_omega)
     # (and the running cost of the blocks, by which the parallel chunks split them: a visited
     # block costs about in proportion to the rows it evaluated at the last step)
     cost = 0.0
-    for k in range(blk_ptr.shape[0] - 1):
-        A = blk_bodies[k, 0]
-        B = blk_bodies[k, 1]
-        lim = _block_bound(body_disp, A, B)
-        blk_lim[k] = lim
+    for k in range(ca.blk_ptr.shape[0] - 1):
+        A = ca.blk_bodies[k, 0]
+        B = ca.blk_bodies[k, 1]
+        lim = _block_bound(ca.body_disp, A, B)
+        ca.blk_lim[k] = lim
         cost += 1.0
-        if not blk_min[k] > lim:
-            body_frames[A] = 1
-            body_frames[B] = 1
-            cost += CHUNK_COST_PER_ROW * blk_eval[k]
-        blk_cost[k] = cost
-    if chunk_acc.shape[0] > 1:
-        _frames_in_chunks(chunk_acc.shape[0], pos, quat, body_frames, body_master, edge_nodes, edge_faces,
-                          edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face,
-                          edge_inward_body, face_normal_body, edge_inward, face_normal)
+        if not ca.blk_min[k] > lim:
+            ca.body_frames[A] = 1
+            ca.body_frames[B] = 1
+            cost += CHUNK_COST_PER_ROW * ca.blk_eval[k]
+        ca.blk_cost[k] = cost
+    n_chunks = ca.chunk_acc.shape[0]
+    if n_chunks > 1:
+        _frames_in_chunks(n_chunks, pos, quat, ca.body_frames, ca.body_master, ca.edge_nodes, ca.edge_faces,
+                          ca.edge_third, ca.face_nodes, ca.body_framed_edge_ptr, ca.body_framed_edge, ca.body_face_ptr,
+                          ca.body_face, ca.edge_inward_body, ca.face_normal_body, ca.edge_inward, ca.face_normal)
     else:
-        _frames_of_bodies(np.int64(0), body_frames.shape[0], pos, quat, body_frames, body_master, edge_nodes,
-                          edge_faces, edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge, body_face_ptr,
-                          body_face, edge_inward_body, face_normal_body, edge_inward, face_normal)
-    n_chunks = chunk_acc.shape[0]
+        _frames_of_bodies(np.int64(0), ca.body_frames.shape[0], pos, quat, ca.body_frames, ca.body_master,
+                          ca.edge_nodes, ca.edge_faces, ca.edge_third, ca.face_nodes, ca.body_framed_edge_ptr,
+                          ca.body_framed_edge, ca.body_face_ptr, ca.body_face, ca.edge_inward_body,
+                          ca.face_normal_body, ca.edge_inward, ca.face_normal)
     if n_chunks <= 1:
         # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for
         # its serial call (Literal[int](0) against the parallel callers' int64): _block_range took
         # ~55 s of a cold compile twice. The same at the other serial calls of range functions
         energy, n_eval, n_touch = _block_range(
-            np.int64(0), blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
-            vert_nbr_ptr, vert_nbr, ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes,
-            face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
-            c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
-            blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list,
-            blk_order, skip_sorted, blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim)
+            np.int64(0), ca.blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, ca.node_radius,
+            ca.vert_node, ca.vert_nbr_ptr, ca.vert_nbr, ca.ee_ptr, ca.vert_wire, ca.edge_nodes, ca.edge_radius,
+            ca.edge_faces, ca.face_nodes, ca.face_edges, ca.face_flat_sign, ca.face_edge_slot, ca.edge_inward,
+            ca.face_normal, ca.cand, ca.c_phys, ca.c_shear, ca.c_active, ca.c_point, ca.c_overlap, ca.c_fn,
+            ca.c_nodes, ca.c_w, ca.c_geo, ca.c_gap0, ca.node_disp, ca.body_disp, ca.blk_ptr, ca.blk_min,
+            ca.blk_live, ca.blk_active, ca.inv_mass, node_master, dt, friction, force, torque, acc, ca.node_omega,
+            ca.c_list, ca.blk_order, ca.skip_sorted, ca.blk_eval, ca.ee_pos, ca.ee_ok, ca.blk_bodies, ca.blk_lim)
     else:
         # chunks of about equal estimated cost (blk_cost is cumulative)
-        nb = blk_ptr.shape[0] - 1
-        chunk_blocks[0] = 0
+        nb = ca.blk_ptr.shape[0] - 1
+        ca.chunk_blocks[0] = 0
         for ch in range(1, n_chunks):
-            chunk_blocks[ch] = np.searchsorted(blk_cost, cost * ch / n_chunks, side="right")
-        chunk_blocks[n_chunks] = nb
-        _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                        ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
-                        face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active,
-                        c_point, c_overlap, c_fn, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp,
-                        blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque,
-                        node_omega, chunk_acc, chunk_force, chunk_torque, chunk_blocks, c_list, blk_order,
-                        skip_sorted, blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim)
+            ca.chunk_blocks[ch] = np.searchsorted(ca.blk_cost, cost * ch / n_chunks, side="right")
+        ca.chunk_blocks[n_chunks] = nb
+        _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, ca.node_radius, ca.vert_node, ca.vert_nbr_ptr,
+                        ca.vert_nbr, ca.ee_ptr, ca.vert_wire, ca.edge_nodes, ca.edge_radius, ca.edge_faces,
+                        ca.face_nodes, ca.face_edges, ca.face_flat_sign, ca.face_edge_slot, ca.edge_inward,
+                        ca.face_normal, ca.cand, ca.c_phys, ca.c_shear, ca.c_active, ca.c_point, ca.c_overlap,
+                        ca.c_fn, ca.c_nodes, ca.c_w, ca.c_geo, ca.c_gap0, ca.node_disp, ca.body_disp, ca.blk_ptr,
+                        ca.blk_min, ca.blk_live, ca.blk_active, ca.inv_mass, node_master, dt, friction, force,
+                        torque, ca.node_omega, ca.chunk_acc, ca.chunk_force, ca.chunk_torque, ca.chunk_blocks,
+                        ca.c_list, ca.blk_order, ca.skip_sorted, ca.blk_eval, ca.ee_pos, ca.ee_ok, ca.blk_bodies,
+                        ca.blk_lim)
         # the chunks' sums, in chunk order (the same result on any number of threads)
         energy = 0.0
         n_eval = 0
         n_touch = 0
         for ch in range(n_chunks):
-            energy += chunk_acc[ch, 0]
-            acc[1] += chunk_acc[ch, 1]
-            n_eval += int(chunk_acc[ch, 2])
-            n_touch += int(chunk_acc[ch, 3])
+            energy += ca.chunk_acc[ch, 0]
+            acc[1] += ca.chunk_acc[ch, 1]
+            n_eval += int(ca.chunk_acc[ch, 2])
+            n_touch += int(ca.chunk_acc[ch, 3])
         if node_split.shape[0] <= 2:
-            add_chunk_buffers(np.int64(0), force.shape[0], chunk_force, chunk_torque, n_chunks - 1, force, torque)
+            add_chunk_buffers(np.int64(0), force.shape[0], ca.chunk_force, ca.chunk_torque, n_chunks - 1, force, torque)
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
-    if stale[0] < 0.0:
-        stale[0] = n_eval
-    elif n_eval > stale[0]:
-        stale[1] += n_eval - stale[0]
-    stale[3] = n_eval
+    if ca.stale[0] < 0.0:
+        ca.stale[0] = n_eval
+    elif n_eval > ca.stale[0]:
+        ca.stale[1] += n_eval - ca.stale[0]
+    ca.stale[3] = n_eval
     return energy, n_touch

@@ -125,7 +125,8 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     current configuration.
 
     ``energy`` (6,) receives [bond axial, shear, bending, twisting, contact elastic, touching
-    contacts]. ``n_cand`` = 0 skips contacts entirely; ``cargs`` is ContactEngine.kernel_args().
+    contacts]. ``n_cand`` = 0 skips contacts entirely; ``cargs`` is ContactEngine.kernel_args() (the
+    contact arrays by name, :class:`prism.contact.kernel_arrays.ContactArrays`).
     ``plastic`` = (yield force, hardening, rupture strain, u_p, κ, axial force) of the bonds (see
     :func:`prism.bonds.bond_forces`); ``acc[2]`` receives their plastic work. With ``bond_split``
     (:func:`prism.bonds.bond_chunk_split`) of more than one range the bonds run in those ranges on
@@ -149,25 +150,14 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     energy[4] = 0.0
     energy[5] = 0.0
     if n_cand > 0:
-        e, nt = contact_forces(pos, vel, quat, angmom, inertia, aspherical, cargs[0], cargs[1], cargs[2],
-                               cargs[3], cargs[27], cargs[26], cargs[4], cargs[5], cargs[6], cargs[7], cargs[8], cargs[9],
-                               cargs[10], cargs[23], cargs[24], cargs[25], n_cand, cargs[11], cargs[12],
-                               cargs[13], cargs[14], cargs[15], cargs[16], cargs[17],
-                               cargs[18], cargs[19], cargs[20], cargs[28], cargs[29], cargs[21], cargs[22],
-                               node_master, dt, friction,
-                               force, torque, acc, cargs[30], cargs[31], cargs[32], cargs[33],
-                               cargs[34], cargs[35], cargs[36], cargs[37], cargs[38], cargs[39], cargs[40],
-                               cargs[41], cargs[42], cargs[43], cargs[44], cargs[45], cargs[46], cargs[47],
-                               cargs[48], cargs[49], cargs[50], cargs[51],
-                               cargs[52], cargs[53], cargs[54], cargs[55], cargs[56], cargs[57], cargs[58], cargs[59],
-                               node_split,
-                               body_split)
+        e, nt = contact_forces(pos, vel, quat, angmom, inertia, aspherical, cargs, node_master, dt, friction, force,
+                               torque, acc, node_split, body_split)
         energy[4] = e
         energy[5] = nt
     if node_split.shape[0] > 2:
         # the contact chunks' buffers (chunks 1 …), if the kernel ran in chunks, then the reduction
-        n_buffers = cargs[47].shape[0] - 1 if n_cand > 0 else 0
-        _reduce_in_chunks(node_split, cargs[48], cargs[49], n_buffers, pos, node_master, force, torque)
+        n_buffers = cargs.chunk_acc.shape[0] - 1 if n_cand > 0 else 0
+        _reduce_in_chunks(node_split, cargs.chunk_force, cargs.chunk_torque, n_buffers, pos, node_master, force, torque)
     else:
         _reduce_range(np.int64(0), node_master.shape[0], pos, node_master, force, torque)
     return nb
@@ -663,8 +653,8 @@ def advance(n_steps, dt, t0, step0,
             return s + 1
         # a refresh when some node may have used up the margin, or when the skip bounds have grown
         # stale: the rows evaluated beyond the count after the last refresh reached their budget
-        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs[21], dt, half_margin)
-                                  or cargs[46][1] > cargs[46][2]):
+        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs.ref_pos, dt, half_margin)
+                                  or cargs.stale[1] > cargs.stale[2]):
             status[0] = STATUS_REFRESH
             status[1] = step0 + s + 1
             return s + 1
