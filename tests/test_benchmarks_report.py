@@ -144,3 +144,18 @@ def test_machine_probe_chase_ring_is_one_cycle_through_every_line():
         i = int(_RING[i])
     assert i == 0 and seen.all()
     assert _RING.nbytes == 4 * 2 ** 20 and _LINES * 64 == _RING.nbytes
+
+
+def test_rigid_vs_deformable_usable_dt_is_where_every_finer_run_stays_within():
+    """benchmarks/rigid_vs_deformable.usable_dt: on a ladder (coarse to fine) whose error dips under
+    the tolerance at a coarse dt and rises again (the deformable collision's ladder does), the usable
+    dt is the coarsest from which every finer run is within it, not the first run that is."""
+    from benchmarks.rigid_vs_deformable import usable_dt
+    errors = [2e-3, 5e-5, 3e-4, 8e-5, 2e-6, 1e-6]
+    rows = [{"dt": 1e-6 / 2 ** k, "u_b_error": e} for k, e in enumerate(errors)]
+    assert usable_dt(rows, 1e-4)["dt"] == 1e-6 / 8          # not 1e-6 / 2, where it first dips
+    assert usable_dt(rows, 1e-3)["dt"] == 1e-6 / 2
+    assert usable_dt(rows, 1e-2)["dt"] == 1e-6
+    assert usable_dt(rows, 1e-7) is None
+    rows[-1]["u_b_error"] = float("nan")                    # a failed finest run: nothing usable
+    assert usable_dt(rows, 1e-2) is None
