@@ -29,6 +29,7 @@ def test_engine_arrays_have_the_numba_types_of_the_empty_ones(rigid):
     first, refreshes = eng.cand, eng.refreshes
     for chunks in (1, 3):
         eng.parallel_min_candidates = 0
+        eng.refresh_parallel_min_candidates = 0
         eng.chunks = chunks
         ca = eng.kernel_args()
         assert isinstance(ca, ContactArrays)

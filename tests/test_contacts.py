@@ -776,8 +776,8 @@ def test_vertex_edge_rows_find_their_edge_edge_rows(scene):
 
 @pytest.mark.parametrize("chunks", [2, 3, 7])
 def test_refresh_in_parallel_ranges_gives_the_serial_candidates(chunks):
-    """With the kernel's parallel chunks on, a refresh finds the feature candidates in as many
-    ranges of body pairs on the threads (each range into its own arrays, then concatenated) and
+    """From ``refresh_parallel_min_candidates`` candidates on (forced here), a refresh finds the
+    feature candidates in ``chunks`` ranges of body pairs on the threads (each range into its own arrays, then concatenated) and
     computes the region slacks in ranges of candidates: the same candidates, in the same order,
     with the same gaps and skip distances and the same carried-over history as the serial refresh
     (a pile of rigid and deformable rocks after some steps of colliding; body grids included)."""
@@ -787,8 +787,8 @@ def test_refresh_in_parallel_ranges_gives_the_serial_candidates(chunks):
         model, state = random_rock_scene(n=20, seed=3, spacing=0.22, friction=0.5)
         sim = Simulation(model, state, dt="auto")
         eng = sim.contacts
-        sim.run(n_steps=300)                   # serially: the same state for the three refreshes
-        eng.parallel_min_candidates = 0
+        sim.run(n_steps=300)                   # the same state for the three refreshes
+        eng.refresh_parallel_min_candidates = 0
         eng.chunks = n_chunks
         before = numba.get_num_threads()
         numba.set_num_threads(threads)
@@ -807,6 +807,33 @@ def test_refresh_in_parallel_ranges_gives_the_serial_candidates(chunks):
             np.testing.assert_array_equal(a[:n] if len(a) >= n else a, b[:n] if len(b) >= n else b, err_msg=name)
     # the chunked refresh ran: its work arrays exist (one row per range)
     assert engines[1]._chunk_work is not None and len(engines[1]._chunk_work[0]) == chunks
+
+
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "deformable"])
+def test_refresh_in_ranges_by_default_leaves_the_trajectory_unchanged(rigid):
+    """The refresh runs in parallel ranges from REFRESH_PARALLEL_MIN_CANDIDATES candidates on (far
+    below the kernel's PARALLEL_MIN_CANDIDATES: it changes no result). The 16 cubes of the settling
+    benchmark (about 2,000 candidates: the kernel serial, the refreshes in ranges) falling into
+    their box end in the same state to the bit as with every refresh serial, after the same
+    refreshes."""
+    from benchmarks.contact_speed import settling_scene
+    from prism.contact.engine import PARALLEL_MIN_CANDIDATES, REFRESH_PARALLEL_MIN_CANDIDATES
+    runs = []
+    for threshold in (np.inf, REFRESH_PARALLEL_MIN_CANDIDATES):
+        model, state = settling_scene(16, rigid=rigid)
+        sim = Simulation(model, state, dt="auto")
+        eng = sim.contacts
+        eng.refresh_parallel_min_candidates = threshold
+        sim.run(n_steps=1500)
+        assert REFRESH_PARALLEL_MIN_CANDIDATES <= eng.n_cand < PARALLEL_MIN_CANDIDATES
+        assert len(eng.chunk_acc) == 1 and eng.refreshes >= 3
+        assert (eng._chunk_work is not None) == (threshold < np.inf)     # which refresh ran
+        runs.append(sim)
+    serial, ranges = runs
+    assert ranges.contacts.refreshes == serial.contacts.refreshes
+    assert ranges.bond_energy[5] >= 30                                     # the cubes touch
+    for name in ("pos", "vel", "quat", "angmom"):
+        np.testing.assert_array_equal(getattr(ranges.state, name), getattr(serial.state, name))
 
 
 @pytest.mark.parametrize("bad", [0, -2, 1.5])

@@ -22,7 +22,8 @@ from .narrowphase import EE, EV, VE, rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .topology import build_contact_topology
 
-__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_CHUNKS", "PARALLEL_MIN_CANDIDATES"]
+__all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_CHUNKS", "PARALLEL_MIN_CANDIDATES",
+           "REFRESH_PARALLEL_MIN_CANDIDATES"]
 
 #: a refresh also runs when the skip bounds have grown stale: the contact kernel skips a candidate by
 #: bounds on its nodes' displacements since the last refresh, and these keep growing after the bodies
@@ -45,10 +46,17 @@ STALE_BUDGET_PER_CANDIDATE = 16.0
 #: chunk per thread, so a scene gives the same result on every machine. In-process A/Bs on the
 #: 2-vCPU machine (``benchmarks/ab_trees.py . . --chunks 1 2``, settled 512 cubes): 1.34× rigid and
 #: 1.25× deformable (medians), but in one phase of the shared machine 0.97× (README, "Parallel
-#: chunks"). ``chunks = 1`` turns it off. With the chunks on, a refresh runs its candidate search
-#: and region slacks in as many ranges on the threads too (the same candidates in the same order).
+#: chunks"). ``chunks = 1`` turns it off, also for the refresh (``REFRESH_PARALLEL_MIN_CANDIDATES``).
 PARALLEL_CHUNKS = 2
 PARALLEL_MIN_CANDIDATES = 20_000
+#: a refresh runs its candidate search and region slacks in ``ContactEngine.chunks`` ranges on the
+#: threads from this many candidates (at the last refresh) on: the same candidates in the same
+#: order, gaps and skip distances as serially, so unlike the kernel's chunks it changes no result
+#: and pays from far fewer candidates. Serial against ranges, alternating in one process (twenty-first
+#: session, AMD EPYC 2 vCPUs; scratch script, 5 refreshes per round, 28 rounds): settled piles of 8,
+#: 16, 27 and 64 cubes (992, 2,270, 4,292 and 11,260 candidates) 0.70–0.86× the serial time, the
+#: full gabion impact (3,820 candidates, 492 body pairs) 0.69× (7.96 → 5.40 ms per refresh).
+REFRESH_PARALLEL_MIN_CANDIDATES = 1_000
 
 _NJ = dict(cache=True, error_model="numpy")
 _NJ_NO_NRT = dict(_NJ, _nrt=False)      # kernels that allocate nothing: see prism.contact.law
@@ -304,6 +312,8 @@ class ContactEngine:
         # on, else one (serial); chunk_acc holds each chunk's (elastic energy, dissipation, rows
         # evaluated, rows touching), chunk_force/chunk_torque the force buffers of chunks 1 …
         self.parallel_min_candidates = PARALLEL_MIN_CANDIDATES
+        # (and the refresh's search in `chunks` ranges from refresh_parallel_min_candidates on)
+        self.refresh_parallel_min_candidates = REFRESH_PARALLEL_MIN_CANDIDATES
         self.chunks = PARALLEL_CHUNKS
         self.chunk_acc = np.zeros((1, 4))
         self.chunk_blocks = np.zeros(2, dtype=np.int64)
@@ -391,9 +401,9 @@ class ContactEngine:
         grid_geom, grid_dims, cell_ptr, items = self._feature_grids()
         old = (self.cand, self.n_cand, self.shear, self.active, self.point, self.fn)
         cap = len(self.cand)
-        # with as many candidates as the kernel runs in parallel chunks, the refresh's two big loops
-        # run in as many ranges on the threads too (the same candidates in the same order)
-        n_chunks = int(self.chunks) if self.n_cand >= self.parallel_min_candidates and m >= 2 else 1
+        # from refresh_parallel_min_candidates candidates on, the refresh's two big loops run in
+        # `chunks` ranges on the threads (the same candidates in the same order)
+        n_chunks = int(self.chunks) if self.n_cand >= self.refresh_parallel_min_candidates and m >= 2 else 1
         if n_chunks > 1:
             n, cap, new_cand, new_gap0 = self._candidates_in_chunks(m, n_chunks, pos, cap, grid_geom, grid_dims,
                                                                    cell_ptr, items)
