@@ -52,8 +52,9 @@ Rupture (break mode 4): a bond whose total axial strain ``u_n / L`` reaches its 
 (``Model.bond_rupture_strain``, ``inf`` = none) breaks for good, before the return mapping. The
 energy it held, ``½·N_prev·(u_n − u_p)`` for the axial part (consistent with the leapfrog's
 trapezoidal work, like the plastic work) plus the shear, bending and twisting energies at the
-breaking configuration, is counted as dissipated. (Breaks by the strength limits, modes 1–3, count
-nothing, as before.)
+breaking configuration, is counted as dissipated. A break by the strength limits (modes 1–3, tested
+after the return mapping) releases the same energy, with the plastic elongation from before that
+evaluation: a bond that breaks carries no force at that evaluation, so its flow then did not happen.
 
 Break modes in ``break_log``: 1 = tension strength, 2 = shear strength, 3 = bending strength,
 4 = rupture strain.
@@ -287,19 +288,21 @@ def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
                        + 0.5 * ktw[b] * tt * tt)
             axial[b] = 0.0
             continue
-        # axial return mapping (linear isotropic hardening); never taken for N_y = inf
+        # axial return mapping (linear isotropic hardening); never taken for N_y = inf. Kept in
+        # locals until the strength limits have been tested: a bond that breaks at this evaluation
+        # carries no force in it, so its flow did not happen
+        up_prev = up
+        flowed = False
+        dk = 0.0
+        dup = 0.0
         y = yield_force[b] + hardening[b] / length0[b] * kappa[b]
         if abs(fn) > YIELD_TOLERANCE * y:
+            flowed = True
             hl = hardening[b] / length0[b]
             dk = (abs(fn) - y) / (kn[b] + hl)
             dup = dk if fn > 0.0 else -dk
             up = up + dup
-            u_p[b] = up
-            kappa[b] += dk
             fn = kn[b] * (un - up)
-            wp = 0.5 * (axial[b] + fn) * dup
-            acc[1] += wp
-            acc[2] += wp
         # strength limits (squared comparisons: no square roots for unbreakable bonds)
         mode = 0
         if fn > strength[b, 0]:
@@ -309,12 +312,24 @@ def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
         elif mbx * mbx + mby * mby + mbz * mbz > strength[b, 2] * strength[b, 2]:
             mode = 3
         if mode:
+            # the energy the bond held is released, as at a rupture (with the plastic elongation
+            # from before this evaluation's flow)
             broken[b] = 1
             break_log[b, 0] = time
             break_log[b, 1] = mode
             n_broken += 1
+            acc[1] += (0.5 * axial[b] * (un - up_prev)
+                       + 0.5 * ks[b] * (usx * usx + usy * usy + usz * usz)
+                       + 0.5 * kr[b] * (tbx * tbx + tby * tby + tbz * tbz)
+                       + 0.5 * ktw[b] * tt * tt)
             axial[b] = 0.0
             continue
+        if flowed:
+            u_p[b] = up
+            kappa[b] += dk
+            wp = 0.5 * (axial[b] + fn) * dup
+            acc[1] += wp
+            acc[2] += wp
         axial[b] = fn
         # forces: on j = −fn e + fs ; on i = opposite
         fjx = -fn * ex + fsx

@@ -125,6 +125,23 @@ def test_bond_breaks_at_its_tension_limit():
     assert np.abs(sim.force).max() == 0.0
 
 
+def test_a_bond_broken_by_its_strength_releases_the_energy_it_held():
+    """A free two-node bond stretched past its tension strength (dt = 1/100 of the critical one, so
+    that the leapfrog's energy oscillation is small): the energy it held at the break, ½·N_prev·u
+    (the trapezoidal work of the leapfrog, as at a rupture), is counted as dissipated, so the energy
+    balance after the break closes to round-off (without it, it would be short by the whole
+    dissipated amount: 0.40 J of the 1.5 J kinetic energy here)."""
+    model, state = two_nodes(strength=(1e4, np.inf, np.inf))
+    state.vel[1, 0] = 1.0
+    crit = Simulation(model, state.copy(), dt="auto").critical.dt_crit
+    sim = Simulation(model, state, dt=crit / 100)
+    sim.run(n_steps=2000)
+    assert sim.state.bond_broken[0] == 1 and sim.break_log[0, 1] == 1
+    e = sim.energies()
+    assert e["bond_elastic"] == 0.0 and 0.2 * 1.5 < e["dissipated"] < 0.5 * 1.5
+    assert abs(e["balance"]) < 1e-10 * e["dissipated"]
+
+
 def rock_cluster(n=8, seed=0, speed=20.0, spacing=0.45, rigid=(), loads=(), **scene):
     """n deformable random rocks (sieve 0.2 m, 8-14 vertices) in a row, apart, thrown together
     (neighbours approach at speed·spacing), spinning; the rocks numbered in ``rigid`` rigid.

@@ -151,6 +151,30 @@ def test_tension_follows_the_bilinear_curve_and_ruptures_at_the_rupture_strain()
     assert abs(e["balance"]) < 1e-12 * e["work_external"]
 
 
+def test_tension_strength_break_during_flow_releases_the_energy_and_keeps_the_last_plastic_state():
+    """A driven wire bond with a tension strength between its yield force and its rupture force
+    breaks by strength (mode 1) while it flows. At that evaluation it carries no force, so that
+    evaluation's flow did not happen: the plastic elongation and path stay those of the last intact
+    step, and the energy it held (½·N_prev·(u − u_p), as at a rupture) is dissipated: the discrete
+    balance closes to round-off."""
+    v = 0.5
+    probe, _ = wire(2, v=v)
+    ny = probe.bond_yield_force[0]
+    sim, kn, ny, hm = kinematic_sim(v, strength=(1.02 * ny, np.inf, np.inf))
+    u, N = trace(sim, 2000)
+    assert sim.state.bond_broken[0] == 1 and sim.break_log[0, 1] == 1
+    intact = N != 0.0
+    k = np.flatnonzero(intact)[-1]
+    assert ny < N[k] <= 1.02 * ny and np.all(N[k + 1:] == 0.0)         # broke while flowing
+    up_last = u[k] - N[k] / kn
+    assert sim.state.bond_plastic_elongation[0] == pytest.approx(up_last, rel=1e-9)
+    assert sim.state.bond_plastic_path[0] == pytest.approx(up_last, rel=1e-9)
+    e = sim.energies()
+    assert e["bond_axial"] == 0.0 and e["plastic_work"] > 0.0
+    assert e["dissipated"] > e["plastic_work"] + 0.5 * N[k] * (u[k] - up_last) * 0.9
+    assert abs(e["balance"]) < 1e-12 * e["work_external"]
+
+
 def test_elastic_bond_with_rupture_strain_only():
     v = 0.5
     sim, kn, ny, hm = kinematic_sim(v, wire_material=None, rupture_strain=1e-3)
