@@ -150,11 +150,14 @@ class Simulation:
         self.torque = np.zeros((n, 3))
         self._qhalf = np.zeros((n, 4))
         self.bond_energy = np.zeros(6)   # bond axial, shear, bending, twisting, contact, n touching
-        self.break_log = np.full((nb, 2), np.nan)
         self._status = np.zeros(4, dtype=np.int64)
         if any(len(a) != nb for a in (state.bond_plastic_elongation, state.bond_plastic_path,
                                       state.bond_axial_force)):
             raise ValueError("state does not match the model (bond plastic arrays have the wrong length)")
+        if np.shape(state.bond_break_log) != (nb, 2):
+            raise ValueError(f"state does not match the model (bond_break_log has shape "
+                             f"{np.shape(state.bond_break_log)}, the model needs {(nb, 2)})")
+        state.bond_break_log = np.ascontiguousarray(state.bond_break_log, dtype=np.float64)
         self._acc = np.array([state.work_external, state.dissipated, state.plastic_work])
         # the bonds in `bond_chunks` ranges on Numba's threads from `parallel_min_bonds` bonds on
         # (prism.bonds.bond_forces_in_chunks), the node loops of a step in `node_chunks` ranges from
@@ -246,6 +249,12 @@ class Simulation:
                 body_ranges(split, node_body, c.body_disp.shape[0])
             self._splits["body_ranges"] = cached = (split, bodies)
         return split, work, cached[1]
+
+    @property
+    def break_log(self) -> np.ndarray:
+        """(nb, 2): per bond the time [s] and mode (1 tension, 2 shear, 3 bending strength, 4 rupture)
+        of its failure, NaN while intact: ``state.bond_break_log`` (saved in trajectories)."""
+        return self.state.bond_break_log
 
     def _contact_args(self):
         c = self.contacts

@@ -11,7 +11,10 @@ out by damping, contact friction, bond plasticity and rupture, J) that the energ
 failure. The axial plastic variables of bonds (see :mod:`prism.bonds`) are ``bond_plastic_elongation``
 u_p (signed, m), ``bond_plastic_path`` κ (accumulated |Δu_p|, m) and ``bond_axial_force`` N (the axial
 force of the last force evaluation, N, > 0 in tension; the plastic work of a step is computed from it
-and the new force). They default to zero (a bond at rest that never yielded).
+and the new force). They default to zero (a bond at rest that never yielded). ``bond_break_log``
+holds, per bond, the time [s] and mode of its failure (1 tension, 2 shear, 3 bending strength, 4
+rupture strain; :mod:`prism.bonds`), NaN for a bond that has not failed, or whose failure was not
+logged (a state from a trajectory written before the log was saved).
 """
 from __future__ import annotations
 
@@ -37,12 +40,15 @@ class State:
     bond_plastic_elongation: np.ndarray = None  #: (nb,) u_p [m], > 0: permanent stretch
     bond_plastic_path: np.ndarray = None        #: (nb,) κ = Σ|Δu_p| [m]
     bond_axial_force: np.ndarray = None         #: (nb,) N at the last evaluation [N], 0 if broken
+    bond_break_log: np.ndarray = None           #: (nb, 2) (time of failure [s], mode 1–4); NaN: none
 
     def __post_init__(self):
         nb = len(self.bond_broken)
         for name in ("bond_plastic_elongation", "bond_plastic_path", "bond_axial_force"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros(nb))
+        if self.bond_break_log is None:
+            self.bond_break_log = np.full((nb, 2), np.nan)
 
     def copy(self) -> "State":
         return State(**{f.name: (getattr(self, f.name).copy() if isinstance(getattr(self, f.name), np.ndarray)

@@ -65,11 +65,15 @@ def frame_state(state0: State, k: int) -> State:
     """A deterministic, frame-dependent state (every array differs from frame to frame)."""
     n, nb = len(state0.pos), len(state0.bond_broken)
     q = state0.quat + 0.01 * k
+    log = np.full((nb, 2), np.nan)
+    broken = np.arange(nb) < k
+    log[broken, 0] = (np.arange(nb)[broken] + 0.5) * EVERY * DT       # bond b failed in frame b + 1
+    log[broken, 1] = 1 + np.arange(nb)[broken] % 4
     return State(pos=state0.pos + 1e-3 * k * np.array([1.0, -2.0, 0.5]),
                  vel=np.full((n, 3), 0.5 * k) + np.arange(3 * n).reshape(n, 3),
                  quat=q / np.linalg.norm(q, axis=1, keepdims=True),
                  angmom=state0.angmom + 0.1 * k,
-                 bond_broken=(np.arange(nb) < k).astype(np.uint8),
+                 bond_broken=broken.astype(np.uint8), bond_break_log=log,
                  time=k * EVERY * DT, step=k * EVERY, work_external=0.5 * k, dissipated=0.25 * k)
 
 

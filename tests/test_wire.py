@@ -395,6 +395,44 @@ def test_round_trip_and_bit_identical_resume(tmp_path):
     assert ref.state.bond_plastic_path.min() > first.state.bond_plastic_path.max()
 
 
+def test_a_resumed_run_keeps_the_break_log(tmp_path):
+    """The time and mode of every bond failure are part of the state (``State.bond_break_log``,
+    ``Simulation.break_log``) and of every trajectory frame: a run resumed from its last frame knows
+    when and how its bonds broke, and goes on to the same log as the run it continues (bonds
+    rupturing one after the other in a driven wire); a frame from before a break has it as NaN."""
+    from prism.io import TrajectoryWriter, load_state, read_trajectory
+    brittle = WireMaterial("brittle", 280e6, 7.1e8, 0.0015)
+
+    def scene():
+        model, state = wire(5, v=5.0, wire_material=brittle)
+        return model, state
+
+    model, state = scene()
+    whole = Simulation(model, state, dt="auto")
+    dt = whole.dt
+    whole.run(n_steps=200)
+    model, state = scene()
+    first = Simulation(model, state, dt=dt)
+    path = tmp_path / "run.h5"
+    with TrajectoryWriter(path, model, dt=dt, frame_every=10, xdmf=False) as w:
+        first.run(n_steps=70, writer=w, frame_every=10)
+    # some bonds broke before the split, some after (the test would not see the log otherwise)
+    assert 1 <= first.state.bond_broken.sum() < whole.state.bond_broken.sum()
+    saved = load_state(path)
+    np.testing.assert_array_equal(saved.bond_break_log, first.break_log)
+    rest = Simulation(model, saved, dt=dt)
+    rest.run(n_steps=130)
+    np.testing.assert_array_equal(rest.break_log, whole.break_log)
+    np.testing.assert_array_equal(rest.state.pos, whole.state.pos)
+    frames = read_trajectory(path).frames
+    assert frames["bond_break_log"].shape == (8, 4, 2)
+    broke = np.isfinite(whole.break_log[:, 0])
+    for k, t in enumerate(frames["time"]):
+        gone = broke & (whole.break_log[:, 0] <= t)
+        np.testing.assert_array_equal(frames["bond_break_log"][k][gone], whole.break_log[gone])
+        assert np.all(np.isnan(frames["bond_break_log"][k][~gone]))
+
+
 def test_files_without_plasticity_load_as_elastic(tmp_path):
     import h5py
     from prism.io import TrajectoryWriter, load_model, load_state
@@ -405,11 +443,16 @@ def test_files_without_plasticity_load_as_elastic(tmp_path):
     with h5py.File(path, "r+") as f:                      # what a file from before plasticity holds
         for name in ("bond_yield_force", "bond_hardening", "bond_rupture_strain"):
             del f["model"][name]
-        for name in ("plastic_work", "bond_plastic_elongation", "bond_plastic_path", "bond_axial_force"):
+        for name in ("plastic_work", "bond_plastic_elongation", "bond_plastic_path", "bond_axial_force",
+                     "bond_break_log"):
             del f["frames"][name]
     m, s = load_model(path), load_state(path)
     assert np.all(m.bond_yield_force == np.inf) and np.all(m.bond_rupture_strain == np.inf)
     assert s.plastic_work == 0.0 and s.bond_plastic_path.shape == (2,)
+    assert s.bond_break_log.shape == (2, 2) and np.all(np.isnan(s.bond_break_log))    # not logged
+    s.bond_break_log[1] = (2e-6, 4.0)
     with TrajectoryWriter(path, m, dt=1e-6, xdmf=False, mode="a") as w:   # appending creates them
         w.write_frame(s)
     assert load_state(path).bond_axial_force.shape == (2,)
+    np.testing.assert_array_equal(load_state(path).bond_break_log, s.bond_break_log)
+    assert np.all(np.isnan(load_state(path, frame=0).bond_break_log))      # the older frame: NaN

@@ -48,15 +48,19 @@ Group ``/frames`` (first axis = frame, extendable along it)
 and, per bond (bond plasticity, see :mod:`prism.bonds`), ``(F, nb)`` float64:
 ``bond_plastic_elongation`` (plastic elongation u_p [m]), ``bond_plastic_path`` (accumulated plastic
 elongation κ [m]) and ``bond_axial_force`` (axial force N at the frame [N], > 0 in tension; the
-plastic work of the next step needs it, so a resumed run is bit-identical).
+plastic work of the next step needs it, so a resumed run is bit-identical); ``bond_break_log``
+``(F, nb, 2)`` float64: per bond the time of its failure [s] and its mode (1 tension, 2 shear,
+3 bending strength, 4 rupture strain), NaN for a bond that has not failed.
 
-``plastic_work`` and the three bond datasets were added within format version 1:
-readers treat them as optional, and a file without them loads as elastic bonds with zero plastic
-state (``load_model`` likewise defaults the model's ``bond_yield_force`` to inf,
-``bond_hardening`` to 0 and ``bond_rupture_strain`` to inf when they are absent).
+``plastic_work``, the three bond plasticity datasets and ``bond_break_log`` were added within
+format version 1: readers treat them as optional; a file without the plasticity ones loads as
+elastic bonds with zero plastic state, one without the log as failures not logged (NaN; rows of
+frames written before an appending writer added it read NaN too). ``load_model`` likewise
+defaults the model's ``bond_yield_force`` to inf, ``bond_hardening`` to 0 and
+``bond_rupture_strain`` to inf when they are absent.
 
 ``n`` is the number of nodes, ``nb`` the number of bonds, ``F`` the number of rows. The ``(F, n, ·)``
-and ``(F, nb)`` datasets are chunked one frame per chunk (``(1, n, 3)``, ``(1, n, 4)``, ``(1, nb)``)
+and ``(F, nb, ·)`` datasets are chunked one frame per chunk (``(1, n, 3)``, ``(1, n, 4)``, ``(1, nb)``)
 and take the optional gzip compression. The 1-D series are chunked 256 frames per chunk and never
 compressed. A dataset may hold one row more than ``n_frames`` (a frame cut by a crash): readers use
 the first ``n_frames`` rows only.
@@ -112,10 +116,14 @@ UNITS = {"length": "m", "mass": "kg", "time": "s", "force": "N", "energy": "J", 
          "pressure": "Pa"}
 FRAME_DATASETS = ("time", "step", "pos", "vel", "quat", "angmom", "bond_broken", "work_external",
                   "dissipated", "plastic_work", "bond_plastic_elongation", "bond_plastic_path",
-                  "bond_axial_force")
-#: frame datasets added within format version 1 (bond plasticity): optional when reading
+                  "bond_axial_force", "bond_break_log")
+#: frame datasets added within format version 1 (bond plasticity, the break log): optional when
+#: reading
 OPTIONAL_FRAME_DATASETS = ("plastic_work", "bond_plastic_elongation", "bond_plastic_path",
-                           "bond_axial_force")
+                           "bond_axial_force", "bond_break_log")
+#: fill value of a frame dataset's rows never written (those of frames written before an appending
+#: writer added an optional dataset): the defaults of State (0, or NaN for "no failure logged")
+_FILL = {"bond_break_log": np.nan}
 #: Model arrays added within format version 1: optional when reading (Model's defaults)
 OPTIONAL_MODEL_DATASETS = ("bond_yield_force", "bond_hardening", "bond_rupture_strain")
 SERIES_CHUNK = 256          #: chunk length of the 1-D per-frame series
@@ -134,11 +142,12 @@ def _frame_spec(n: int, nb: int) -> dict:
             "bond_broken": ((nb,), np.uint8), "work_external": ((), np.float64),
             "dissipated": ((), np.float64), "plastic_work": ((), np.float64),
             "bond_plastic_elongation": ((nb,), np.float64), "bond_plastic_path": ((nb,), np.float64),
-            "bond_axial_force": ((nb,), np.float64)}
+            "bond_axial_force": ((nb,), np.float64), "bond_break_log": ((nb, 2), np.float64)}
 
 
 def _create_series(group, name, row_shape, dtype, compression=None):
-    """An empty dataset growing along axis 0: one frame per chunk, 1-D series in SERIES_CHUNK blocks."""
+    """An empty dataset growing along axis 0: one frame per chunk, 1-D series in SERIES_CHUNK blocks;
+    rows never written read as ``_FILL`` (default 0)."""
     if row_shape:
         chunks = (1, *(max(d, 1) for d in row_shape))
     else:           # uncompressed, so the chunk is rewritten in place as it fills (never moves)
@@ -146,7 +155,7 @@ def _create_series(group, name, row_shape, dtype, compression=None):
     # HDF5 rejects a chunk longer than a fixed dimension; a zero-length axis (no bonds) stays unlimited.
     maxshape = (None, *(d if d > 0 else None for d in row_shape))
     return group.create_dataset(name, shape=(0, *row_shape), maxshape=maxshape, chunks=chunks,
-                                dtype=dtype, compression=compression)
+                                dtype=dtype, compression=compression, fillvalue=_FILL.get(name))
 
 
 def _put(ds, k: int, value) -> None:
@@ -406,7 +415,8 @@ class TrajectoryWriter:
                   "work_external": float(state.work_external), "dissipated": float(state.dissipated),
                   "plastic_work": float(state.plastic_work),
                   "bond_plastic_elongation": state.bond_plastic_elongation,
-                  "bond_plastic_path": state.bond_plastic_path, "bond_axial_force": state.bond_axial_force}
+                  "bond_plastic_path": state.bond_plastic_path, "bond_axial_force": state.bond_axial_force,
+                  "bond_break_log": state.bond_break_log}
         for name, (row_shape, _) in self._row.items():
             if np.shape(values[name]) != row_shape:
                 raise ValueError(f"state.{name} has shape {np.shape(values[name])}, the model needs "
@@ -553,4 +563,4 @@ def load_state(path, frame: int = -1) -> State:
                      plastic_work=float(row.get("plastic_work", 0.0)),
                      bond_plastic_elongation=row.get("bond_plastic_elongation"),
                      bond_plastic_path=row.get("bond_plastic_path"),
-                     bond_axial_force=row.get("bond_axial_force"))
+                     bond_axial_force=row.get("bond_axial_force"), bond_break_log=row.get("bond_break_log"))
