@@ -69,7 +69,7 @@ def time_kernels(model, state, rounds):
         args = (s.pos, s.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
                 m.bond_attach, m.bond_rot0, m.bond_strength, s.bond_broken.copy(), force, torque, np.zeros(6),
                 0.0, np.full((m.n_bonds, 2), np.nan), pa[0], pa[1], pa[2], pa[3].copy(), pa[4].copy(),
-                pa[5].copy(), np.zeros(3))
+                pa[5].copy(), np.zeros(3), np.zeros((0, 2), np.uint8), np.zeros((0, 2, 6)))
         kern(*args)
         results[name] = (force.copy(), torque.copy())
         out[name] = (kern, args)

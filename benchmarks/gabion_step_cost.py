@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     broken = st.bond_broken.copy()
     plastic = tuple(x.copy() for x in pa)
     cargs = eng.kernel_args()
-    split, split_acc = (x.copy() for x in sim._bond_chunk_args())
+    split, work = sim._bond_chunk_args()
     node_split, _, body_split = sim._node_chunk_args()
 
     def forces(n_cand):
@@ -82,17 +82,18 @@ def main(argv=None) -> int:
                                       m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
                                       m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy,
                                       st.time, log, n_cand, cargs, 0.0, eng.friction, acc, m.node_master, plastic,
-                                      split, split_acc, False, node_split, body_split)
+                                      split, work, False, node_split, body_split)
 
     def bonds():                      # as compute_forces runs them (in parallel ranges if split)
         if len(split) > 2:
-            bond_forces_in_chunks(split, split_acc, st.pos, st.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr,
+            bond_forces_in_chunks(split, work.chunk_acc, work.defer, work.rec, work.defer_list, st.pos, st.quat,
+                                  m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr,
                                   m.bond_ktw, m.bond_length0, m.bond_attach, m.bond_rot0, m.bond_strength, broken,
                                   force, torque, energy, st.time, log, *plastic, acc)
         else:
             bond_forces(st.pos, st.quat, m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0,
                         m.bond_attach, m.bond_rot0, m.bond_strength, broken, force, torque, energy, st.time, log,
-                        *plastic, acc)
+                        *plastic, acc, work.defer, work.rec)
 
     with_contacts = best_of(forces(eng.n_cand))
     without = best_of(forces(0))

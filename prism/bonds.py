@@ -62,6 +62,7 @@ Break modes in ``break_log``: 1 = tension strength, 2 = shear strength, 3 = bend
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -70,8 +71,9 @@ from .geometry.rotation import rotate_xyz
 from .parallel import split_ranges
 
 __all__ = ["default_bond_stiffness", "wire_bond_parameters", "bond_forces", "bond_forces_in_chunks",
-           "bond_chunk_split", "PARALLEL_BOND_CHUNKS", "PARALLEL_MIN_BONDS", "BOND_ENERGY_TERMS",
-           "BREAK_TENSION", "BREAK_SHEAR", "BREAK_BENDING", "BREAK_RUPTURE"]
+           "bond_chunk_split", "bond_ranges", "bond_deferral", "BondWork", "bond_work", "PARALLEL_BOND_CHUNKS",
+           "PARALLEL_MIN_BONDS", "BOND_ENERGY_TERMS", "BREAK_TENSION", "BREAK_SHEAR", "BREAK_BENDING",
+           "BREAK_RUPTURE"]
 
 BREAK_TENSION = 1   #: break_log modes
 BREAK_SHEAR = 2
@@ -154,6 +156,49 @@ def bond_chunk_split(bond_nodes, n_chunks):
     return split_ranges(nb, first[used], last[used], n_chunks)
 
 
+def bond_ranges(bond_nodes, n_chunks):
+    """Bond ranges for :func:`bond_forces_in_chunks`: those of :func:`bond_chunk_split` (no node in
+    two ranges) if it finds ``n_chunks``; else (one connected wire mesh numbered across, where it
+    finds fewer) ``n_chunks`` ranges of equal length, whose shared nodes :func:`bond_deferral`
+    handles."""
+    split = bond_chunk_split(bond_nodes, n_chunks)
+    nb = len(bond_nodes)
+    if len(split) - 1 < n_chunks and nb >= 2 * n_chunks:
+        split = (nb * np.arange(n_chunks + 1, dtype=np.int64)) // n_chunks
+    return split
+
+
+def bond_deferral(bond_nodes, split):
+    """Which bond ends of the ranges ``split`` add their terms after the ranges: (``defer`` (nb, 2)
+    uint8, 1 where the end's node (side 0: node i, 1: node j) has bonds in a lower range than the
+    bond's; ``defer_list`` (m,) int64, those ends as 2·b + side in bond order). Empty where no two
+    ranges share a node."""
+    bond_nodes = np.asarray(bond_nodes, dtype=np.int64)
+    nb = len(bond_nodes)
+    if len(split) <= 2 or not nb:
+        return np.zeros((nb, 2), dtype=np.uint8), np.zeros(0, dtype=np.int64)
+    rng = np.searchsorted(split, np.arange(nb), side="right") - 1
+    owner = np.full(int(bond_nodes.max()) + 1, len(split), dtype=np.int64)
+    np.minimum.at(owner, bond_nodes[:, 0], rng)
+    np.minimum.at(owner, bond_nodes[:, 1], rng)
+    defer = (owner[bond_nodes] < rng[:, None]).astype(np.uint8)
+    return defer, np.flatnonzero(defer.ravel()).astype(np.int64)
+
+
+#: the work arrays of the bond ranges (:func:`bond_forces_in_chunks`): per range (C, 8) sums, and
+#: the deferred bond ends (:func:`bond_deferral`) with their (nb, 2, 6) force and moment records
+BondWork = namedtuple("BondWork", ["chunk_acc", "defer", "rec", "defer_list"])
+
+
+def bond_work(bond_nodes, split) -> BondWork:
+    """The work arrays for the bond ranges ``split`` (one range: the serial kernel's, all empty but
+    ``chunk_acc``)."""
+    defer, defer_list = bond_deferral(bond_nodes, split)
+    rec_rows = len(defer) if len(defer_list) else 0
+    return BondWork(np.zeros((max(len(split) - 1, 1), 8)), defer if len(defer_list) else np.zeros((0, 2), np.uint8),
+                    np.zeros((rec_rows, 2, 6)), defer_list)
+
+
 #: floating-point licence of the bond kernel: fused multiply–adds and reciprocals (no assumption
 #: that values are finite, no reassociation): 1.3–1.5× faster (benchmarks/bond_kernel.py)
 BOND_FASTMATH = {"contract", "arcp"}
@@ -165,7 +210,7 @@ _BOND_NJ = dict(cache=True, error_model="numpy", _nrt=False, fastmath=BOND_FASTM
 @njit(**_BOND_NJ)
 def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                 force, torque, energy, time, break_log, yield_force, hardening, rupture_strain,
-                u_p, kappa, axial, acc):
+                u_p, kappa, axial, acc, defer, rec):
     """Add every intact bond's forces and torques to ``force``/``torque`` (n, 3).
 
     ``energy`` is zeroed, then ``energy[0:4]`` receives the elastic energy (axial, shear, bending,
@@ -179,33 +224,48 @@ def bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, s
     (nb,) are model parameters; ``u_p``, ``kappa`` (plastic elongation, accumulated plastic
     elongation) and ``axial`` (the axial force of the previous evaluation, then of this one) are
     updated in place. ``acc[1]`` (dissipated) receives the plastic work and the energy released by
-    ruptures, ``acc[2]`` the plastic work.
+    ruptures, ``acc[2]`` the plastic work. ``defer``, ``rec``: the work arrays of
+    :func:`bond_forces_in_chunks` (not read here; any (0, 2) uint8 and (0, 2, 6) float64 arrays).
     """
     energy[:] = 0.0
+    deferring = False
     return _bond_range(np.int64(0), bond_nodes.shape[0], pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0,
                        strength, broken, force, torque, energy, time, break_log, yield_force, hardening,
-                       rupture_strain, u_p, kappa, axial, acc)
+                       rupture_strain, u_p, kappa, axial, acc, deferring, defer, rec)
 
 
 @njit(parallel=True, **_BOND_NJ)
-def bond_forces_in_chunks(split, chunk_acc, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0,
-                          strength, broken, force, torque, energy, time, break_log, yield_force, hardening,
-                          rupture_strain, u_p, kappa, axial, acc):
+def bond_forces_in_chunks(split, chunk_acc, defer, rec, defer_list, pos, quat, bond_nodes, kn, ks, kr, ktw,
+                          length0, attach, rot0, strength, broken, force, torque, energy, time, break_log,
+                          yield_force, hardening, rupture_strain, u_p, kappa, axial, acc):
     """:func:`bond_forces` with the bonds in the C = ``len(split) − 1`` ranges ``split[c]:split[c+1]``
-    run on Numba's threads (:func:`bond_chunk_split`: no two ranges share a node, so the ranges write
-    disjoint rows of ``force``/``torque``, each node's terms added in bond order as by
-    :func:`bond_forces`: the same forces to the bit). ``chunk_acc`` (C, 8) is a work array: per
-    range (energies (4), −, dissipated, plastic work, bonds broken), summed in range order into
+    run on Numba's threads, each node's terms added in bond order as by :func:`bond_forces`: the
+    same forces to the bit. A range writes the rows of ``force``/``torque`` of the nodes it owns
+    (no lower range has bonds on them) and leaves its terms on the other nodes in ``rec``
+    (``defer``, ``defer_list``: :func:`bond_deferral`; none where the ranges share no node, as
+    :func:`bond_chunk_split` makes them), which are added after the ranges, in bond order: after the
+    lower ranges' terms, as in the serial loop. ``chunk_acc`` (C, 8) is a work array: per range
+    (energies (4), −, dissipated, plastic work, bonds broken), summed in range order into
     ``energy``, ``acc[1]``, ``acc[2]`` and the returned count (so energies and dissipation may
     differ from the serial sums in the last bits; the result does not depend on the thread count)."""
     n_chunks = split.shape[0] - 1
+    deferring = defer_list.shape[0] > 0
     for ch in prange(n_chunks):
         row = chunk_acc[ch]
         for k in range(8):
             row[k] = 0.0
         row[7] = _bond_range(split[ch], split[ch + 1], pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
                              rot0, strength, broken, force, torque, row[0:4], time, break_log, yield_force,
-                             hardening, rupture_strain, u_p, kappa, axial, row[4:7])
+                             hardening, rupture_strain, u_p, kappa, axial, row[4:7], deferring, defer, rec)
+    for e in range(defer_list.shape[0]):
+        b = defer_list[e] >> 1
+        if broken[b]:                   # broken before or at this evaluation: no terms
+            continue
+        side = defer_list[e] & 1
+        n = bond_nodes[b, side]
+        for k in range(3):
+            force[n, k] += rec[b, side, k]
+            torque[n, k] += rec[b, side, 3 + k]
     n_broken = 0
     energy[:] = 0.0
     for ch in range(n_chunks):
@@ -220,9 +280,11 @@ def bond_forces_in_chunks(split, chunk_acc, pos, quat, bond_nodes, kn, ks, kr, k
 @njit(**_BOND_NJ)
 def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                 force, torque, energy, time, break_log, yield_force, hardening, rupture_strain, u_p, kappa,
-                axial, acc):
+                axial, acc, deferring, defer, rec):
     """The bonds b0 <= b < b1 of :func:`bond_forces`: forces added, ``energy[0:4]``, ``acc[1]``,
-    ``acc[2]`` accumulated (not zeroed); returns the number that broke."""
+    ``acc[2]`` accumulated (not zeroed); returns the number that broke. With ``deferring``, the
+    force and moment of bond b on its end ``side`` (0: node i, 1: node j) go to ``rec[b, side]``
+    instead where ``defer[b, side]`` (:func:`bond_deferral`)."""
     n_broken = 0
     for b in range(b0, b1):
         if broken[b]:
@@ -335,12 +397,24 @@ def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
         fjx = -fn * ex + fsx
         fjy = -fn * ey + fsy
         fjz = -fn * ez + fsz
-        force[j, 0] += fjx
-        force[j, 1] += fjy
-        force[j, 2] += fjz
-        force[i, 0] -= fjx
-        force[i, 1] -= fjy
-        force[i, 2] -= fjz
+        dj = deferring and defer[b, 1] != 0
+        di = deferring and defer[b, 0] != 0
+        if dj:
+            rec[b, 1, 0] = fjx
+            rec[b, 1, 1] = fjy
+            rec[b, 1, 2] = fjz
+        else:
+            force[j, 0] += fjx
+            force[j, 1] += fjy
+            force[j, 2] += fjz
+        if di:
+            rec[b, 0, 0] = -fjx
+            rec[b, 0, 1] = -fjy
+            rec[b, 0, 2] = -fjz
+        else:
+            force[i, 0] -= fjx
+            force[i, 1] -= fjy
+            force[i, 2] -= fjz
         # shear force acts at the common midpoint c = (p_i + p_j)/2
         cjx = 0.5 * (-dx + aix + ajx)       # c − x_j
         cjy = 0.5 * (-dy + aiy + ajy)
@@ -351,12 +425,28 @@ def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
         mx = mbx + mtx
         my = mby + mty
         mz = mbz + mtz
-        torque[j, 0] += cjy * fsz - cjz * fsy - mx
-        torque[j, 1] += cjz * fsx - cjx * fsz - my
-        torque[j, 2] += cjx * fsy - cjy * fsx - mz
-        torque[i, 0] -= ciy * fsz - ciz * fsy - mx
-        torque[i, 1] -= ciz * fsx - cix * fsz - my
-        torque[i, 2] -= cix * fsy - ciy * fsx - mz
+        tjx = cjy * fsz - cjz * fsy - mx
+        tjy = cjz * fsx - cjx * fsz - my
+        tjz = cjx * fsy - cjy * fsx - mz
+        tix = ciy * fsz - ciz * fsy - mx
+        tiy = ciz * fsx - cix * fsz - my
+        tiz = cix * fsy - ciy * fsx - mz
+        if dj:
+            rec[b, 1, 3] = tjx
+            rec[b, 1, 4] = tjy
+            rec[b, 1, 5] = tjz
+        else:
+            torque[j, 0] += tjx
+            torque[j, 1] += tjy
+            torque[j, 2] += tjz
+        if di:
+            rec[b, 0, 3] = -tix
+            rec[b, 0, 4] = -tiy
+            rec[b, 0, 5] = -tiz
+        else:
+            torque[i, 0] -= tix
+            torque[i, 1] -= tiy
+            torque[i, 2] -= tiz
         energy[0] += 0.5 * kn[b] * (un - up) * (un - up)
         energy[1] += 0.5 * ks[b] * (usx * usx + usy * usy + usz * usz)
         energy[2] += 0.5 * kr[b] * (tbx * tbx + tby * tby + tbz * tbz)

@@ -13,7 +13,7 @@ import time as _time
 
 import numpy as np
 
-from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_chunk_split
+from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_ranges, bond_work
 from .contact.kernel_arrays import empty_contact_arrays
 from .geometry.rotation import quat_to_matrix
 from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANTITY_NAMES, STATUS_NONFINITE,
@@ -234,8 +234,13 @@ class Simulation:
         return self._splits[name][1:]
 
     def _bond_chunk_args(self):
-        return self._chunk_args("bond_chunks", self.model.n_bonds, self.parallel_min_bonds,
-                                lambda c: bond_chunk_split(self.model.bond_nodes, c))
+        """(bond ranges, their work arrays: :class:`prism.bonds.BondWork`); see bonds.bond_ranges."""
+        split, _ = self._chunk_args("bond_chunks", self.model.n_bonds, self.parallel_min_bonds,
+                                    lambda c: bond_ranges(self.model.bond_nodes, c))
+        cached = self._splits.get("bond_work")
+        if cached is None or cached[0] is not split:
+            self._splits["bond_work"] = cached = (split, bond_work(self.model.bond_nodes, split))
+        return split, cached[1]
 
     def _node_chunk_args(self):
         """(node ranges, their work array, their contact bodies' ranges): see leapfrog.body_ranges."""

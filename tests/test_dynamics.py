@@ -207,11 +207,12 @@ def test_bond_chunk_split_ranges_share_no_node():
 
 
 def test_bonds_in_parallel_ranges_give_the_serial_forces_to_the_bit():
-    """bond_forces_in_chunks (3 ranges, as many threads as Numba has) against the serial kernel on
-    a deformed cluster where bonds yield plastically, break by strength and rupture: the same
-    forces, torques, broken flags, break log and plastic state to the bit; energies and dissipation
-    (summed per range) to round-off."""
-    from prism.bonds import bond_chunk_split, bond_forces, bond_forces_in_chunks
+    """bond_forces_in_chunks (3 ranges between particles, and 4 equal ranges cutting through them,
+    whose shared nodes' terms are deferred and added after the ranges in bond order; as many
+    threads as Numba has) against the serial kernel on a deformed cluster where bonds yield
+    plastically, break by strength and rupture: the same forces, torques, broken flags, break log
+    and plastic state to the bit; energies and dissipation (summed per range) to round-off."""
+    from prism.bonds import bond_chunk_split, bond_forces, bond_forces_in_chunks, bond_work
     rng = np.random.default_rng(7)
     model, state = rock_cluster(n=9, seed=1)
     nb = model.n_bonds
@@ -228,7 +229,10 @@ def test_bonds_in_parallel_ranges_give_the_serial_forces_to_the_bit():
     results = []
     split = bond_chunk_split(model.bond_nodes, 3)
     assert len(split) == 4
-    for parallel in (False, True):
+    # and 4 ranges of equal length, cutting through particles: their shared nodes' terms deferred
+    cut = (nb * np.arange(5)) // 4
+    assert not np.isin(cut[1:-1], split).any()
+    for parallel in (False, True, "cut"):
         force, torque = np.zeros((model.n_nodes, 3)), np.zeros((model.n_nodes, 3))
         energy, acc = np.zeros(6), np.zeros(3)
         broken = np.zeros(nb, np.uint8)
@@ -238,17 +242,22 @@ def test_bonds_in_parallel_ranges_give_the_serial_forces_to_the_bit():
                 model.bond_attach, model.bond_rot0, strength, broken, force, torque, energy, 0.25, log, yield_force,
                 hardening, rupture, u_p, kappa, axial, acc)
         if parallel:
-            n_broken = bond_forces_in_chunks(split, np.zeros((3, 8)), *args)
+            w = bond_work(model.bond_nodes, cut if parallel == "cut" else split)
+            assert (len(w.defer_list) > 0) == (parallel == "cut")
+            n_broken = bond_forces_in_chunks(cut if parallel == "cut" else split, w.chunk_acc, w.defer, w.rec,
+                                             w.defer_list, *args)
         else:
-            n_broken = bond_forces(*args)
+            n_broken = bond_forces(*args, np.zeros((0, 2), np.uint8), np.zeros((0, 2, 6)))
         results.append((n_broken, force, torque, broken, log, u_p, kappa, axial, energy, acc))
-    (s, p) = results
-    assert s[0] == p[0] and 0 < s[0] < nb // 2
+    s = results[0]
+    assert 0 < s[0] < nb // 2
     assert np.count_nonzero(s[5]) > 10 and set(np.unique(s[4][:, 1][s[3] == 1])) == {1.0, 4.0}
-    for a, b in zip(s[1:8], p[1:8]):
-        np.testing.assert_array_equal(a, b)
-    np.testing.assert_allclose(p[8], s[8], rtol=1e-13, atol=0)
-    np.testing.assert_allclose(p[9], s[9], rtol=1e-13, atol=0)
+    for p in results[1:]:
+        assert s[0] == p[0]
+        for a, b in zip(s[1:8], p[1:8]):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_allclose(p[8], s[8], rtol=1e-13, atol=0)
+        np.testing.assert_allclose(p[9], s[9], rtol=1e-13, atol=0)
     assert s[9][1] > 0 and s[9][2] > 0
 
 

@@ -576,3 +576,46 @@ def test_free_net_hit_at_a_junction_conserves_momentum():
     assert -1.0 in weights                     # the junction term did act
     assert np.linalg.norm(sim.linear_momentum() - p0) <= 1e-12 * scale_p
     assert np.linalg.norm(sim.angular_momentum() - l0) <= 1e-12 * scale_l
+
+
+def test_a_wire_net_runs_its_bonds_in_parallel_ranges_with_the_serial_trajectory():
+    """One connected net has no bond boundary between particles (bonds.bond_chunk_split gives one
+    range), so bonds.bond_ranges cuts it into equal ranges and the ends of each range's bonds on
+    nodes that a lower range also loads are deferred (bonds.bond_deferral: exactly those ends, found
+    here by brute force) and added after the ranges in bond order. A free hexagonal panel with
+    random velocities and spins, its wires elastic–plastic with gravity, runs to the same state to
+    the bit with its bonds in 3 ranges (threshold lowered) as serially."""
+    from prism.bonds import bond_chunk_split, bond_deferral, bond_ranges
+    from prism.model import GABION_WIRE
+    from prism.simulation import Simulation
+    net = double_twisted_hexagonal_panel(0.6, 0.5)
+    bonds = np.asarray(net.segments)
+    assert len(bond_chunk_split(bonds, 3)) == 2                       # no boundary between particles
+    split = bond_ranges(bonds, 3)
+    np.testing.assert_array_equal(split, (len(bonds) * np.arange(4)) // 3)
+    defer, order = bond_deferral(bonds, split)
+    rng_of = np.searchsorted(split, np.arange(len(bonds)), side="right") - 1
+    for b, (i, j) in enumerate(bonds):
+        for side, n in enumerate((i, j)):
+            lower = np.any((bonds[:split[rng_of[b]]] == n).any(axis=1))
+            assert defer[b, side] == lower
+    assert len(order) > 10 and np.all(np.diff(order) > 0)
+    runs = []
+    for chunks in (1, 3):
+        sb = SceneBuilder(gravity=(0.0, 0.0, -9.81))
+        steel = sb.add_material(Material("steel", young=2e11, density=7900.0))
+        sb.add_wire_net(net, steel, bond_kwargs=dict(wire=GABION_WIRE))
+        model, state = sb.build()
+        r = np.random.default_rng(3)
+        state.vel[:] = r.normal(scale=2.0, size=state.vel.shape)
+        state.angmom[:] = r.normal(scale=1e-9, size=state.angmom.shape)
+        sim = Simulation(model, state, dt="auto", contacts=False)
+        sim.parallel_min_bonds = 0
+        sim.bond_chunks = chunks
+        sim.run(n_steps=400)
+        assert len(sim._bond_chunk_args()[0]) == chunks + 1
+        runs.append(sim)
+    serial, ranged = runs
+    assert serial.state.bond_plastic_path.max() > 0                   # the wires yielded
+    for name in ("pos", "vel", "quat", "angmom", "bond_plastic_elongation", "bond_axial_force"):
+        np.testing.assert_array_equal(getattr(ranged.state, name), getattr(serial.state, name))

@@ -119,7 +119,7 @@ def body_ranges(split, node_body, n_bodies):
 @njit(**_NJ_NO_NRT)
 def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
-                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, zeroed,
+                   n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_work, zeroed,
                    node_split, body_split):
     """Zero (unless ``zeroed``: the caller did) and accumulate all internal forces/torques at the
     current configuration.
@@ -129,8 +129,9 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
     contact arrays by name, :class:`prism.contact.kernel_arrays.ContactArrays`).
     ``plastic`` = (yield force, hardening, rupture strain, u_p, κ, axial force) of the bonds (see
     :func:`prism.bonds.bond_forces`); ``acc[2]`` receives their plastic work. With ``bond_split``
-    (:func:`prism.bonds.bond_chunk_split`) of more than one range the bonds run in those ranges on
-    Numba's threads (:func:`prism.bonds.bond_forces_in_chunks`, work array ``bond_chunk_acc``).
+    (:func:`prism.bonds.bond_ranges`) of more than one range the bonds run in those ranges on
+    Numba's threads (:func:`prism.bonds.bond_forces_in_chunks`, work arrays ``bond_work``:
+    :class:`prism.bonds.BondWork`).
     With ``node_split`` (:func:`node_chunk_split`) of more than one range, the contact kernel's
     prologue runs in those ranges (``body_split``: :func:`body_ranges`), and its parallel chunks'
     force buffers are added, and the rigid particles' forces reduced to their masters, in those
@@ -140,13 +141,14 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, 
         force[:, :] = 0.0
         torque[:, :] = 0.0
     if bond_split.shape[0] > 2:
-        nb = bond_forces_in_chunks(bond_split, bond_chunk_acc, pos, quat, bond_nodes, kn, ks, kr, ktw, length0,
+        nb = bond_forces_in_chunks(bond_split, bond_work.chunk_acc, bond_work.defer, bond_work.rec,
+                                   bond_work.defer_list, pos, quat, bond_nodes, kn, ks, kr, ktw, length0,
                                    attach, rot0, strength, broken, force, torque, energy, time, break_log,
                                    plastic[0], plastic[1], plastic[2], plastic[3], plastic[4], plastic[5], acc)
     else:
         nb = bond_forces(pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength, broken,
                          force, torque, energy, time, break_log, plastic[0], plastic[1], plastic[2],
-                         plastic[3], plastic[4], plastic[5], acc)
+                         plastic[3], plastic[4], plastic[5], acc, bond_work.defer, bond_work.rec)
     energy[4] = 0.0
     energy[5] = 0.0
     if n_cand > 0:
@@ -582,7 +584,7 @@ def advance(n_steps, dt, t0, step0,
             pos, vel, quat, angmom, broken, break_log,
             force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
             n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, plastic, bond_split,
-            bond_chunk_acc, node_split, node_chunk_acc, body_split):
+            bond_work, node_split, node_chunk_acc, body_split):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
@@ -591,7 +593,7 @@ def advance(n_steps, dt, t0, step0,
     ``force``/``torque`` must hold the forces at the current state on entry (see compute_forces) and
     hold those of the final state on return. ``acc`` = [work_external, dissipated, plastic work]
     running totals (the plastic work is part of the dissipated one); ``plastic``, ``bond_split``,
-    ``bond_chunk_acc``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node loops'
+    ``bond_work``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node loops'
     ranges on the threads (see "node loops on threads" above; one range: serial); ``body_split``:
     their contact bodies (see compute_forces).
     ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
@@ -624,7 +626,7 @@ def advance(n_steps, dt, t0, step0,
         t = t0 + (step0 + s + 1) * dt
         compute_forces(pos, vel, quat, angmom, inertia, aspherical, bond_nodes, kn, ks, kr, ktw, length0,
                        attach, rot0, strength, broken, force, torque, bond_energy, t, break_log,
-                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_chunk_acc, chunked,
+                       n_cand, cargs, dt, friction, acc, node_master, plastic, bond_split, bond_work, chunked,
                        node_split, body_split)
         if chunked:
             # with loads, their impulses (on a rigid master too) come before the surface nodes follow
