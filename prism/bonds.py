@@ -190,13 +190,15 @@ def bond_deferral(bond_nodes, split):
 BondWork = namedtuple("BondWork", ["chunk_acc", "defer", "rec", "defer_list"])
 
 
-def bond_work(bond_nodes, split) -> BondWork:
+def bond_work(bond_nodes, split, chunk_acc=None) -> BondWork:
     """The work arrays for the bond ranges ``split`` (one range: the serial kernel's, all empty but
-    ``chunk_acc``)."""
+    ``chunk_acc``, which is a new (C, 8) array unless given)."""
     defer, defer_list = bond_deferral(bond_nodes, split)
-    rec_rows = len(defer) if len(defer_list) else 0
-    return BondWork(np.zeros((max(len(split) - 1, 1), 8)), defer if len(defer_list) else np.zeros((0, 2), np.uint8),
-                    np.zeros((rec_rows, 2, 6)), defer_list)
+    if chunk_acc is None:
+        chunk_acc = np.zeros((max(len(split) - 1, 1), 8))
+    if not len(defer_list):
+        defer = np.zeros((0, 2), np.uint8)
+    return BondWork(chunk_acc, defer, np.zeros((len(defer), 2, 6)), defer_list)
 
 
 #: floating-point licence of the bond kernel: fused multiply–adds and reciprocals (no assumption
@@ -275,6 +277,20 @@ def bond_forces_in_chunks(split, chunk_acc, defer, rec, defer_list, pos, quat, b
         acc[2] += chunk_acc[ch, 6]
         n_broken += int(chunk_acc[ch, 7])
     return n_broken
+
+
+@njit(inline="always", **_BOND_NJ)
+def _add_or_record(deferred, dst, n, rec, b, side, col, x, y, z):
+    """Add (x, y, z) to row n of ``dst``, or with ``deferred`` leave it in ``rec[b, side, col:col + 3]``
+    for :func:`bond_forces_in_chunks` to add later (``a + (−x)`` is ``a − x`` to the bit)."""
+    if deferred:
+        rec[b, side, col] = x
+        rec[b, side, col + 1] = y
+        rec[b, side, col + 2] = z
+    else:
+        dst[n, 0] += x
+        dst[n, 1] += y
+        dst[n, 2] += z
 
 
 @njit(**_BOND_NJ)
@@ -399,22 +415,8 @@ def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
         fjz = -fn * ez + fsz
         dj = deferring and defer[b, 1] != 0
         di = deferring and defer[b, 0] != 0
-        if dj:
-            rec[b, 1, 0] = fjx
-            rec[b, 1, 1] = fjy
-            rec[b, 1, 2] = fjz
-        else:
-            force[j, 0] += fjx
-            force[j, 1] += fjy
-            force[j, 2] += fjz
-        if di:
-            rec[b, 0, 0] = -fjx
-            rec[b, 0, 1] = -fjy
-            rec[b, 0, 2] = -fjz
-        else:
-            force[i, 0] -= fjx
-            force[i, 1] -= fjy
-            force[i, 2] -= fjz
+        _add_or_record(dj, force, j, rec, b, 1, 0, fjx, fjy, fjz)
+        _add_or_record(di, force, i, rec, b, 0, 0, -fjx, -fjy, -fjz)
         # shear force acts at the common midpoint c = (p_i + p_j)/2
         cjx = 0.5 * (-dx + aix + ajx)       # c − x_j
         cjy = 0.5 * (-dy + aiy + ajy)
@@ -425,28 +427,10 @@ def _bond_range(b0, b1, pos, quat, bond_nodes, kn, ks, kr, ktw, length0, attach,
         mx = mbx + mtx
         my = mby + mty
         mz = mbz + mtz
-        tjx = cjy * fsz - cjz * fsy - mx
-        tjy = cjz * fsx - cjx * fsz - my
-        tjz = cjx * fsy - cjy * fsx - mz
-        tix = ciy * fsz - ciz * fsy - mx
-        tiy = ciz * fsx - cix * fsz - my
-        tiz = cix * fsy - ciy * fsx - mz
-        if dj:
-            rec[b, 1, 3] = tjx
-            rec[b, 1, 4] = tjy
-            rec[b, 1, 5] = tjz
-        else:
-            torque[j, 0] += tjx
-            torque[j, 1] += tjy
-            torque[j, 2] += tjz
-        if di:
-            rec[b, 0, 3] = -tix
-            rec[b, 0, 4] = -tiy
-            rec[b, 0, 5] = -tiz
-        else:
-            torque[i, 0] -= tix
-            torque[i, 1] -= tiy
-            torque[i, 2] -= tiz
+        _add_or_record(dj, torque, j, rec, b, 1, 3, cjy * fsz - cjz * fsy - mx, cjz * fsx - cjx * fsz - my,
+                       cjx * fsy - cjy * fsx - mz)
+        _add_or_record(di, torque, i, rec, b, 0, 3, -(ciy * fsz - ciz * fsy - mx), -(ciz * fsx - cix * fsz - my),
+                       -(cix * fsy - ciy * fsx - mz))
         energy[0] += 0.5 * kn[b] * (un - up) * (un - up)
         energy[1] += 0.5 * ks[b] * (usx * usx + usy * usy + usz * usz)
         energy[2] += 0.5 * kr[b] * (tbx * tbx + tby * tby + tbz * tbz)

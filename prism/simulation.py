@@ -235,11 +235,11 @@ class Simulation:
 
     def _bond_chunk_args(self):
         """(bond ranges, their work arrays: :class:`prism.bonds.BondWork`); see bonds.bond_ranges."""
-        split, _ = self._chunk_args("bond_chunks", self.model.n_bonds, self.parallel_min_bonds,
-                                    lambda c: bond_ranges(self.model.bond_nodes, c))
+        split, chunk_acc = self._chunk_args("bond_chunks", self.model.n_bonds, self.parallel_min_bonds,
+                                            lambda c: bond_ranges(self.model.bond_nodes, c))
         cached = self._splits.get("bond_work")
         if cached is None or cached[0] is not split:
-            self._splits["bond_work"] = cached = (split, bond_work(self.model.bond_nodes, split))
+            self._splits["bond_work"] = cached = (split, bond_work(self.model.bond_nodes, split, chunk_acc))
         return split, cached[1]
 
     def _node_chunk_args(self):
