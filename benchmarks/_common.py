@@ -17,16 +17,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def machine() -> dict:
     import numba
     import scipy
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
     import prism
+    from prism.runtime import summary
     root = Path(prism.__file__).resolve().parents[1]
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
@@ -35,11 +27,12 @@ def machine() -> dict:
                                     capture_output=True, text=True, timeout=10).stdout.strip())
     except (OSError, subprocess.SubprocessError):
         commit, dirty = None, None
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
+    # summary(): CPU, threading layer (and why), threads: how every figure ran
+    return {"cores": os.cpu_count(), "python": sys.version.split()[0],
             "numpy": np.__version__, "numba": numba.__version__, "scipy": scipy.__version__,
             "platform": platform.platform(), "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
             "prism_path": str(Path(prism.__file__).resolve().parent), "git_commit": commit,
-            "git_dirty": dirty, "loadavg": loadavg()}
+            "git_dirty": dirty, "loadavg": loadavg(), **summary()}
 
 
 def loadavg() -> list | None:

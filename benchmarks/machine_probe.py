@@ -27,6 +27,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from prism.runtime import summary        # PRISM's threading layer, as in every PRISM run
+
 
 @njit(cache=True)
 def _sqrt_sum(x, reps):
@@ -105,7 +107,7 @@ def main(argv=None):
             print(f"{k}: min {v.min():g} median {np.median(v):g} max {v.max():g}", file=sys.stderr)
     if a.json:
         with open(a.json, "w") as f:
-            json.dump({"benchmark": "machine_probe", "samples": samples}, f, indent=2)
+            json.dump({"benchmark": "machine_probe", "runtime": summary(), "samples": samples}, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANT
                                  body_ranges, kinetic_energies, node_chunk_split)
 from .integrate.timestep import DEFAULT_SAFETY, critical_time_step, rigid_contact_compliance
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
+from .runtime import ensure_threads_configured
 from .state import State
 
 __all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "CONTACTS_PER_NODE",
@@ -78,6 +79,7 @@ class Simulation:
             if np.any(~(np.isfinite(given) & (given > 0))):
                 raise ValueError("rigid_contacts must be positive numbers (or NaN: per-vertex rule)")
         model.validate()
+        ensure_threads_configured()        # the threading layer and thread count, before any kernel runs
         if state.pos.shape != (model.n_nodes, 3) or state.bond_broken.shape != (model.n_bonds,):
             raise ValueError("state does not match the model (node or bond counts differ)")
         self.model, self.state = model, state

@@ -54,9 +54,11 @@ def _clean(o):
 
 
 def emit(result: dict, as_json: bool, text_lines) -> None:
-    """Print the result as one JSON object (stdout) or as the given text lines."""
+    """Print the result as one JSON object (stdout) or as the given text lines. The JSON carries
+    how the run ran (``runtime``: threading layer and why, threads, CPU; :func:`prism.runtime.summary`)."""
     if as_json:
-        print(json.dumps(_clean(result)))
+        from ..runtime import summary
+        print(json.dumps(_clean({**result, "runtime": summary()})))
     else:
         for line in text_lines:
             print(line)
@@ -64,14 +66,12 @@ def emit(result: dict, as_json: bool, text_lines) -> None:
 
 
 def kernels_cached():
-    """Whether Numba's on-disk cache holds the time loop and the contact kernel compiled from this
-    source (True/False), or None when that cannot be told (it reads a private part of Numba: the
-    cache index of each dispatcher, empty when missing or stale)."""
+    """Whether Numba's on-disk cache holds the kernels compiled from this source tree (True/False),
+    or None when that cannot be told (:func:`prism.kernel_cache.cache_status`)."""
+    from ..kernel_cache import cache_status
     try:
-        from ..contact.law import contact_forces
-        from ..integrate.leapfrog import advance
-        return all(bool(d._cache._cache_file._load_index()) for d in (advance, contact_forces))
-    except Exception:           # another Numba version: say nothing rather than something wrong
+        return cache_status()["warm"]
+    except OSError:
         return None
 
 
