@@ -44,10 +44,40 @@ if __package__ in (None, ""):     # run as a script: this worktree's prism, not 
 
 PILE_WINDOW = {"full": 300, "quick": 100}
 IMPACT_WINDOW = {"full": 3000, "quick": 1000}
-WORKLOADS = ("pile-rigid-512", "pile-deformable-512", "gabion-fill", "gabion-impact")
+WORKLOADS = ("region-cost", "pile-rigid-512", "pile-deformable-512", "gabion-fill", "gabion-impact")
+REGION_BLOCKS, REGIONS_PER_BLOCK = 8, 5000
 
 
 # ----------------------------------------------------------------------------- worker side
+def _region_cost() -> list:
+    """µs per parallel region (two ranges of a few additions each), for REGION_BLOCKS consecutive
+    blocks of REGIONS_PER_BLOCK regions opened from a compiled loop: the cost of opening a region
+    on this layer, and whether it grows with the regions opened before."""
+    from numba import njit, prange
+
+    @njit(parallel=True)
+    def region(a):
+        for c in prange(2):
+            s = 0.0
+            for i in range(a.shape[1]):
+                s += a[c, i]
+            a[c, 0] = s * 1e-30
+
+    @njit
+    def regions(a, n):
+        for _ in range(n):
+            region(a)
+
+    a = np.ones((2, 8))
+    regions(a, 10)
+    out = []
+    for _ in range(REGION_BLOCKS):
+        t = time.perf_counter()
+        regions(a, REGIONS_PER_BLOCK)
+        out.append(1e6 * (time.perf_counter() - t) / REGIONS_PER_BLOCK)
+    return out
+
+
 def _state_hash(state) -> str:
     h = hashlib.sha1()
     for a in (state.pos, state.vel, state.quat, state.angmom):
@@ -75,6 +105,10 @@ class _Worker:
     def run(self, cmd: dict) -> dict:
         from prism.scenes import gabion
         w = cmd["workload"]
+        if w == "region-cost":
+            us = _region_cost()
+            return {"wall_s": float(np.mean(us)) * 1e-6 * REGIONS_PER_BLOCK * REGION_BLOCKS,
+                    "us_per_region": us, "hash": "-"}
         if w.startswith("pile-"):
             sim = self.pile(rigid=w == "pile-rigid-512")
             n = PILE_WINDOW[self.mode]
@@ -140,10 +174,23 @@ def _tbb_version(lib_dir: str) -> str | None:
         return None
 
 
-def variants(tbb_libs, raw_old_tbb: bool) -> list[dict]:
-    from prism.runtime import TBB_GROWING_REGION_COST_BEFORE  # noqa: F401  (documented rule)
+def _parse_variant(text: str) -> dict:
+    """``"NAME:VAR=VALUE,VAR=VALUE"`` → a variant with that environment."""
+    name, _, assignments = text.partition(":")
+    env = {}
+    for item in filter(None, assignments.split(",")):
+        var, eq, value = item.partition("=")
+        if not eq or not var:
+            raise argparse.ArgumentTypeError(f"--variant wants NAME:VAR=VALUE[,VAR=VALUE], got {text!r}")
+        env[var] = value
+    if not name:
+        raise argparse.ArgumentTypeError(f"--variant needs a name before ':', got {text!r}")
+    return {"name": name, "env": env}
+
+
+def variants(tbb_libs, raw_old_tbb: bool, extra=()) -> list[dict]:
     out = [{"name": "PRISM's choice", "env": {}},
-           {"name": "workqueue", "env": {"NUMBA_THREADING_LAYER": "workqueue"}}]
+           {"name": "workqueue", "env": {"NUMBA_THREADING_LAYER": "workqueue"}}, *extra]
     libs = list(tbb_libs)
     own = Path(sys.prefix) / "lib"
     if (own / "libtbb.so.12").is_file() and str(own) not in libs:
@@ -164,7 +211,8 @@ def variants(tbb_libs, raw_old_tbb: bool) -> list[dict]:
 
 class _Proc:
     def __init__(self, variant: dict, mode: str):
-        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_THREADING_LAYER", "NUMBA_NUM_THREADS")}
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("NUMBA_THREADING_LAYER", "NUMBA_NUM_THREADS", "OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
         env.update(variant["env"])
         self.name = variant["name"]
         self.skip = set(variant.get("skip", ()))
@@ -202,6 +250,8 @@ def main(argv=None) -> int:
                     help="a directory holding a oneTBB runtime (libtbb.so.12) to run the TBB layer with")
     ap.add_argument("--raw-old-tbb", action="store_true",
                     help="also run a oneTBB before 2021.11 with two threads forced (piles and impact only)")
+    ap.add_argument("--variant", action="append", default=[], type=_parse_variant, metavar="NAME:VAR=VALUE,...",
+                    help="one more worker, with these environment variables (e.g. 'omp passive:OMP_WAIT_POLICY=PASSIVE')")
     ap.add_argument("--workloads", nargs="+", choices=WORKLOADS, default=list(WORKLOADS))
     ap.add_argument("--json", default=None, help="output file (default: results/threading_layers[_quick].json)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -213,7 +263,7 @@ def main(argv=None) -> int:
         ap.error("--rounds must be >= 1 and --fill-rounds >= 0")
     from _common import table, write
     mode = "quick" if a.quick else "full"
-    procs = [_Proc(v, mode) for v in variants(a.tbb_lib, a.raw_old_tbb)]
+    procs = [_Proc(v, mode) for v in variants(a.tbb_lib, a.raw_old_tbb, a.variant)]
     for p in procs:
         rt = p.runtime
         print(f"{p.name:32s} layer {rt['threading_layer']}, {rt['threads']} thread(s): {rt['threads_reason']}",
@@ -226,7 +276,7 @@ def main(argv=None) -> int:
     runs = {w: {p.name: [] for p in procs} for w in a.workloads}
     try:
         for w in a.workloads:
-            rounds = a.fill_rounds if w == "gabion-fill" else a.rounds
+            rounds = a.fill_rounds if w == "gabion-fill" else 1 if w == "region-cost" else a.rounds
             for r in range(rounds):
                 order = procs[r % len(procs):] + procs[:r % len(procs)]
                 for p in order:
@@ -263,6 +313,11 @@ def main(argv=None) -> int:
                 {"mode": mode, "rounds": a.rounds, "fill_rounds": a.fill_rounds,
                  "variants": [{"name": p.name, "runtime": p.runtime} for p in procs], "rows": rows, "runs": runs,
                  "command": "python benchmarks/threading_layers.py " + " ".join(argv or sys.argv[1:])}, a.json)
+    if "region-cost" in runs:
+        print(f"\nµs per parallel region, blocks of {REGIONS_PER_BLOCK} regions in a row (one worker each):")
+        for name, outs in runs["region-cost"].items():
+            if outs:
+                print(f"  {name:32s} " + " ".join(f"{u:7.1f}" for u in outs[0]["us_per_region"]))
     print(f"written {out}")
     return 0
 

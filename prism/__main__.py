@@ -29,6 +29,7 @@ def _lines(info: dict) -> list[str]:
         f"  threading     {info['threading_layer']}" + (f" (oneTBB {info['tbb_runtime']})" if info.get("tbb_runtime")
                                                        else "") + f": {info['threading_layer_reason']}",
         f"  layers here   {', '.join(info['layers_available'])}",
+        *([f"  OpenMP wait   {info['omp_wait_policy']}"] if info["threading_layer"] == "omp" else []),
         f"  kernel cache  {warm}",
         f"                {cache['files']} files, {cache['bytes'] / 1e6:.1f} MB in "
         + ", ".join(cache["directories"]),

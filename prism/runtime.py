@@ -46,10 +46,16 @@ TBB_GROWING_REGION_COST_BEFORE = 12110
 #: environment variable: how many PRISM processes share this machine (the thread count is divided)
 PROCESSES_ENV = "PRISM_PROCESSES"
 
+#: OpenMP's wait policy when the user sets none: idle threads sleep at once instead of spinning
+#: (libgomp's default spins ~300,000 times per wait: on a machine whose cores other processes also
+#: use, every region then waits for a spinning thread's time slice; see docs/performance.md)
+OMP_WAIT_POLICY_DEFAULT = "PASSIVE"
+
 _LAYER_ENV = "NUMBA_THREADING_LAYER"
+_OMP_WAIT_MARK = "PRISM_SET_OMP_WAIT_POLICY"       # marks PRISM's own setting for its child processes
 _THREADS_ENV = "NUMBA_NUM_THREADS"
 #: what choose_threading_layer decided: (requested layer or None, reason)
-_choice = {"requested": None, "reason": "not chosen yet", "by": None}
+_choice = {"requested": None, "reason": "not chosen yet", "by": None, "omp_wait": None}
 _threads = {"count": None, "reason": "not configured yet", "warned": False}
 
 
@@ -70,11 +76,37 @@ def _layer_loads(name: str) -> bool:
         return False
 
 
+def _libgomp_loaded() -> bool:
+    try:
+        with open("/proc/self/maps") as f:
+            return "libgomp" in f.read()
+    except OSError:
+        return False
+
+
+def _set_omp_wait_policy() -> str:
+    """OpenMP's wait policy, set before libgomp loads (it reads its environment once, when it is
+    loaded); returns what applies, for the report."""
+    ours = f"OMP_WAIT_POLICY={OMP_WAIT_POLICY_DEFAULT} (PRISM's default)"
+    if os.environ.get(_OMP_WAIT_MARK) and os.environ.get("OMP_WAIT_POLICY") == os.environ[_OMP_WAIT_MARK]:
+        return ours                                  # inherited from a PRISM parent process
+    for name in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT"):
+        if os.environ.get(name):
+            return f"{name}={os.environ[name]} set in the environment"
+    if _libgomp_loaded():
+        return "libgomp's default (it was loaded before PRISM)"
+    os.environ["OMP_WAIT_POLICY"] = os.environ[_OMP_WAIT_MARK] = OMP_WAIT_POLICY_DEFAULT
+    return ours
+
+
 def choose_threading_layer() -> dict:
     """Choose Numba's threading layer for this process (before any parallel kernel runs): the
-    user's explicit choice if there is one, else OpenMP if it loads, else workqueue. Returns
-    ``{"requested", "reason", "by"}`` ("by": "user", "prism" or "already running")."""
+    user's explicit choice if there is one, else OpenMP if it loads, else workqueue; for OpenMP also
+    its wait policy (``OMP_WAIT_POLICY_DEFAULT`` unless the user set one). Returns
+    ``{"requested", "reason", "by", "omp_wait"}`` ("by": "user", "prism" or "already running")."""
     explicit = os.environ.get(_LAYER_ENV)
+    if (explicit or "omp") == "omp" and not _layer_started():
+        _choice["omp_wait"] = _set_omp_wait_policy()
     configured = str(numba.config.THREADING_LAYER)
     if _layer_started():
         _choice.update(requested=None, by="already running",
@@ -210,6 +242,7 @@ def summary() -> dict:
     threading layer if it has not started (``configure_threads``)."""
     ensure_threads_configured()
     out = {"threading_layer": numba.threading_layer(), "threading_layer_reason": _choice["reason"],
+           "omp_wait_policy": _choice["omp_wait"],
            "threads": numba.get_num_threads(), "threads_reason": _threads["reason"],
            "cores_available": available_cores(), "cpu": _cpu_model()}
     if out["threading_layer"] == "tbb":

@@ -38,7 +38,8 @@ needs_old_tbb = pytest.mark.skipif(OLD_TBB_LIB is None, reason="no oneTBB before
 
 def _child(code: str, tbb_lib: str | None = None, **env) -> subprocess.CompletedProcess:
     e = {k: v for k, v in os.environ.items()
-         if k not in ("NUMBA_THREADING_LAYER", "NUMBA_NUM_THREADS", "PRISM_PROCESSES", "PYTEST_XDIST_WORKER_COUNT")}
+         if k not in ("NUMBA_THREADING_LAYER", "NUMBA_NUM_THREADS", "PRISM_PROCESSES", "PYTEST_XDIST_WORKER_COUNT",
+                      "OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "PRISM_SET_OMP_WAIT_POLICY")}
     e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
     if tbb_lib:
         e["LD_LIBRARY_PATH"] = tbb_lib + os.pathsep + e.get("LD_LIBRARY_PATH", "")
@@ -221,3 +222,21 @@ def test_every_threading_layer_gives_the_same_trajectory():
         assert min(threads) >= 2           # every layer really ran the ranges on two threads
     for o, layer in zip(outs[1:], layers[1:]):
         assert o == outs[0], layer
+
+
+def test_openmp_waits_passively_unless_the_user_sets_a_wait_policy():
+    """libgomp's spinning wait makes every parallel region wait for a spinning thread's time slice
+    when other processes share the cores: PRISM sets OMP_WAIT_POLICY=PASSIVE before libgomp loads,
+    unless the user set OMP_WAIT_POLICY or GOMP_SPINCOUNT."""
+    code = _RUN_PARALLEL + "import os; print(json.dumps({'env': os.environ.get('OMP_WAIT_POLICY')}))\n"
+    r = _child(code)
+    lines = [json.loads(x) for x in r.stdout.strip().splitlines()[-2:]]
+    if lines[0]["layer"] != "omp":
+        pytest.skip("Numba's OpenMP layer does not load here")
+    assert lines[1]["env"] == "PASSIVE" and "PRISM's default" in lines[0]["omp_wait_policy"]
+    r = _child(code, GOMP_SPINCOUNT="1000")
+    lines = [json.loads(x) for x in r.stdout.strip().splitlines()[-2:]]
+    assert lines[1]["env"] is None and lines[0]["omp_wait_policy"] == "GOMP_SPINCOUNT=1000 set in the environment"
+    inherited = _child("import os, prism, subprocess, sys; sys.exit(subprocess.run([sys.executable, '-c', "
+                       "'import prism.runtime as r; print(r._choice[\"omp_wait\"])']).returncode)")
+    assert "PRISM's default" in inherited.stdout
