@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._checks import is_number
 from .bonds import default_bond_stiffness, wire_bond_parameters
 from .geometry.particle import PrismParticle
 from .geometry.rotation import quat_conj, quat_mul, quat_normalize, quat_to_matrix
@@ -22,15 +23,35 @@ from .state import State
 
 __all__ = ["SceneBuilder"]
 
+
 BOND_STIFFNESS_MODES = ("material", "mass_scaled")
+
+
+def _vector(value, size: int, what: str) -> np.ndarray:
+    """``value`` as a finite float64 vector of ``size`` components, or a ValueError naming ``what``."""
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{what} must be a finite {size}-vector, got {value!r}")
+    return v
+
+
+def _quaternion(value, what: str) -> np.ndarray:
+    q = _vector(value, 4, what)
+    if not np.linalg.norm(q) > 0:
+        raise ValueError(f"{what} must be a non-zero quaternion (w, x, y, z), got {value!r}")
+    return quat_normalize(q)
 
 
 def _placement(particle, position, quaternion, velocity, angular_velocity):
     """(built centroid, target centroid, quaternion, its matrix, velocity, angular velocity)."""
     c0 = particle.node_positions[-1]
-    c = c0 if position is None else np.asarray(position, dtype=np.float64)
-    q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
-    return c0, c, q, quat_to_matrix(q), np.asarray(velocity, float), np.asarray(angular_velocity, float)
+    c = c0 if position is None else _vector(position, 3, "particle position")
+    q = np.array([1.0, 0, 0, 0]) if quaternion is None else _quaternion(quaternion, "particle quaternion")
+    return (c0, c, q, quat_to_matrix(q), _vector(velocity, 3, "particle velocity"),
+            _vector(angular_velocity, 3, "particle angular_velocity"))
 
 
 class SceneBuilder:
@@ -55,11 +76,14 @@ class SceneBuilder:
 
     # ------------------------------------------------------------------ parts
     def add_material(self, material: Material) -> int:
+        if not isinstance(material, Material):
+            raise ValueError(f"add_material needs a prism Material, got {type(material).__name__}")
         self.materials.append(material)
         return len(self.materials) - 1
 
     def _check_material(self, material: int) -> Material:
-        if not 0 <= material < len(self.materials):
+        if isinstance(material, (bool, np.bool_)) or not isinstance(material, (int, np.integer)) \
+                or not 0 <= material < len(self.materials):
             raise ValueError(f"unknown material index {material} ({len(self.materials)} defined)")
         return self.materials[material]
 
@@ -74,24 +98,26 @@ class SceneBuilder:
         ``fix_rotation`` (default: same as ``fixed``) holds its angular velocity.
         """
         mat = self._check_material(material)
-        if not (np.isfinite(radius) and radius > 0):
+        if not is_number(radius) or not (np.isfinite(radius) and radius > 0):
             raise ValueError(f"node radius must be positive, got {radius!r}")
-        pos = np.asarray(position, dtype=np.float64)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
-            raise ValueError(f"node position must be a finite 3-vector, got {position!r}")
+        pos = _vector(position, 3, "node position")
+        vel = _vector(velocity, 3, "node velocity")
+        omega = _vector(angular_velocity, 3, "node angular_velocity")
+        quat = _quaternion(quaternion, "node quaternion")
         if mass is None:
             mass = mat.density * 4.0 / 3.0 * np.pi * radius ** 3
-        if not (np.isfinite(mass) and mass >= 0):
+        if not is_number(mass) or not (np.isfinite(mass) and mass >= 0):
             raise ValueError(f"node mass must be non-negative, got {mass!r}")
         if inertia is None:
             moments, aspherical = np.full(3, 0.4 * mass * radius ** 2), 0
         else:
-            moments, aspherical = np.asarray(inertia, dtype=np.float64), 1
-            if moments.shape != (3,):
-                raise ValueError("inertia must give three principal moments")
+            moments, aspherical = _vector(inertia, 3, "node inertia (three principal moments)"), 1
+            if np.any(moments < 0):
+                raise ValueError(f"node inertia must be non-negative principal moments, got {inertia!r}")
+        if name is not None and not isinstance(name, str):
+            raise ValueError(f"node name must be a string, got {name!r}")
         fix = (FIX_TRANSLATION if fixed else 0) | (FIX_ROTATION if (fixed if fix_rotation is None else fix_rotation) else 0)
-        self._nodes.append(dict(pos=pos, vel=np.asarray(velocity, float), omega=np.asarray(angular_velocity, float),
-                                quat=quat_normalize(quaternion), mass=float(mass), inertia=moments,
+        self._nodes.append(dict(pos=pos, vel=vel, omega=omega, quat=quat, mass=float(mass), inertia=moments,
                                 aspherical=aspherical, radius=float(radius), material=material,
                                 particle=particle, fixed=fix, master=-1))
         idx = len(self._nodes) - 1
@@ -210,12 +236,15 @@ class SceneBuilder:
         from .geometry.polyhedron import hull_topology
         from scipy.spatial import ConvexHull
         self._check_material(material)
-        pts = box_points(*size)
+        sz = _vector(size, 3, "fixed box size")
+        if np.any(sz <= 0):
+            raise ValueError(f"fixed box size must be three positive lengths, got {size!r}")
+        pts = box_points(*sz)
         hull = ConvexHull(pts)
         facets, edges = hull_topology(pts, hull)
-        q = np.array([1.0, 0, 0, 0]) if quaternion is None else quat_normalize(quaternion)
+        q = np.array([1.0, 0, 0, 0]) if quaternion is None else _quaternion(quaternion, "fixed box quaternion")
         R = quat_to_matrix(q)
-        c = np.asarray(center, dtype=np.float64)
+        c = _vector(center, 3, "fixed box center")
         first = len(self._nodes)
         for x in pts:
             self.add_node(c + R @ x, radius, material, mass=0.0, fixed=True)
@@ -260,8 +289,9 @@ class SceneBuilder:
             raise ValueError(f"load on unknown node {node}")
         if not -1 <= frame_node < len(self._nodes):
             raise ValueError(f"load frame_node {frame_node} does not exist")
-        if not (t_end > t_start):
-            raise ValueError(f"load window must have t_end > t_start, got [{t_start}, {t_end})")
+        if not (is_number(t_start) and is_number(t_end) and np.isfinite(t_start) and t_end > t_start):
+            raise ValueError(f"load window must have a finite t_start and t_end > t_start, got "
+                             f"[{t_start!r}, {t_end!r})")
         f = np.asarray(force, dtype=np.float64)
         if f.shape != (3,) or not np.all(np.isfinite(f)):
             raise ValueError("load force must be a finite 3-vector")

@@ -13,6 +13,7 @@ import time as _time
 
 import numpy as np
 
+from ._checks import is_number, whole_number
 from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_ranges, bond_work
 from .contact.kernel_arrays import empty_contact_arrays
 from .geometry.rotation import quat_to_matrix
@@ -33,6 +34,10 @@ RIGID_CONTACTS_PER_VERTEX = 8
 
 #: the contact kernel's arrays of a scene without contacts (the same Numba types as an engine's)
 _EMPTY_CONTACT_ARGS = empty_contact_arrays()
+
+
+def _whole(v, name: str, least: int) -> int:
+    return whole_number(v, name, least, "run")
 
 
 class TimeStepTooLarge(ValueError):
@@ -134,6 +139,10 @@ class Simulation:
                 raise ValueError(f"dt must be a number of seconds or 'auto', got {dt!r}")
             if not np.isfinite(self.critical.dt_crit):
                 raise ValueError("dt='auto' needs something stiff in the scene; give dt explicitly")
+            if not is_number(safety) or not (0.0 < safety <= 1.0 or (force_dt and np.isfinite(safety)
+                                                                      and safety > 0.0)):
+                raise ValueError(f"safety must lie in (0, 1] (the fraction of the critical time step "
+                                 f"dt='auto' takes; above 1 only with force_dt=True), got {safety!r}")
             dt = safety * self.critical.dt_crit
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
@@ -170,12 +179,15 @@ class Simulation:
         self.update_forces()
         e = self.energies()
         ug0 = e["gravity_potential"]
-        self._e0 = e["total"]
+        # the balance's reference E(0): that of the run a resumed state continues (saved with it,
+        # like the work and dissipation integrals), else the energy now
+        ref = state.energy_reference
+        self._e0 = e["total"] if ref is None else float(ref)
         # the energy the blow-up guard compares against: all the kinetic and elastic energy at the
         # start, the contacts' too (a scene that starts with overlaps, rocks pressed into a net, has
         # no other, and would be stopped as a runaway at its first check)
         scale = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"] + e["contact_elastic"]
-        self._energy_ref = np.array([self._e0, scale, ug0])
+        self._energy_ref = np.array([e["total"], scale, ug0])
         self.wall_time = 0.0
         self.steps_run = 0
         # time origin: t = t_origin + step·dt (0 for a fresh run and for one resumed from a file)
@@ -332,23 +344,24 @@ class Simulation:
                        *self._bond_chunk_args(), *self._node_chunk_args())
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
-            writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:
+            writer=None, frame_every: int | None = None, progress: bool = False, callback=None,
+            final_frame: bool = True) -> int:
         """Advance by ``duration`` seconds (rounded to whole steps) or ``n_steps`` steps.
 
-        ``writer`` (a :class:`prism.io.TrajectoryWriter`) gets a frame every ``frame_every`` steps (and
-        the initial frame if the file is empty). ``callback(sim)`` is called between chunks.
+        ``writer`` (a :class:`prism.io.TrajectoryWriter`) gets a frame at every step that is a multiple
+        of its ``frame_every`` (the initial frame too if the file is empty) and, with ``final_frame``,
+        the state at the end of the run if that step is not one of them (so the last partial frame
+        interval is saved; a caller that runs in many short calls passes ``final_frame=False`` and
+        saves the end with a last ``run(n_steps=0, writer=w)``). ``frame_every``, if given, must be
+        the writer's (the file records one cadence). ``callback(sim)`` is called between chunks.
         ``progress`` prints time, steps/s and the energy balance to stderr about every 2 s.
         Raises :class:`SimulationUnstable` on a blow-up, after restoring the last good state.
         """
-        if (duration is None) == (n_steps is None):
-            raise ValueError("give exactly one of duration or n_steps")
-        total = int(round(duration / self.dt)) if n_steps is None else int(n_steps)
-        if total < 0:
-            raise ValueError("cannot run backwards")
-        if writer is not None:
-            frame_every = int(frame_every or chunk)
-            if writer.n_frames == 0:
-                writer.write_frame(self.state, self.energies())
+        total, frame_every = self._run_plan(duration, n_steps, chunk, writer, frame_every, callback)
+        s = self.state
+        s.energy_reference = self._e0
+        if writer is not None and writer.n_frames == 0:
+            writer.write_frame(s, self.energies())
         done = 0
         t_wall0 = _time.perf_counter()
         t_report = t_wall0
@@ -378,7 +391,7 @@ class Simulation:
             s.work_external, s.dissipated = float(self._acc[0]), float(self._acc[1])
             s.plastic_work = float(self._acc[2])
             done += ran
-            if writer is not None and s.step % frame_every == 0:
+            if writer is not None and s.step % frame_every == 0 and writer.last_step != s.step:
                 writer.write_frame(s, self.energies())
             if callback is not None:
                 callback(self)
@@ -391,6 +404,33 @@ class Simulation:
                       f"{rate:,.0f} steps/s  ETA {eta:.1f} s  energy balance {e['balance']:.3e} J",
                       file=sys.stderr, flush=True)
                 t_report = now
+        if writer is not None and final_frame and writer.last_step != self.state.step:
+            writer.write_frame(self.state, self.energies())
         self.wall_time += _time.perf_counter() - t_wall0
         self.steps_run += done
         return done
+
+    def _run_plan(self, duration, n_steps, chunk, writer, frame_every, callback):
+        """:meth:`run`'s arguments checked: (number of steps, frame cadence or None)."""
+        if (duration is None) == (n_steps is None):
+            raise ValueError("run: give exactly one of duration or n_steps")
+        if n_steps is None:
+            if not is_number(duration) or not (np.isfinite(duration) and duration >= 0):
+                raise ValueError(f"run: duration must be a non-negative finite number of seconds, "
+                                 f"got {duration!r}")
+            total = int(round(duration / self.dt))
+        else:
+            total = _whole(n_steps, "n_steps", 0)
+        chunk = _whole(chunk, "chunk", 1)
+        if callback is not None and not callable(callback):
+            raise ValueError(f"run: callback must be callable, got {type(callback).__name__}")
+        if frame_every is not None:
+            frame_every = _whole(frame_every, "frame_every", 1)
+        if writer is None:
+            return total, None
+        every = int(writer.frame_every)
+        if frame_every is not None and frame_every != every:
+            raise ValueError(f"run: frame_every = {frame_every!r} differs from the writer's frame_every = "
+                             f"{every} ({writer.path}); the file records one cadence: give the writer "
+                             f"the one you want")
+        return total, every

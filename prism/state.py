@@ -14,7 +14,11 @@ force of the last force evaluation, N, > 0 in tension; the plastic work of a ste
 and the new force). They default to zero (a bond at rest that never yielded). ``bond_break_log``
 holds, per bond, the time [s] and mode of its failure (1 tension, 2 shear, 3 bending strength, 4
 rupture strain; :mod:`prism.bonds`), NaN for a bond that has not failed, or whose failure was not
-logged (a state from a trajectory written before the log was saved).
+logged (a state from a trajectory written before the log was saved). ``energy_reference`` is the
+total energy at the start of the run (the reference of the energy balance, kept with the integrals so
+that a resumed run's balance continues); None for a state no run has advanced yet (a new
+:class:`~prism.simulation.Simulation` then takes the energy it starts with; set it to None to restart
+the balance on purpose).
 """
 from __future__ import annotations
 
@@ -37,6 +41,9 @@ class State:
     work_external: float = 0.0  #: work done by external loads and imposed motion [J]
     dissipated: float = 0.0     #: energy removed by damping, friction, plasticity, rupture [J]
     plastic_work: float = 0.0   #: plastic work of bonds (included in ``dissipated``) [J]
+    #: total energy E(0) at the start of the run this state belongs to [J] (the energy balance is
+    #: E − E(0)); None until a :meth:`prism.simulation.Simulation.run` sets it
+    energy_reference: float | None = None
     bond_plastic_elongation: np.ndarray = None  #: (nb,) u_p [m], > 0: permanent stretch
     bond_plastic_path: np.ndarray = None        #: (nb,) κ = Σ|Δu_p| [m]
     bond_axial_force: np.ndarray = None         #: (nb,) N at the last evaluation [N], 0 if broken

@@ -154,6 +154,16 @@ def build_particle(points, density: float, radius: float,
     f_max = float(min(lam.min(), 1.0))
     if f >= f_max * (1.0 - 1e-9):
         vm = mp.mass * w
+        # point masses alone (radius -> 0) would leave the fraction room: the radius is the cause
+        J0 = _point_and_sphere_inertia(d, mp.mass * w, 0.0)
+        f_point = float(min(scipy.linalg.eigh(mp.inertia, J0, eigvals_only=True).min(), 1.0))
+        if f < f_point * (1.0 - 1e-9):
+            reach = float(np.linalg.norm(d, axis=1).max())
+            raise ValueError(
+                f"radius={radius:g} m is too large for this rock (its vertices lie at most {reach:.6g} m "
+                f"from the centroid): the vertex nodes' spheres would carry more inertia than the rock "
+                f"has at vertex_mass_fraction={f:g} (the largest fraction at this radius is "
+                f"{max(f_max, 0.0):.6g}); use a smaller radius")
         raise ValueError(
             f"vertex_mass_fraction={f:g} leaves the centroid node a non-positive-definite inertia "
             f"(or no mass); the largest fraction that works is {f_max:.6g} (vertex masses up to "

@@ -94,7 +94,10 @@ While a writer runs, HDF5's file locking keeps other processes out; set the envi
 from __future__ import annotations
 
 import dataclasses
+import errno
+import io
 import json
+import os
 from collections.abc import Mapping
 from datetime import datetime, timezone
 from pathlib import Path
@@ -103,11 +106,13 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from .._checks import is_number, whole_number
 from ..model import Material, Model
 from ..state import State
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "UNITS", "Trajectory", "TrajectoryFormatError", "TrajectoryWriter",
-           "open_trajectory", "read_trajectory", "load_model", "load_state"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "UNITS", "Trajectory", "TrajectoryFormatError", "TrajectoryTruncatedError",
+           "TrajectoryWriteError", "TrajectoryWriter", "check_output_path", "open_trajectory", "read_trajectory",
+           "load_model", "load_state"]
 
 FORMAT = "prism-trajectory"
 FORMAT_VERSION = 1
@@ -116,14 +121,15 @@ UNITS = {"length": "m", "mass": "kg", "time": "s", "force": "N", "energy": "J", 
          "pressure": "Pa"}
 FRAME_DATASETS = ("time", "step", "pos", "vel", "quat", "angmom", "bond_broken", "work_external",
                   "dissipated", "plastic_work", "bond_plastic_elongation", "bond_plastic_path",
-                  "bond_axial_force", "bond_break_log")
-#: frame datasets added within format version 1 (bond plasticity, the break log): optional when
-#: reading
+                  "bond_axial_force", "bond_break_log", "energy_reference")
+#: frame datasets added within format version 1 (bond plasticity, the break log, the energy
+#: balance's reference): optional when reading
 OPTIONAL_FRAME_DATASETS = ("plastic_work", "bond_plastic_elongation", "bond_plastic_path",
-                           "bond_axial_force", "bond_break_log")
+                           "bond_axial_force", "bond_break_log", "energy_reference")
 #: fill value of a frame dataset's rows never written (those of frames written before an appending
-#: writer added an optional dataset): the defaults of State (0, or NaN for "no failure logged")
-_FILL = {"bond_break_log": np.nan}
+#: writer added an optional dataset): the defaults of State (0, or NaN for "no failure logged" and
+#: "no energy reference")
+_FILL = {"bond_break_log": np.nan, "energy_reference": np.nan}
 #: Model arrays added within format version 1: optional when reading (Model's defaults)
 OPTIONAL_MODEL_DATASETS = ("bond_yield_force", "bond_hardening", "bond_rupture_strain")
 SERIES_CHUNK = 256          #: chunk length of the 1-D per-frame series
@@ -134,6 +140,25 @@ class TrajectoryFormatError(ValueError):
     """The file is not a PRISM trajectory, or one of an unsupported format version."""
 
 
+class TrajectoryTruncatedError(TrajectoryFormatError):
+    """The file is shorter than HDF5 recorded it (cut by a full disk, an interrupted copy or
+    transfer). ``size`` and ``expected`` [bytes]; ``declared`` frames in the file's ``n_frames``,
+    ``recoverable`` of them complete before the cut (read them with ``recover=True``)."""
+
+    def __init__(self, message, size, expected, declared, recoverable):
+        super().__init__(message)
+        self.size, self.expected, self.declared, self.recoverable = size, expected, declared, recoverable
+
+
+class TrajectoryWriteError(OSError):
+    """Writing a trajectory failed (disk full, quota, I/O error). The file keeps its complete frames
+    (``n_frames``) and the writer is closed; the simulation's state is untouched. ``errno`` is the
+    system's error number, ``filename`` the trajectory."""
+
+    def __str__(self):
+        return self.strerror
+
+
 # ----------------------------------------------------------------------------- helpers
 def _frame_spec(n: int, nb: int) -> dict:
     """Per-frame datasets (FRAME_DATASETS): name → (shape of one frame, dtype)."""
@@ -142,7 +167,8 @@ def _frame_spec(n: int, nb: int) -> dict:
             "bond_broken": ((nb,), np.uint8), "work_external": ((), np.float64),
             "dissipated": ((), np.float64), "plastic_work": ((), np.float64),
             "bond_plastic_elongation": ((nb,), np.float64), "bond_plastic_path": ((nb,), np.float64),
-            "bond_axial_force": ((nb,), np.float64), "bond_break_log": ((nb, 2), np.float64)}
+            "bond_axial_force": ((nb,), np.float64), "bond_break_log": ((nb, 2), np.float64),
+            "energy_reference": ((), np.float64)}
 
 
 def _create_series(group, name, row_shape, dtype, compression=None):
@@ -183,12 +209,133 @@ def _py(value):
     return value
 
 
-def open_trajectory(path, mode: str = "r", **h5py_kwargs) -> h5py.File:
+def check_output_path(path, what: str | None = "output") -> Path:
+    """``path`` as a Path after checking a file can be written there: its directory exists, ``path``
+    is not a directory, and a file can be opened for writing there (tried: this also catches
+    read-only file systems, whatever the permissions say). Raises FileNotFoundError /
+    NotADirectoryError / IsADirectoryError / PermissionError / OSError whose message starts with
+    ``what`` and names the path, so a scene can check before any work starts."""
+    lead = f"{what}: " if what else ""
+    if not isinstance(path, (str, os.PathLike)) or str(path) == "":
+        raise ValueError(f"{lead}a file path is needed, got {path!r}")
+    path = Path(path)
+    parent = path.parent
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, f"{lead}{path} is a directory, not a file")
+    if not parent.exists():
+        raise FileNotFoundError(errno.ENOENT, f"{lead}the directory {parent} of {path} does not exist")
+    if not parent.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, f"{lead}{parent} (the directory of {path}) is not a directory")
+    existed = path.exists()
+    try:
+        open(path, "ab").close()            # appends nothing; a new file is removed again
+    except OSError as e:
+        raise type(e)(e.errno, f"{lead}cannot write {path}: {e.strerror}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+    return path
+
+
+def _stored_eof(path: Path) -> int | None:
+    """The end-of-file address HDF5 recorded in the superblock of ``path`` [bytes], or None when the
+    superblock is not one this reads (then HDF5's own check applies)."""
+    with open(path, "rb") as fh:
+        head = fh.read(96)
+    if head[:8] != b"\x89HDF\r\n\x1a\n" or len(head) < 16:
+        return None
+    version = head[8]
+    if version in (0, 1):
+        size_of_offsets = head[13]
+        at = 24 + (4 if version == 1 else 0) + 2 * size_of_offsets   # base, free-space, then EOF
+    elif version in (2, 3):
+        size_of_offsets = head[9]
+        at = 12 + 2 * size_of_offsets                               # base, extension, then EOF
+    else:
+        return None
+    if size_of_offsets not in (4, 8) or len(head) < at + size_of_offsets:
+        return None
+    return int.from_bytes(head[at:at + size_of_offsets], "little")
+
+
+class _ZeroExtended(io.RawIOBase):
+    """A truncated file read as if it had its recorded length: bytes past the cut read as zeros
+    (HDF5 then finds no valid structure there, and no frame is taken from them)."""
+
+    def __init__(self, path: Path, length: int):
+        self._fh = open(path, "rb")
+        self._real = os.fstat(self._fh.fileno()).st_size
+        self._length = length
+        self._pos = 0
+
+    def readable(self):
+        return True
+
+    def seekable(self):
+        return True
+
+    def seek(self, offset, whence=io.SEEK_SET):
+        base = {io.SEEK_SET: 0, io.SEEK_CUR: self._pos, io.SEEK_END: self._length}[whence]
+        self._pos = base + offset
+        return self._pos
+
+    def tell(self):
+        return self._pos
+
+    def readinto(self, b):
+        n = len(b)
+        data = b""
+        if self._pos < self._real:
+            self._fh.seek(self._pos)
+            data = self._fh.read(min(n, self._real - self._pos))
+        b[:len(data)] = data
+        b[len(data):n] = bytes(n - len(data))
+        self._pos += n
+        return n
+
+    def close(self):
+        self._fh.close()
+        super().close()
+
+
+def _complete_before(f: h5py.File, cut: int) -> int:
+    """Number of leading frames of ``f`` whose every chunk (``/frames`` and ``/energy``) lies
+    before byte ``cut``, with the ``/model`` datasets and the chunk indices readable; 0 when the
+    model itself is cut."""
+    try:
+        for ds in f["model"].values():
+            if isinstance(ds, h5py.Dataset) and ds.size:
+                offset = ds.id.get_offset()
+                if offset is not None and offset + ds.id.get_storage_size() > cut:
+                    return 0
+                ds[()]
+        n = int(f.attrs["n_frames"])
+        series = [ds for g in ("frames", "energy") if g in f for ds in f[g].values()
+                  if isinstance(ds, h5py.Dataset) and np.prod(ds.shape[1:], dtype=np.int64) > 0]
+    except Exception:               # a header or index past the cut: nothing can be trusted
+        return 0
+    for k in range(n):
+        for ds in series:
+            if ds.shape[0] <= k:
+                return k
+            row = (k,) + (0,) * (ds.ndim - 1) if ds.ndim > 1 else (k - k % ds.chunks[0],)
+            try:
+                info = ds.id.get_chunk_info_by_coord(row)
+            except Exception:
+                return k
+            if info.byte_offset is None or info.byte_offset + info.size > cut:
+                return k
+    return n
+
+
+def open_trajectory(path, mode: str = "r", recover: bool = False, **h5py_kwargs) -> h5py.File:
     """Open ``path`` as an h5py file after checking it is a PRISM trajectory of a supported version.
 
     ``h5py_kwargs`` go to :class:`h5py.File` (e.g. ``rdcc_nbytes``).
     Raises FileNotFoundError if it does not exist and :class:`TrajectoryFormatError` if it is not
     HDF5, lacks the ``format`` attribute, has another ``format`` or an unsupported ``format_version``.
+    A file shorter than HDF5 recorded it raises :class:`TrajectoryTruncatedError` saying how many
+    frames were complete before the cut; ``recover=True`` (read-only) opens it anyway, bytes past the
+    cut reading as zeros, and the readers then return only those frames.
     """
     path = Path(path)
     if not path.is_file():
@@ -196,6 +343,9 @@ def open_trajectory(path, mode: str = "r", **h5py_kwargs) -> h5py.File:
     if not h5py.is_hdf5(path):
         raise TrajectoryFormatError(f"{path}: not an HDF5 file (no HDF5 signature found); expected a "
                                     f"PRISM trajectory (HDF5 with format = {FORMAT!r})")
+    size, eof = path.stat().st_size, _stored_eof(path)
+    if eof is not None and size < eof:
+        return _open_truncated(path, mode, recover, size, eof)
     try:
         f = h5py.File(path, mode, **h5py_kwargs)
     except BlockingIOError as e:
@@ -207,6 +357,38 @@ def open_trajectory(path, mode: str = "r", **h5py_kwargs) -> h5py.File:
         f.close()
         raise
     return f
+
+
+def _open_truncated(path: Path, mode: str, recover: bool, size: int, eof: int) -> h5py.File:
+    """:func:`open_trajectory` of a file cut at ``size`` of its ``eof`` bytes."""
+    raw = _ZeroExtended(path, eof)
+    try:
+        f = h5py.File(raw, "r")
+    except Exception as e:
+        raw.close()
+        raise TrajectoryTruncatedError(f"{path}: truncated file ({size} of {eof} bytes, "
+                                       f"{100.0 * size / eof:.1f} %): HDF5 cannot open what is left "
+                                       f"({e}); no frame is recoverable", size, eof, 0, 0) from None
+    try:
+        _check_format(f, path)
+        declared = int(f.attrs.get("n_frames", 0))
+        good = _complete_before(f, size)
+    except BaseException:
+        f.close()
+        raw.close()
+        raise
+    f._prism_recovered = (good, raw)          # the file object lives as long as the h5py file
+    if recover and mode == "r":
+        return f
+    f.close()
+    raw.close()
+    what = (f"frames 0 to {good - 1} ({good} of the {declared} declared) were complete before the cut: "
+            f"read them with recover=True (read_trajectory, load_model, load_state)" if good else
+            f"none of its {declared} frames is recoverable (the model or the chunk indices lie past the cut)")
+    if mode != "r":
+        what += "; a truncated file cannot be appended to: write the recovered frames to a new file"
+    raise TrajectoryTruncatedError(f"{path}: truncated file ({size} of the {eof} bytes HDF5 recorded, "
+                                   f"{100.0 * size / eof:.1f} %): {what}", size, eof, declared, good)
 
 
 def _check_format(f: h5py.File, path) -> int:
@@ -229,9 +411,12 @@ def _check_format(f: h5py.File, path) -> int:
 
 
 def _n_frames(f: h5py.File, path) -> int:
+    """Complete frames: ``n_frames``, or those complete before the cut of a recovered file."""
     if "n_frames" not in f.attrs:
         raise TrajectoryFormatError(f"{path}: PRISM trajectory without an 'n_frames' attribute")
-    return int(f.attrs["n_frames"])
+    n = int(f.attrs["n_frames"])
+    recovered = getattr(f, "_prism_recovered", None)
+    return n if recovered is None else min(n, recovered[0])
 
 
 def _group(f: h5py.File, name: str, path) -> h5py.Group:
@@ -302,10 +487,13 @@ class TrajectoryWriter:
     def __init__(self, path, model: Model, *, dt: float, frame_every: int = 1, scene: str = "",
                  parameters: Mapping | None = None, compression: str | None = None,
                  xdmf: bool | str = True, mode: str = "w"):
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        if isinstance(frame_every, bool) or int(frame_every) != frame_every or frame_every < 1:
-            raise ValueError(f"frame_every must be a positive integer, got {frame_every!r}")
+        if not is_number(dt) or not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"TrajectoryWriter: dt must be a positive number of seconds, got {dt!r}")
+        frame_every = whole_number(frame_every, "frame_every", 1, "TrajectoryWriter")
+        if not isinstance(model, Model):
+            raise TypeError(f"TrajectoryWriter: model must be a prism Model, got {type(model).__name__}")
+        if not isinstance(scene, str):
+            raise TypeError(f"TrajectoryWriter: scene must be a string, got {type(scene).__name__}")
         if compression not in (None, "gzip"):
             raise ValueError(f"compression must be None or 'gzip', got {compression!r}")
         if mode not in ("w", "a"):
@@ -317,17 +505,24 @@ class TrajectoryWriter:
             raise ValueError(f"xdmf must be True, False, 'views' or 'hyperslab', got {xdmf!r}")
         params_json = json.dumps(dict(parameters or {}), default=_json_default)
 
-        self.path = Path(path)
+        self.path = check_output_path(path, "TrajectoryWriter")
         self.model = model
+        self.frame_every = int(frame_every)
         self._row = _frame_spec(model.n_nodes, model.n_bonds)
         self._xdmf = None
         append = mode == "a" and self.path.exists()
         # No raw-data chunk cache: a frame's chunks are written by write_frame itself, leaving the
         # flushes only metadata. File space strategy "none": freed space is never reused.
+        self._n_frames, self._file = 0, None
         if append:
             self._file = open_trajectory(self.path, "r+", rdcc_nbytes=0)
         else:
-            self._file = h5py.File(self.path, "w", fs_strategy="none", rdcc_nbytes=0)
+            try:
+                self._file = h5py.File(self.path, "w", fs_strategy="none", rdcc_nbytes=0)
+            except OSError as exc:
+                code, reason = self._failure(exc)
+                raise TrajectoryWriteError(code, f"{self.path}: cannot create the trajectory: {reason}",
+                                           str(self.path)) from None
         try:
             if append:
                 self._check_append(model, float(dt), int(frame_every))
@@ -339,6 +534,8 @@ class TrajectoryWriter:
             else:
                 self._create(model, float(dt), int(frame_every), str(scene), params_json, compression)
             self._n_frames = _n_frames(self._file, self.path)
+            self._last_step = (int(self._file["frames/step"][self._n_frames - 1]) if self._n_frames
+                               else None)
             energy = self._file["energy"]
             if self._n_frames == 0:    # energy of a frame that never completed does not count
                 for name in list(energy):
@@ -350,6 +547,8 @@ class TrajectoryWriter:
                 self._xdmf = XdmfSeries(self._file, self.path, layout=layout)
                 self._xdmf.prepare()
                 self._xdmf.rewrite()
+        except (OSError, RuntimeError) as exc:
+            raise self._abort(exc, "cannot set up the trajectory") from None
         except BaseException:
             if self._xdmf is not None:
                 self._xdmf.close()
@@ -378,6 +577,30 @@ class TrajectoryWriter:
         f.create_group("energy")
         f.flush()
 
+    @staticmethod
+    def _failure(exc: BaseException) -> tuple:
+        """(errno, reason) of a failed HDF5 or file write (the OSError it carries, if any)."""
+        e = exc
+        while e is not None:
+            if isinstance(e, OSError) and e.errno:
+                return e.errno, os.strerror(e.errno)
+            e = e.__cause__ or e.__context__
+        return errno.EIO, str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+    def _abort(self, exc: BaseException, what: str) -> TrajectoryWriteError:
+        """Close everything after a failed write (errors of the closing ignored: the disk is what
+        failed) and the error to raise, naming the file and what it keeps."""
+        code, reason = self._failure(exc)
+        for close in ((self._xdmf.abandon,) if self._xdmf is not None else ()) + (self._file.close,):
+            try:
+                close()
+            except Exception:
+                pass
+        self._file = self._xdmf = None
+        return TrajectoryWriteError(code, f"{self.path}: {what}: {reason}; the file keeps its "
+                                          f"{self._n_frames} complete frames and the writer is closed "
+                                          f"(the simulation state is unchanged)", str(self.path))
+
     def _check_append(self, model, dt, frame_every):
         f, path = self._file, self.path
         g = _group(f, "model", path)
@@ -402,6 +625,11 @@ class TrajectoryWriter:
         """Number of complete frames in the file."""
         return self._n_frames
 
+    @property
+    def last_step(self) -> int | None:
+        """Time step of the last complete frame (None: no frame yet)."""
+        return self._last_step
+
     def write_frame(self, state: State, energy: Mapping | None = None) -> int:
         """Append ``state`` (and its energy terms [J]) as the next frame; return its index.
 
@@ -416,7 +644,8 @@ class TrajectoryWriter:
                   "plastic_work": float(state.plastic_work),
                   "bond_plastic_elongation": state.bond_plastic_elongation,
                   "bond_plastic_path": state.bond_plastic_path, "bond_axial_force": state.bond_axial_force,
-                  "bond_break_log": state.bond_break_log}
+                  "bond_break_log": state.bond_break_log,
+                  "energy_reference": np.nan if state.energy_reference is None else float(state.energy_reference)}
         for name, (row_shape, _) in self._row.items():
             if np.shape(values[name]) != row_shape:
                 raise ValueError(f"state.{name} has shape {np.shape(values[name])}, the model needs "
@@ -424,24 +653,32 @@ class TrajectoryWriter:
         energy_values = self._check_energy(energy)
 
         k = self._n_frames
-        frames = self._file["frames"]
-        for name, v in values.items():
-            _put(frames[name], k, v)
-        if self._energy_keys is None:
-            self._fix_energy_keys(list(energy_values))
-        if energy_values:
-            g = self._file["energy"]
-            _put(g["time"], k, values["time"])
-            for key, v in energy_values.items():
-                _put(g[key], k, v)
-        # Two flushes: the frame's data and metadata reach the file before the frame is declared
-        # complete; HDF5 orders nothing within one flush.
-        self._file.flush()
-        self._file.attrs["n_frames"] = np.int64(k + 1)
-        self._file.flush()
+        try:
+            frames = self._file["frames"]
+            for name, v in values.items():
+                _put(frames[name], k, v)
+            if self._energy_keys is None:
+                self._fix_energy_keys(list(energy_values))
+            if energy_values:
+                g = self._file["energy"]
+                _put(g["time"], k, values["time"])
+                for key, v in energy_values.items():
+                    _put(g[key], k, v)
+            # Two flushes: the frame's data and metadata reach the file before the frame is declared
+            # complete; HDF5 orders nothing within one flush.
+            self._file.flush()
+            self._file.attrs["n_frames"] = np.int64(k + 1)
+            self._file.flush()
+        except (OSError, RuntimeError) as exc:
+            raise self._abort(exc, f"cannot write frame {k}") from None
         self._n_frames = k + 1
+        self._last_step = values["step"]
         if self._xdmf is not None:
-            self._xdmf.add_frame(k, values["time"])
+            try:
+                self._xdmf.add_frame(k, values["time"])
+            except (OSError, RuntimeError) as exc:
+                raise self._abort(exc, f"frame {k} is complete, but its XDMF companion "
+                                       f"({self._xdmf.xdmf_path.name}) cannot be written") from None
         return k
 
     def _fix_energy_keys(self, keys: list) -> None:
@@ -474,11 +711,15 @@ class TrajectoryWriter:
         try:
             if self._xdmf is not None:
                 self._xdmf.rewrite()
+            self._file.flush()
+        except (OSError, RuntimeError) as exc:
+            raise self._abort(exc, "cannot finish the file on closing") from None
         finally:
-            if self._xdmf is not None:
-                self._xdmf.close()
-            self._file.close()
-            self._file = None
+            if self._file is not None:
+                if self._xdmf is not None:
+                    self._xdmf.close()
+                self._file.close()
+                self._file = self._xdmf = None
 
     def __enter__(self) -> "TrajectoryWriter":
         return self
@@ -506,9 +747,10 @@ class Trajectory:
         return json.loads(self.attrs["units"])
 
 
-def read_trajectory(path) -> Trajectory:
-    """Read a whole trajectory, trusting ``n_frames`` (a half-written last frame is never returned)."""
-    with open_trajectory(path) as f:
+def read_trajectory(path, recover: bool = False) -> Trajectory:
+    """Read a whole trajectory, trusting ``n_frames`` (a half-written last frame is never returned).
+    ``recover``: of a truncated file, the frames complete before the cut (see :func:`open_trajectory`)."""
+    with open_trajectory(path, recover=recover) as f:
         n = _n_frames(f, path)
         attrs = {k: _py(v) for k, v in f.attrs.items()}
         g = _group(f, "model", path)
@@ -524,9 +766,10 @@ def read_trajectory(path) -> Trajectory:
                           path=str(path))
 
 
-def load_model(path) -> Model:
-    """Rebuild the :class:`~prism.model.Model` stored in a trajectory (materials and node names too)."""
-    with open_trajectory(path) as f:
+def load_model(path, recover: bool = False) -> Model:
+    """Rebuild the :class:`~prism.model.Model` stored in a trajectory (materials and node names too);
+    ``recover``: from a truncated file whose model is intact (see :func:`open_trajectory`)."""
+    with open_trajectory(path, recover=recover) as f:
         g = _group(f, "model", path)
         settings = _model_settings(g, path)
         kwargs = {}
@@ -547,9 +790,10 @@ def load_model(path) -> Model:
                      node_names=settings["node_names"])
 
 
-def load_state(path, frame: int = -1) -> State:
-    """The :class:`~prism.state.State` saved at ``frame`` (negative: counted from the last complete one)."""
-    with open_trajectory(path) as f:
+def load_state(path, frame: int = -1, recover: bool = False) -> State:
+    """The :class:`~prism.state.State` saved at ``frame`` (negative: counted from the last complete one);
+    ``recover``: of a truncated file, among the frames complete before the cut."""
+    with open_trajectory(path, recover=recover) as f:
         n = _n_frames(f, path)
         k = frame + n if frame < 0 else frame
         if not 0 <= k < n:
@@ -563,4 +807,10 @@ def load_state(path, frame: int = -1) -> State:
                      plastic_work=float(row.get("plastic_work", 0.0)),
                      bond_plastic_elongation=row.get("bond_plastic_elongation"),
                      bond_plastic_path=row.get("bond_plastic_path"),
-                     bond_axial_force=row.get("bond_axial_force"), bond_break_log=row.get("bond_break_log"))
+                     bond_axial_force=row.get("bond_axial_force"), bond_break_log=row.get("bond_break_log"),
+                     energy_reference=_reference(row.get("energy_reference")))
+
+
+def _reference(value):
+    """A saved ``energy_reference`` as State holds it (None: not saved, or not set)."""
+    return None if value is None or not np.isfinite(value) else float(value)

@@ -162,6 +162,18 @@ class XdmfSeries:
             self.helper.close()
             self.helper = None
 
+    def _tmp_path(self) -> Path:
+        return self.xdmf_path.with_name(self.xdmf_path.name + ".tmp")
+
+    def abandon(self) -> None:
+        """After a failed write: close the helper file and remove a temporary XDMF file, ignoring
+        errors (the XDMF file may then list fewer frames; :func:`write_xdmf` regenerates it)."""
+        try:
+            self.close()
+        except Exception:
+            self.helper = None
+        self._tmp_path().unlink(missing_ok=True)
+
     # ------------------------------------------------------------------ XML text
     def _head(self) -> str:
         return ('<?xml version="1.0" encoding="utf-8"?>\n'
@@ -219,9 +231,13 @@ class XdmfSeries:
         n = _n_frames(self.file, self.h5_path)
         times = _rows(self.file["frames"], "time", n, self.h5_path)
         text = self._head() + "".join(self._grid(k, t) for k, t in enumerate(times)) + _TAIL
-        tmp = self.xdmf_path.with_name(self.xdmf_path.name + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, self.xdmf_path)
+        tmp = self._tmp_path()
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            os.replace(tmp, self.xdmf_path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)           # a full disk leaves no stray temporary file
+            raise
         self._n_written = n
         return self.xdmf_path
 

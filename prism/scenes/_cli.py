@@ -3,11 +3,33 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["scene_parser", "parse_dt", "emit", "kernels_cached", "announce_compile"]
+__all__ = ["SceneParser", "scene_parser", "parse_dt", "number", "whole", "output_file", "input_file", "emit",
+           "run_errors", "fail", "kernels_cached", "announce_compile"]
+
+#: what a scene's main reports as one ``error:`` line and exit status 2 (anything else is a bug and
+#: keeps its traceback): bad values found while building or running, refused time steps, blow-ups,
+#: files that cannot be read or written (OSError covers a full disk: TrajectoryWriteError)
+run_errors = (ValueError, TypeError, RuntimeError, OSError, NotImplementedError)
+
+
+class SceneParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit status 2), and which takes a
+    negative number in any float notation (``-1e-6``, ``-inf``) as an option's value, so that the
+    value's own check names what is wrong with it."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def parse_dt(text: str):
@@ -18,23 +40,75 @@ def parse_dt(text: str):
     except ValueError:
         raise argparse.ArgumentTypeError(f"dt must be 'auto' or a number of seconds, got {text!r}")
     if not (np.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"dt must be positive, got {text!r}")
+        raise argparse.ArgumentTypeError(f"dt must be positive and finite, got {text!r}")
     return v
 
 
+def number(low=-np.inf, high=np.inf, low_open=False, high_open=False, what="a number"):
+    """argparse ``type=`` for a finite float in [low, high] (``*_open``: the bound excluded)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        ok = np.isfinite(v) and (v > low if low_open else v >= low) and (v < high if high_open else v <= high)
+        if not ok:
+            lo, hi = "(" if low_open else "[", ")" if high_open else "]"
+            raise argparse.ArgumentTypeError(f"expected {what} in {lo}{low:g}, {high:g}{hi}, got {text!r}")
+        return v
+    return parse
+
+
+def whole(least: int = 1):
+    """argparse ``type=`` for an integer of at least ``least``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if v < least:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {least}, got {text!r}")
+        return v
+    return parse
+
+
+def output_file(text: str) -> str:
+    """argparse ``type=`` for a file to be written: its directory must exist and be writable."""
+    from ..io import check_output_path
+    try:
+        check_output_path(text, None)
+    except (OSError, ValueError) as e:
+        raise argparse.ArgumentTypeError(e.strerror if isinstance(e, OSError) and e.strerror else str(e)) from None
+    return text
+
+
+def input_file(text: str) -> str:
+    """argparse ``type=`` for a file to be read: it must exist."""
+    p = Path(text)
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"no file {text!r}" if not p.exists() else f"{text!r} is not a file")
+    return text
+
+
 def scene_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=prog, description=description,
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap = SceneParser(prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--dt", type=parse_dt, default="auto",
                     help="time step in seconds, or 'auto' (safety x critical estimate)")
     ap.add_argument("--force-dt", action="store_true",
                     help="run even if --dt exceeds the critical time step estimate")
-    ap.add_argument("--output", metavar="FILE.h5", default=None,
+    ap.add_argument("--output", metavar="FILE.h5", type=output_file, default=None,
                     help="write an HDF5 trajectory (and an XDMF file beside it for ParaView)")
-    ap.add_argument("--frame-every", type=int, default=100, help="steps between trajectory frames")
+    ap.add_argument("--frame-every", type=whole(1), default=100, help="steps between trajectory frames")
     ap.add_argument("--json", action="store_true", help="print one JSON object with the results")
     ap.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return ap
+
+
+def fail(exc: BaseException) -> int:
+    """Report ``exc`` as one ``error:`` line on stderr; the exit status 2."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    print(f"error: {text}", file=sys.stderr, flush=True)
+    return 2
 
 
 def _clean(o):

@@ -29,8 +29,8 @@ from ..geometry import build_particle, cube_points
 from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
 from ..scene import SceneBuilder
-from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
-from ._cli import announce_compile, emit, scene_parser
+from ..simulation import Simulation
+from ._cli import announce_compile, emit, fail, number, run_errors, scene_parser
 
 __all__ = ["build_collision_scene", "run_collision", "main", "PAPER"]
 
@@ -86,7 +86,7 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
     t0 = time.perf_counter()
     try:
         while sim.state.time < max_time:
-            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, progress=progress)
+            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, progress=progress, final_frame=False)
             touching = int(sim.bond_energy[5])
             max_contacts = max(max_contacts, touching)
             if touching:
@@ -102,6 +102,8 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
                 if quiet >= max(1e-3, t_contact[1] - t_contact[0]):
                     separated = True
                     break
+        if writer is not None:
+            sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
     finally:
         if writer is not None:
             writer.close()
@@ -138,13 +140,18 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
 def main(argv=None) -> int:
     ap = scene_parser("python -m prism.scenes.collision",
                       "Collision of two deformable PRISM cubes (paper section 2.3.2).")
-    ap.add_argument("--speed", type=float, default=10.0, help="initial speed of cube a [m/s]")
-    ap.add_argument("--offset", type=float, default=0.25, help="y offset of cube b [side lengths]")
-    ap.add_argument("--gap", type=float, default=1e-3, help="initial surface gap [m]")
-    ap.add_argument("--young", type=float, default=1e12, help="Young's modulus [Pa]")
-    ap.add_argument("--radius", type=float, default=0.08, help="node/connection radius [m]")
-    ap.add_argument("--vertex-mass-fraction", type=float, default=DEFAULT_VERTEX_MASS_FRACTION)
-    ap.add_argument("--max-time", type=float, default=0.05, help="stop after this time at the latest [s]")
+    ap.add_argument("--speed", type=number(what="a speed [m/s]"), default=10.0, help="initial speed of cube a [m/s]")
+    ap.add_argument("--offset", type=number(what="an offset [side lengths]"), default=0.25,
+                    help="y offset of cube b [side lengths]")
+    ap.add_argument("--gap", type=number(0.0, what="a gap [m]"), default=1e-3, help="initial surface gap [m]")
+    ap.add_argument("--young", type=number(0.0, low_open=True, what="a modulus [Pa]"), default=1e12,
+                    help="Young's modulus [Pa]")
+    ap.add_argument("--radius", type=number(0.0, low_open=True, what="a radius [m]"), default=0.08,
+                    help="node/connection radius [m]")
+    ap.add_argument("--vertex-mass-fraction", type=number(0.0, 1.0, True, True, what="a fraction"),
+                    default=DEFAULT_VERTEX_MASS_FRACTION)
+    ap.add_argument("--max-time", type=number(0.0, low_open=True, what="a time [s]"), default=0.05,
+                    help="stop after this time at the latest [s]")
     ap.add_argument("--rigid", action="store_true", help="rigid PRISM cubes")
     a = ap.parse_args(argv)
     announce_compile(a.quiet)
@@ -153,15 +160,15 @@ def main(argv=None) -> int:
                           progress=not a.quiet and not a.json, max_time=a.max_time, speed=a.speed,
                           offset=a.offset, gap=a.gap, young=a.young, radius=a.radius,
                           vertex_mass_fraction=a.vertex_mass_fraction, rigid=a.rigid)
-    except (TimeStepTooLarge, SimulationUnstable, ValueError, NotImplementedError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except run_errors as exc:
+        return fail(exc)
     p = PAPER
     lines = [
         "PRISM collision test (paper 2.3.2)",
         f"  dt = {r['dt']:.4g} s (critical estimate {r['dt_critical_estimate']:.4g} s), {r['steps']} steps, "
-        f"t = {r['time']:.4g} s, contact {r['contact_start_s']:.4g}-{r['contact_end_s']:.4g} s, "
-        f"up to {r['max_contacts']} contacts",
+        f"t = {r['time']:.4g} s, " + (f"contact {r['contact_start_s']:.4g}-{r['contact_end_s']:.4g} s, "
+                                      if r['contact_start_s'] is not None else "no contact, ")
+        + f"up to {r['max_contacts']} contacts",
         f"  u_a = {r['u_a']:.5f} m/s   u_b = {r['u_b']:.5f} m/s   (paper: {p['u_a']}, {p['u_b']})",
         f"  u_a + u_b relative error {r['sum_u_error_relative']:.2e}; |P - P0|/|P0| = "
         f"{r['linear_momentum_error_relative']:.2e}",

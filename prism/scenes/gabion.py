@@ -59,8 +59,9 @@ from ..geometry.wire_mesh import gabion_basket
 from ..integrate.leapfrog import kinetic_energies
 from ..model import GABION_WIRE, Material, WireMaterial
 from ..scene import SceneBuilder
-from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
-from ._cli import announce_compile, emit, scene_parser
+from ..simulation import Simulation, TimeStepTooLarge
+from ._cli import (announce_compile, emit, fail, input_file, number, output_file, run_errors, scene_parser,
+                   whole)
 
 __all__ = ["GabionSetup", "QUICK", "PAPER", "run_gabion", "run_fill", "load_fill", "run_settle",
            "load_settled", "impact_simulation", "main"]
@@ -683,7 +684,7 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     t_imp = t_report = time.perf_counter()
     try:
         while True:
-            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every)
+            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, final_frame=False)
             if progress and time.perf_counter() - t_report > 2.0:
                 t_report = time.perf_counter()
                 _progress(f"  t = {sim.state.time:.5f} s  step {sim.state.step}  "
@@ -713,6 +714,8 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
                 break
             if t_contact is None and st.time > 10 * (s.boulder_gap + 0.1) / s.boulder_speed:
                 raise RuntimeError("gabion: the boulder never touched the basket")
+        if writer is not None:
+            sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
     finally:
         if writer is not None:
             writer.close()
@@ -803,6 +806,22 @@ def plot(res: dict, path: str) -> None:
     plt.close(fig)
 
 
+def check_impact_dt(s: GabionSetup, force_dt: bool = False) -> None:
+    """Refuse, before the fill, a given impact ``dt`` above the critical time step estimate of the
+    impact scene without its gravel (basket, ground, boulder): the full scene's estimate is at most
+    that (stones only add stiff rows), so such a dt would be refused after the fill and settle
+    stages anyway. A dt that passes may still be refused at the impact stage."""
+    if isinstance(s.dt, str) or force_dt:
+        return
+    empty = {"stones": [], "centres": np.zeros((0, 3)), "quaternions": np.zeros((0, 4)),
+             "velocities": np.zeros((0, 3)), "angular_velocities": np.zeros((0, 3))}
+    model, state, _ = _impact_parts(s, empty, with_boulder=True)
+    try:
+        Simulation(model, state, dt=s.dt)
+    except TimeStepTooLarge as exc:
+        raise TimeStepTooLarge(f"gabion --dt, checked before the fill: {exc}") from None
+
+
 def setup_from_args(a) -> GabionSetup:
     """The scene's set-up from the parsed command line (raises ValueError on bad values)."""
     s = QUICK if a.quick else GabionSetup()
@@ -824,20 +843,23 @@ def parser():
                       "Gabion barrier under a 75 kg boulder impact (PRISM paper section 3).")
     ap.add_argument("--quick", action="store_true", help="coarse version (square mesh, fewer stones)")
     ap.add_argument("--mesh", choices=("hexagonal", "square"), default=None)
-    ap.add_argument("--seed", type=int, default=None)
-    ap.add_argument("--fill", metavar="FILE.h5", default=None, help="load the packed fill from this file")
-    ap.add_argument("--save-fill", metavar="FILE.h5", default=None, help="save the packed fill here")
-    ap.add_argument("--settled", metavar="FILE.h5", default=None,
+    ap.add_argument("--seed", type=whole(0), default=None)
+    ap.add_argument("--fill", metavar="FILE.h5", type=input_file, default=None,
+                    help="load the packed fill from this file")
+    ap.add_argument("--save-fill", metavar="FILE.h5", type=output_file, default=None, help="save the packed fill here")
+    ap.add_argument("--settled", metavar="FILE.h5", type=input_file, default=None,
                     help="start the impact from this settled state (needs the --fill it was settled from)")
-    ap.add_argument("--save-settled", metavar="FILE.h5", default=None,
+    ap.add_argument("--save-settled", metavar="FILE.h5", type=output_file, default=None,
                     help="save the settled state (after the basket's release) here")
-    ap.add_argument("--fill-settle-time", type=float, default=None,
+    ap.add_argument("--fill-settle-time", type=number(0.0, what="a time [s]"), default=None,
                     help="extra settling time of each deposition batch after its fall [s]")
-    ap.add_argument("--impact-time", type=float, default=None, help="duration after first contact [s]")
-    ap.add_argument("--speed", type=float, default=None, help="boulder speed [m/s]")
+    positive = number(0.0, low_open=True, what="a positive number")
+    ap.add_argument("--impact-time", type=positive, default=None, help="duration after first contact [s]")
+    ap.add_argument("--speed", type=positive, default=None, help="boulder speed [m/s]")
     ap.add_argument("--deformable-boulder", action="store_true", help="bonded PRISM boulder")
     ap.add_argument("--elastic-wire", action="store_true", help="no wire plasticity or rupture")
-    ap.add_argument("--plot", metavar="FILE.png", default=None, help="plot the time series (matplotlib)")
+    ap.add_argument("--plot", metavar="FILE.png", type=output_file, default=None,
+                    help="plot the time series (matplotlib)")
     return ap
 
 
@@ -857,13 +879,13 @@ def main(argv=None) -> int:
             raise ValueError("--settled needs the --fill file the state was settled from")
         if a.settled and a.save_settled:
             raise ValueError("--settled and --save-settled: give one of them")
+        check_impact_dt(s, a.force_dt)
         fill = load_fill(a.fill, s) if a.fill else run_fill(s, progress=progress, save=a.save_fill)
         settled = load_settled(a.settled, s, fill) if a.settled else None
         r = run_gabion(s, fill=fill, output=a.output, frame_every=a.frame_every, progress=progress,
                        force_dt=a.force_dt, settled=settled, save_settled=a.save_settled)
-    except (TimeStepTooLarge, SimulationUnstable, ValueError, RuntimeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except run_errors as exc:
+        return fail(exc)
     en = r["energy"]
     lines = [
         "PRISM gabion barrier under boulder impact (paper section 3)" + (" [quick]" if a.quick else ""),

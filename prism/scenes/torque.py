@@ -28,8 +28,8 @@ from ..geometry import build_particle, cube_points
 from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
 from ..scene import SceneBuilder
-from ..simulation import Simulation, SimulationUnstable, TimeStepTooLarge
-from ._cli import announce_compile, emit, scene_parser
+from ..simulation import Simulation
+from ._cli import announce_compile, emit, fail, number, run_errors, scene_parser
 
 __all__ = ["build_torque_scene", "run_torque", "theory_omega", "main", "PAPER"]
 
@@ -88,16 +88,21 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
                                   parameters={"dt": sim.dt, "duration": duration, **scene})
     c = info["centroid_node"]
     n_total = int(round(duration / sim.dt))
+    if n_total < 1:
+        raise ValueError(f"torque: duration = {duration:g} s is less than one time step (dt = {sim.dt:g} s)")
     n_sample = min(sample_steps, max(n_total // 2, 1))
     t0 = time.perf_counter()
     try:
-        sim.run(n_steps=n_total - n_sample, writer=writer, frame_every=frame_every, progress=progress)
+        sim.run(n_steps=n_total - n_sample, writer=writer, frame_every=frame_every, progress=progress,
+                final_frame=False)
         bulk_steps, bulk_wall = sim.steps_run, sim.wall_time
         # the last n_sample steps one at a time, sampling the centroid node's ω_z
         samples = np.empty(n_sample)
         for k in range(n_sample):
-            sim.run(n_steps=1, writer=writer, frame_every=frame_every)
+            sim.run(n_steps=1, writer=writer, frame_every=frame_every, final_frame=False)
             samples[k] = _omega_of(sim, c)[2]
+        if writer is not None:
+            sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
     finally:
         if writer is not None:
             writer.close()
@@ -142,15 +147,17 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
 def main(argv=None) -> int:
     ap = scene_parser("python -m prism.scenes.torque", "Torque test of one deformable PRISM cube "
                       "(paper section 2.3.1).")
-    ap.add_argument("--duration", type=float, default=1e-2, help="simulated time [s]")
-    ap.add_argument("--mass", type=float, default=1000.0, help="cube mass [kg]")
-    ap.add_argument("--side", type=float, default=1.0, help="cube side [m]")
-    ap.add_argument("--young", type=float, default=1e12, help="Young's modulus [Pa]")
-    ap.add_argument("--radius", type=float, default=0.08, help="node/connection radius [m]")
-    ap.add_argument("--force", type=float, default=1e6, help="couple force F [N]")
-    ap.add_argument("--load-time", type=float, default=1e-4, help="duration T of the couple [s]")
+    positive = number(0.0, low_open=True, what="a positive number")
+    ap.add_argument("--duration", type=positive, default=1e-2, help="simulated time [s]")
+    ap.add_argument("--mass", type=positive, default=1000.0, help="cube mass [kg]")
+    ap.add_argument("--side", type=positive, default=1.0, help="cube side [m]")
+    ap.add_argument("--young", type=positive, default=1e12, help="Young's modulus [Pa]")
+    ap.add_argument("--radius", type=positive, default=0.08, help="node/connection radius [m]")
+    ap.add_argument("--force", type=number(what="a force [N]"), default=1e6, help="couple force F [N]")
+    ap.add_argument("--load-time", type=positive, default=1e-4, help="duration T of the couple [s]")
     ap.add_argument("--follow", action="store_true", help="the couple turns with the body")
-    ap.add_argument("--vertex-mass-fraction", type=float, default=DEFAULT_VERTEX_MASS_FRACTION)
+    ap.add_argument("--vertex-mass-fraction", type=number(0.0, 1.0, True, True, what="a fraction"),
+                    default=DEFAULT_VERTEX_MASS_FRACTION)
     ap.add_argument("--mass-scaled-bonds", action="store_true",
                     help="scale bond stiffness with the nodes' reduced mass (larger stable dt)")
     ap.add_argument("--rigid", action="store_true",
@@ -163,9 +170,8 @@ def main(argv=None) -> int:
                        mass=a.mass, side=a.side, young=a.young, radius=a.radius, force=a.force,
                        load_time=a.load_time, follow=a.follow, vertex_mass_fraction=a.vertex_mass_fraction,
                        bond_stiffness="mass_scaled" if a.mass_scaled_bonds else "material", rigid=a.rigid)
-    except (TimeStepTooLarge, SimulationUnstable, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except run_errors as exc:
+        return fail(exc)
     lines = [
         "PRISM torque test (paper 2.3.1)",
         f"  dt = {r['dt']:.4g} s (critical estimate {r['dt_critical_estimate']:.4g} s), {r['steps']} steps, "
