@@ -1,5 +1,6 @@
 """HDF5 trajectories and their XDMF companion: round trips, crash safety, resuming, bad files, ParaView/meshio."""
 import dataclasses
+import errno
 import json
 import os
 import shutil
@@ -507,3 +508,120 @@ def test_xdmf_helper_file_is_disposable(tmp_path):
         reader.read_points_cells()
         assert reader.num_steps == 3
         assert_same_array(reader.read_data(2)[1]["velocity"], frame_state(state0, 2).vel)
+
+
+# ----------------------------------------------------------------------------- full disk, truncation
+def test_a_full_disk_is_one_clear_error_and_the_file_keeps_its_frames(tmpfs):
+    """Frames written until the 2 MiB file system is full: one OSError-derived error naming the file,
+    the frames complete before it readable, no temporary XDMF file left."""
+    from prism.io import TrajectoryWriteError
+    model, state0 = chain_scene(n_chain=3000)
+    path = tmpfs / "full.h5"
+    w = TrajectoryWriter(path, model, dt=DT, frame_every=EVERY)
+    with pytest.raises(TrajectoryWriteError) as e:
+        for k in range(1000):
+            w.write_frame(frame_state(state0, k), energy=frame_energy(k))
+    err = e.value
+    assert isinstance(err, OSError) and err.errno == errno.ENOSPC and err.filename == str(path)
+    assert str(path) in str(err) and "No space left on device" in str(err)
+    assert err.__suppress_context__                     # one error, not a chain of them
+    n = w.n_frames
+    assert n >= 1
+    w.close()                                           # closed already: nothing more to do
+    assert not list(tmpfs.glob("*.tmp"))
+    traj = read_trajectory(path)
+    assert traj.n_frames == n
+    assert_frames(traj, state0, range(n))
+
+
+def test_a_full_disk_during_a_run_keeps_the_simulation_state(tmpfs):
+    from prism.io import TrajectoryWriteError
+    from prism.simulation import Simulation
+    model, state0 = chain_scene(n_chain=3000)
+    sim = Simulation(model, state0)
+    ref = Simulation(model, chain_scene(n_chain=3000)[1], dt=sim.dt)
+    path = tmpfs / "run.h5"
+    with pytest.raises(TrajectoryWriteError, match="cannot write frame"):
+        with TrajectoryWriter(path, model, dt=sim.dt, frame_every=1) as w:
+            sim.run(n_steps=50, writer=w, frame_every=1)
+    n = read_trajectory(path).n_frames
+    step = sim.state.step
+    assert 1 <= n <= step < 50
+    assert load_state(path).step == n - 1
+    ref.run(n_steps=step)                               # the state is that of an undisturbed run
+    assert_same_array(sim.state.pos, ref.state.pos, "pos")
+    assert_same_array(sim.state.vel, ref.state.vel, "vel")
+    assert not list(tmpfs.glob("*.tmp"))
+
+
+def _truncated_copy(path, fraction, tmp_path):
+    cut = tmp_path / f"cut_{fraction}.h5"
+    shutil.copyfile(path, cut)
+    size = os.path.getsize(cut)
+    os.truncate(cut, int(size * fraction))
+    return cut, int(size * fraction)
+
+
+def test_a_truncated_trajectory_says_what_is_recoverable_and_gives_it(tmp_path):
+    """A file cut to half its size: the reader names the cut and the frames complete before it, and
+    reads exactly those with recover=True (their bytes are those of the intact file)."""
+    from prism.io import TrajectoryTruncatedError
+    model, state0 = chain_scene(n_chain=30)
+    path = write_run(tmp_path / "whole.h5", model, state0, 300, xdmf=False)
+    cut, size = _truncated_copy(path, 0.5, tmp_path)
+    with pytest.raises(TrajectoryTruncatedError) as e:
+        read_trajectory(cut)
+    err = e.value
+    k = err.recoverable
+    assert err.declared == 300 and err.size == size and err.expected == os.path.getsize(path)
+    assert f"frames 0 to {k - 1} ({k} of the 300 declared) were complete before the cut" in str(err)
+    # independent bound: no frame whose position chunk lies (in the intact file) past the cut
+    with h5py.File(path, "r") as f:
+        ends = [f["frames/pos"].id.get_chunk_info_by_coord((j, 0, 0)) for j in range(300)]
+    beyond = min(j for j, c in enumerate(ends) if c.byte_offset + c.size > size)
+    assert 0.4 * 300 < k <= beyond
+    traj = read_trajectory(cut, recover=True)
+    assert traj.n_frames == k
+    assert_frames(traj, state0, range(k))
+    assert_same_state(load_state(cut, recover=True), frame_state(state0, k - 1))
+    assert load_model(cut, recover=True).n_nodes == model.n_nodes
+    with pytest.raises(TrajectoryTruncatedError, match="cannot be appended to"):
+        TrajectoryWriter(cut, model, dt=DT, frame_every=EVERY, mode="a")
+
+
+def test_a_trajectory_cut_inside_its_model_recovers_nothing_and_says_so(tmp_path):
+    from prism.io import TrajectoryTruncatedError
+    model, state0 = chain_scene(n_chain=3000)
+    path = write_run(tmp_path / "whole.h5", model, state0, 4, xdmf=False)
+    cut, _ = _truncated_copy(path, 0.02, tmp_path)
+    with pytest.raises(TrajectoryTruncatedError, match="no frame is recoverable|none of its 4 frames"):
+        read_trajectory(cut)
+
+
+# ----------------------------------------------------------------------------- resumed energy balance
+def test_a_resumed_run_continues_the_energy_balance(tmp_path):
+    """The balance E − E(0) of a run resumed from its file continues that of the uninterrupted run (it
+    restarted at 0), in the simulation and in the saved energy series."""
+    from prism.simulation import Simulation
+    model, state0 = chain_scene()
+    ref = Simulation(model, state0.copy())
+    dt, n = ref.dt, 400
+    whole = tmp_path / "whole.h5"
+    with TrajectoryWriter(whole, model, dt=dt, frame_every=100, xdmf=False) as w:
+        ref.run(n_steps=2 * n, writer=w)
+    assert ref.energies()["balance"] != 0.0
+    path = tmp_path / "halves.h5"
+    first = Simulation(model, state0.copy(), dt=dt)
+    with TrajectoryWriter(path, model, dt=dt, frame_every=100, xdmf=False) as w:
+        first.run(n_steps=n, writer=w)
+    resumed = Simulation(load_model(path), load_state(path), dt=dt)
+    assert resumed.energies()["balance"] == first.energies()["balance"]
+    with TrajectoryWriter(path, model, dt=dt, frame_every=100, mode="a", xdmf=False) as w:
+        resumed.run(n_steps=n, writer=w)
+    assert resumed.energies()["balance"] == ref.energies()["balance"]
+    a, b = read_trajectory(path), read_trajectory(whole)
+    for key in ("balance", "total", "dissipated", "work_external"):
+        assert_same_array(a.energy[key], b.energy[key], key)
+    # the reference is the starting energy: E(0) of the first frame, recomputed independently
+    start = Simulation(model, state0.copy(), dt=dt).energies()["total"]
+    assert_same_array(a.frames["energy_reference"], np.full(a.n_frames, start), "energy_reference")

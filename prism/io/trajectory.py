@@ -50,12 +50,15 @@ and, per bond (bond plasticity, see :mod:`prism.bonds`), ``(F, nb)`` float64:
 elongation κ [m]) and ``bond_axial_force`` (axial force N at the frame [N], > 0 in tension; the
 plastic work of the next step needs it, so a resumed run is bit-identical); ``bond_break_log``
 ``(F, nb, 2)`` float64: per bond the time of its failure [s] and its mode (1 tension, 2 shear,
-3 bending strength, 4 rupture strain), NaN for a bond that has not failed.
+3 bending strength, 4 rupture strain), NaN for a bond that has not failed; ``energy_reference``
+``(F,)`` float64: the total energy at the start of the run (``State.energy_reference``, the
+reference of the energy balance, so that a resumed run's balance continues), NaN when not set.
 
-``plastic_work``, the three bond plasticity datasets and ``bond_break_log`` were added within
-format version 1: readers treat them as optional; a file without the plasticity ones loads as
-elastic bonds with zero plastic state, one without the log as failures not logged (NaN; rows of
-frames written before an appending writer added it read NaN too). ``load_model`` likewise
+``plastic_work``, the three bond plasticity datasets, ``bond_break_log`` and ``energy_reference``
+were added within format version 1: readers treat them as optional; a file without the plasticity
+ones loads as elastic bonds with zero plastic state, one without the log as failures not logged
+(NaN; rows of frames written before an appending writer added it read NaN too), one without the
+energy reference as a state whose balance starts anew (``None``). ``load_model`` likewise
 defaults the model's ``bond_yield_force`` to inf, ``bond_hardening`` to 0 and
 ``bond_rupture_strain`` to inf when they are absent.
 
@@ -87,6 +90,15 @@ strategy ``"none"`` (freed space is never reused; readers need HDF5 ≥ 1.10). H
 a kill during the first flush of a frame that splits a chunk-index B-tree node (about one frame in
 32) could still damage earlier frames in principle; none of 300 writers killed at random points in
 testing left a damaged file.
+
+A failed write (disk full, I/O error) raises :class:`TrajectoryWriteError` (an ``OSError`` naming
+the file and the frames it keeps) and closes the writer; the file reads as its complete frames and
+no temporary XDMF file is left. A file shorter than the size HDF5 recorded (truncated by a copy or
+a full disk) raises :class:`TrajectoryTruncatedError` on opening, saying how many frames were
+complete before the cut; ``recover=True`` reads those (see :func:`open_trajectory`). The frames are
+then those whose chunks and chunk indices lie before the cut: the 1.8-format B-tree indices move the
+first frames' entries to the end of the file when their root splits, so a cut early in a long file
+can leave none.
 
 While a writer runs, HDF5's file locking keeps other processes out; set the environment variable
 ``HDF5_USE_FILE_LOCKING=FALSE`` in the reading process to look at a trajectory being written.
@@ -297,34 +309,34 @@ class _ZeroExtended(io.RawIOBase):
         super().close()
 
 
-def _complete_before(f: h5py.File, cut: int) -> int:
-    """Number of leading frames of ``f`` whose every chunk (``/frames`` and ``/energy``) lies
-    before byte ``cut``, with the ``/model`` datasets and the chunk indices readable; 0 when the
-    model itself is cut."""
+def _complete_before(f: h5py.File, cut: int) -> tuple[int, str]:
+    """(number of leading frames of ``f`` whose every chunk in ``/frames`` and ``/energy`` lies
+    before byte ``cut``, with the ``/model`` datasets and the chunk indices readable; what stops
+    there)."""
     try:
         for ds in f["model"].values():
             if isinstance(ds, h5py.Dataset) and ds.size:
                 offset = ds.id.get_offset()
                 if offset is not None and offset + ds.id.get_storage_size() > cut:
-                    return 0
+                    return 0, f"the model's dataset {ds.name} lies past the cut"
                 ds[()]
         n = int(f.attrs["n_frames"])
         series = [ds for g in ("frames", "energy") if g in f for ds in f[g].values()
                   if isinstance(ds, h5py.Dataset) and np.prod(ds.shape[1:], dtype=np.int64) > 0]
-    except Exception:               # a header or index past the cut: nothing can be trusted
-        return 0
+    except Exception as e:          # a header past the cut: nothing can be trusted
+        return 0, f"the file's structure cannot be read ({' '.join(str(e).split())})"
     for k in range(n):
         for ds in series:
             if ds.shape[0] <= k:
-                return k
+                return k, f"{ds.name} has only {ds.shape[0]} rows"
             row = (k,) + (0,) * (ds.ndim - 1) if ds.ndim > 1 else (k - k % ds.chunks[0],)
             try:
                 info = ds.id.get_chunk_info_by_coord(row)
             except Exception:
-                return k
+                return k, f"the chunk index of {ds.name} at frame {k} lies past the cut"
             if info.byte_offset is None or info.byte_offset + info.size > cut:
-                return k
-    return n
+                return k, f"frame {k}'s chunk of {ds.name} lies past the cut"
+    return n, "every declared frame lies before the cut"
 
 
 def open_trajectory(path, mode: str = "r", recover: bool = False, **h5py_kwargs) -> h5py.File:
@@ -372,7 +384,7 @@ def _open_truncated(path: Path, mode: str, recover: bool, size: int, eof: int) -
     try:
         _check_format(f, path)
         declared = int(f.attrs.get("n_frames", 0))
-        good = _complete_before(f, size)
+        good, stop = _complete_before(f, size)
     except BaseException:
         f.close()
         raw.close()
@@ -382,9 +394,9 @@ def _open_truncated(path: Path, mode: str, recover: bool, size: int, eof: int) -
         return f
     f.close()
     raw.close()
-    what = (f"frames 0 to {good - 1} ({good} of the {declared} declared) were complete before the cut: "
-            f"read them with recover=True (read_trajectory, load_model, load_state)" if good else
-            f"none of its {declared} frames is recoverable (the model or the chunk indices lie past the cut)")
+    what = (f"frames 0 to {good - 1} ({good} of the {declared} declared) were complete before the cut "
+            f"({stop}): read them with recover=True (read_trajectory, load_model, load_state)" if good else
+            f"none of its {declared} frames is recoverable ({stop})")
     if mode != "r":
         what += "; a truncated file cannot be appended to: write the recovered frames to a new file"
     raise TrajectoryTruncatedError(f"{path}: truncated file ({size} of the {eof} bytes HDF5 recorded, "
