@@ -12,10 +12,11 @@ import numpy as np
 __all__ = ["SceneParser", "scene_parser", "parse_dt", "number", "whole", "output_file", "input_file", "emit",
            "run_errors", "fail", "kernels_cached", "announce_compile"]
 
-#: what a scene's main reports as one ``error:`` line and exit status 2 (anything else is a bug and
-#: keeps its traceback): bad values found while building or running, refused time steps, blow-ups,
-#: files that cannot be read or written (OSError covers a full disk: TrajectoryWriteError)
-run_errors = (ValueError, TypeError, RuntimeError, OSError, NotImplementedError)
+#: what a scene's main reports as one ``error:`` line and exit status 2 (anything else, a TypeError
+#: say, is a bug and keeps its traceback): bad values found while building or running, refused time
+#: steps, blow-ups, files that cannot be read or written (OSError covers a full disk:
+#: TrajectoryWriteError)
+run_errors = (ValueError, RuntimeError, OSError, NotImplementedError)
 
 
 class SceneParser(argparse.ArgumentParser):
