@@ -104,7 +104,7 @@ def test_one_frame_cadence_the_writers(tmp_path):
 def test_run_refuses_bad_arguments_before_any_step(kwargs, name):
     model, state = falling_node()
     sim = Simulation(model, state, dt=DT)
-    with time_limit(20), pytest.raises(ValueError, match=name):      # chunk=0 looped for ever
+    with time_limit(20), pytest.raises(ValueError, match=name):      # chunk=0 would loop for ever
         sim.run(**kwargs)
     assert sim.state.step == 0
 
@@ -116,8 +116,7 @@ def test_run_accepts_a_whole_float_step_count():
 
 
 def test_the_last_partial_frame_interval_is_written(tmp_path):
-    """A run whose end is not on the frame cadence saves its end state too (the 1.5 s run ended at
-    step 854,185 with its last frame at 854,150)."""
+    """A run whose end is not on the frame cadence saves its end state too."""
     model, state = falling_node()
     sim = Simulation(model, state, dt=DT)
     path = tmp_path / "r.h5"
@@ -289,7 +288,7 @@ def test_scene_specific_arguments_refused_in_one_line(stubbed_scenes, tmp_path, 
 
 
 def test_collision_with_a_forced_huge_dt_reports_in_one_line_or_runs(capsys):
-    """``--dt 1.0 --force-dt`` died formatting a contact time that never came (TypeError)."""
+    """``--dt 1.0 --force-dt``: the cubes never touch, and the report says so."""
     from prism.scenes.collision import main
     code = main(["--dt", "1.0", "--force-dt", "--quiet"])
     out = capsys.readouterr()
@@ -301,7 +300,7 @@ def test_collision_with_a_forced_huge_dt_reports_in_one_line_or_runs(capsys):
 
 
 def test_torque_shorter_than_one_step_is_named(capsys):
-    """``torque --dt 1.0 --force-dt`` said "cannot run backwards"."""
+    """``torque --dt 1.0 --force-dt``: 0.01 s is no whole step, and the message says that."""
     from prism.scenes.torque import main
     assert main(["--dt", "1.0", "--force-dt", "--quiet"]) == 2
     line = one_error_line(capsys.readouterr().err)

@@ -600,8 +600,8 @@ def test_a_trajectory_cut_inside_its_model_recovers_nothing_and_says_so(tmp_path
 
 # ----------------------------------------------------------------------------- resumed energy balance
 def test_a_resumed_run_continues_the_energy_balance(tmp_path):
-    """The balance E − E(0) of a run resumed from its file continues that of the uninterrupted run (it
-    restarted at 0), in the simulation and in the saved energy series."""
+    """The balance E − E(0) of a run resumed from its file continues that of the uninterrupted run to
+    the bit, in the simulation and in the saved energy series."""
     from prism.simulation import Simulation
     model, state0 = chain_scene()
     ref = Simulation(model, state0.copy())
