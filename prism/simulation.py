@@ -14,22 +14,30 @@ import time as _time
 import numpy as np
 
 from .bonds import PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, bond_ranges, bond_work
+from .contact.crossing import CORE_CROSSING_FRACTION, deepest_crossing, row_radii
 from .contact.kernel_arrays import empty_contact_arrays
 from .geometry.rotation import quat_to_matrix
-from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANTITY_NAMES, STATUS_NONFINITE,
-                                 STATUS_OK, STATUS_REFRESH, advance, compute_forces, gravity_potential,
-                                 body_ranges, kinetic_energies, node_chunk_split)
-from .integrate.timestep import DEFAULT_SAFETY, critical_time_step, rigid_contact_compliance
+from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANTITY_NAMES, STATUS_CROSSING,
+                                 STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance, compute_forces,
+                                 gravity_potential, body_ranges, kinetic_energies, node_chunk_split)
+from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, rigid_contact_compliance,
+                                 speed_limited_dt)
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
 from .state import State
 
-__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "CONTACTS_PER_NODE",
-           "RIGID_CONTACTS_PER_VERTEX"]
+__all__ = ["Simulation", "SimulationUnstable", "TimeStepTooLarge", "InitialOverlap", "CONTACTS_PER_NODE",
+           "RIGID_CONTACTS_PER_VERTEX", "START_OVERLAP_FRACTION", "BALANCE_FRACTION"]
 
 #: number of simultaneous contacts per surface node assumed by the critical time step estimate
 CONTACTS_PER_NODE = 2
 #: the same for each vertex of a rigid particle (its edges and faces load the same master)
 RIGID_CONTACTS_PER_VERTEX = 8
+
+#: a fresh scene may start with at most this fraction of its energy (kinetic, bond elastic and the
+#: gravity potential range, see Simulation) stored in contacts; more means overlapping bodies
+START_OVERLAP_FRACTION = 0.01
+#: the run stops when the energy balance |E - E(0)| exceeds this fraction of the energy reference
+BALANCE_FRACTION = 0.25
 
 #: the contact kernel's arrays of a scene without contacts (the same Numba types as an engine's)
 _EMPTY_CONTACT_ARGS = empty_contact_arrays()
@@ -37,6 +45,14 @@ _EMPTY_CONTACT_ARGS = empty_contact_arrays()
 
 class TimeStepTooLarge(ValueError):
     """A requested time step is above the critical estimate."""
+
+
+class InitialOverlap(ValueError):
+    """The scene starts with bodies pressed into each other (see Simulation's start check)."""
+
+    def __init__(self, message, bodies, energy, overlap):
+        super().__init__(message)
+        self.bodies, self.energy, self.overlap = bodies, energy, overlap
 
 
 class SimulationUnstable(RuntimeError):
@@ -53,7 +69,8 @@ class Simulation:
     def __init__(self, model: Model, state: State, dt="auto", safety: float = DEFAULT_SAFETY,
                  force_dt: bool = False, check_every: int = 100, contacts="auto",
                  contact_margin: float | None = None, collision_groups=None, group_mask=None,
-                 rigid_contacts_per_vertex: float = RIGID_CONTACTS_PER_VERTEX, rigid_contacts=None):
+                 rigid_contacts_per_vertex: float = RIGID_CONTACTS_PER_VERTEX, rigid_contacts=None,
+                 allow_core_crossing: bool = False, accept_initial_overlap: bool = False):
         """``contacts``: "auto" (a contact engine when the scene has two or more bodies with surface
         features), True or False. ``contact_margin`` is the Verlet distance [m] (default half the
         smallest surface radius); ``collision_groups``/``group_mask`` rule pairs out (see
@@ -67,7 +84,21 @@ class Simulation:
         that measured how many contacts its bodies carry, e.g. with
         :meth:`touching_contacts_per_particle` on a settled packing, plus headroom. (The per-vertex
         rule keeps separate translational and rotational rows, each vertex's contacts at its arm
-        ``|offset| + radius`` over the smallest moment.)"""
+        ``|offset| + radius`` over the smallest moment.)
+
+        ``dt="auto"`` is ``safety`` × the critical estimate, and with contacts at most
+        :data:`~prism.integrate.timestep.SPEED_FRACTION` × the time any surface node takes to travel
+        its radius at its current speed (:func:`~prism.integrate.timestep.speed_limited_dt`),
+        re-estimated at every contact refresh and at the start of every :meth:`run`
+        (``dt_limit`` says which bound holds). A given ``dt`` is never changed.
+
+        Guards (docs/checks.md): a contact whose overlap reaches CORE_CROSSING_FRACTION of the sum of
+        its rounding radii stops the run with :class:`SimulationUnstable` (:mod:`prism.contact.crossing`) unless
+        ``allow_core_crossing``; a scene that starts at step 0 with more than
+        :data:`START_OVERLAP_FRACTION` of its energy in contacts, or with a contact past the
+        core-crossing limit, is refused with :class:`InitialOverlap` unless ``accept_initial_overlap``
+        (:meth:`separate_overlaps` pushes overlapping bodies apart). A state resumed from a run
+        (step > 0) holds its contact energy as part of the scene's and is not refused for it."""
         if not (np.isfinite(rigid_contacts_per_vertex) and rigid_contacts_per_vertex > 0):
             raise ValueError(f"rigid_contacts_per_vertex must be positive, got {rigid_contacts_per_vertex!r}")
         per_particle = None
@@ -129,12 +160,16 @@ class Simulation:
                 extra_t[slaves] = 0.0
                 extra_r[slaves] = 0.0
         self.critical = critical_time_step(model, extra_t, extra_r, body_rows)
+        self.allow_core_crossing = bool(allow_core_crossing)
+        self._auto_dt = None
+        self.dt_limit = "given"
         if isinstance(dt, str):
             if dt != "auto":
                 raise ValueError(f"dt must be a number of seconds or 'auto', got {dt!r}")
             if not np.isfinite(self.critical.dt_crit):
                 raise ValueError("dt='auto' needs something stiff in the scene; give dt explicitly")
-            dt = safety * self.critical.dt_crit
+            self._auto_dt = safety * self.critical.dt_crit
+            dt, self.dt_limit = self._speed_limited(self._auto_dt)
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive and finite, got {dt!r}")
@@ -168,18 +203,208 @@ class Simulation:
         self.parallel_min_nodes = PARALLEL_MIN_NODES
         self._splits = {}
         self.update_forces()
-        e = self.energies()
-        ug0 = e["gravity_potential"]
-        self._e0 = e["total"]
-        # the energy the blow-up guard compares against: all the kinetic and elastic energy at the
-        # start, the contacts' too (a scene that starts with overlaps, rocks pressed into a net, has
-        # no other, and would be stopped as a runaway at its first check)
-        scale = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"] + e["contact_elastic"]
-        self._energy_ref = np.array([self._e0, scale, ug0])
+        self._set_energy_reference()
+        # the fixed closed bodies (ground, walls): at every refresh no node may be inside their cores
+        self._fixed_cores = []
+        if self.contacts is not None:
+            t = self.contacts.topology
+            held = (model.node_fixed & FIX_TRANSLATION) != 0
+            for b in range(len(t.body_face_ptr) - 1):
+                nodes = np.flatnonzero(t.node_body == b)
+                if t.body_face_ptr[b + 1] - t.body_face_ptr[b] >= 4 and len(nodes) and np.all(held[nodes]):
+                    self._fixed_cores.append(b)
+        if not accept_initial_overlap:
+            self._check_start()
         self.wall_time = 0.0
         self.steps_run = 0
         # time origin: t = t_origin + step·dt (0 for a fresh run and for one resumed from a file)
         self._t_origin = state.time - state.step * dt
+
+    # ------------------------------------------------------------------ guards
+    def gravity_range(self) -> float:
+        """The gravity potential range of the scene [J]: the free nodes' mass × |g| × the scene's
+        extent along g (nodes' positions ± radii, fixed ones included) at the current state."""
+        m, s = self.model, self.state
+        g = float(np.linalg.norm(m.gravity))
+        if g == 0.0 or not m.n_nodes:
+            return 0.0
+        h = s.pos @ (m.gravity / g)
+        extent = float((h + m.node_radius).max() - (h - m.node_radius).min())
+        free = (m.node_fixed & FIX_TRANSLATION) == 0
+        return float(m.node_mass[free].sum()) * g * extent
+
+    def _set_energy_reference(self) -> None:
+        """The balance's E(0) and the guards' energy scale from the current state: the kinetic and
+        elastic energy (the contacts' too: rocks pressed into a net may hold no other) plus the
+        gravity potential range (a scene at rest under gravity has no other; the difference of two
+        large potentials over a few tiny steps is round-off, not a scale)."""
+        e = self.energies()
+        self._e0 = e["total"]
+        scale = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"] + e["contact_elastic"] \
+            + self.gravity_range()
+        cross = np.inf if self.allow_core_crossing else CORE_CROSSING_FRACTION
+        self._guard = np.array([self._e0, scale, e["gravity_potential"], BALANCE_FRACTION, cross])
+
+    def _describe_bodies(self, row: int) -> tuple[str, tuple[int, int]]:
+        """'body A (particle p) and body B (fixed …)' of contact candidate ``row``, and (A, B)."""
+        pair = (int(self.contacts.cand[row, 3]), int(self.contacts.cand[row, 4]))
+        return self._describe_pair(pair), pair
+
+    def _describe_pair(self, pair) -> str:
+        m = self.model
+        nb = self.contacts.topology.node_body
+        names = []
+        for b in pair:
+            nodes = np.flatnonzero(nb == b)
+            p = int(m.node_particle[nodes[0]]) if len(nodes) else -1
+            held = len(nodes) and bool(np.all(m.node_fixed[nodes] & FIX_TRANSLATION))
+            what = f"particle {p}" if p >= 0 else f"nodes {int(nodes[0])}…{int(nodes[-1])}"
+            names.append(f"body {b} ({what}{', fixed' if held else ''})")
+        return " and ".join(names)
+
+    def _node_inside_a_core(self, bodies=None):
+        """(node, its body, the body whose core holds it, depth [m]) of the deepest surface node
+        that lies inside another body's core (the convex hull of its pfacets' nodes; of ``bodies``
+        only, default all), or None. A body placed inside another touches it with no feature pair
+        (a cube's edges cross the box's faces, and edges meet faces only through vertices), and a
+        vertex pushed through a face's core plane shows a shrinking overlap: this test sees both."""
+        t = self.contacts.topology
+        pos, nb = self.state.pos, t.node_body
+        worst = None
+        for b in range(len(t.body_face_ptr) - 1) if bodies is None else bodies:
+            faces = t.body_face[t.body_face_ptr[b]:t.body_face_ptr[b + 1]]
+            if len(faces) < 4:
+                continue
+            fn = t.face_nodes[faces]
+            a = pos[fn[:, 0]]
+            n = np.cross(pos[fn[:, 1]] - a, pos[fn[:, 2]] - a)
+            n /= np.linalg.norm(n, axis=1)[:, None]
+            inward = ((pos[np.unique(fn)].mean(axis=0) - a) * n).sum(axis=1) > 0
+            n[inward] *= -1.0                                   # outward normals
+            corners = pos[fn.ravel()]
+            near = np.flatnonzero((nb >= 0) & (nb != b) & np.all(pos >= corners.min(axis=0), axis=1)
+                                  & np.all(pos <= corners.max(axis=0), axis=1))
+            if not len(near):
+                continue
+            depth = -np.einsum("pfk,fk->pf", pos[near][:, None, :] - a[None], n).max(axis=1)
+            k = int(np.argmax(depth))
+            if depth[k] > 0 and (worst is None or depth[k] > worst[3]):
+                worst = (int(near[k]), int(nb[near[k]]), b, float(depth[k]))
+        return worst
+
+    def _check_start(self) -> None:
+        """Refuse a scene whose contacts cross cores, or (at step 0) hold more than
+        START_OVERLAP_FRACTION of the scene's energy (see __init__)."""
+        c = self.contacts
+        if c is None:
+            return
+        inside = None if self.allow_core_crossing else self._node_inside_a_core()
+        if inside is not None:
+            node, b_node, b_core, depth = inside
+            raise InitialOverlap(f"the scene starts with overlapping bodies: node {node} of body {b_node} lies "
+                                 f"{depth:.4g} m inside the core of body {b_core} (cores cross); the pair is "
+                                 f"{self._describe_pair((b_node, b_core))}. Separate them (move the body out) or "
+                                 f"accept it (accept_initial_overlap=True)", (b_node, b_core), 0.0, depth)
+        n = c.n_cand
+        if n == 0:
+            return
+        cross = np.inf if self.allow_core_crossing else CORE_CROSSING_FRACTION
+        row, ratio = deepest_crossing(c.kernel_args(), n, cross)
+        e = self.energies()
+        uc = e["contact_elastic"]
+        scene = e["kinetic_translational"] + e["kinetic_rotational"] + e["bond_elastic"] + self.gravity_range()
+        too_much = self.state.step == 0 and uc > START_OVERLAP_FRACTION * scene
+        if row < 0 and not too_much:
+            return
+        if row < 0:
+            row = int(np.argmax(c.phys[:n, 0] * c.overlap[:n] ** 2))
+        names, pair = self._describe_bodies(row)
+        ov = float(c.overlap[row])
+        why = (f"its contacts hold {uc:.4g} J, more than {100 * START_OVERLAP_FRACTION:g} % of the scene's "
+               f"energy {scene:.4g} J (kinetic, bond elastic and gravity potential range)") if too_much else \
+            f"a contact's overlap is {ratio:.3g} of the sum of its rounding radii (cores cross)"
+        raise InitialOverlap(f"the scene starts with overlapping bodies: {why}; the worst pair is {names} "
+                             f"(overlap {ov:.4g} m). Separate them (Simulation.separate_overlaps) or accept "
+                             f"it (accept_initial_overlap=True)", pair, uc, ov)
+
+    def separate_overlaps(self, tolerance: float = 1e-3, max_passes: int = 200) -> int:
+        """Push overlapping bodies apart, each moved as a whole (its shape, bonds and rotation kept):
+        every touching contact moves its two bodies along its normal by its overlap, shared in
+        inverse proportion to their masses (a fixed body does not move), the moves of a pass
+        averaged over each body's contacts; passes are repeated until no overlap exceeds
+        ``tolerance`` × the sum of the contact's rounding radii. The energy balance starts again from
+        the separated state. Returns the number of passes; raises ValueError if ``max_passes`` do
+        not separate the bodies (e.g. a body wedged between fixed ones)."""
+        c, m, s = self.contacts, self.model, self.state
+        if c is None:
+            return 0
+        if not (np.isfinite(tolerance) and tolerance > 0):
+            raise ValueError(f"tolerance must be positive and finite, got {tolerance!r}")
+        nb = c.topology.node_body
+        n_bodies = int(nb.max(initial=-1)) + 1
+        # each body's nodes: its surface nodes and the other nodes of its particle (a rigid one's
+        # master, a deformable one's centre)
+        surface = nb >= 0
+        body_of_particle = np.full(m.n_particles + 1, -1, dtype=np.int64)
+        body_of_particle[m.node_particle[surface]] = nb[surface]
+        owner = np.where(surface, nb, body_of_particle[m.node_particle])
+        mass = np.zeros(n_bodies)
+        held = np.zeros(n_bodies, bool)
+        on = owner >= 0
+        np.add.at(mass, owner[on], m.node_mass[on])
+        np.logical_or.at(held, owner[on], (m.node_fixed[on] & FIX_TRANSLATION) != 0)
+        inv = np.where(held | (mass <= 0), 0.0, 1.0 / np.where(mass > 0, mass, 1.0))
+        args = c.kernel_args()
+        for passes in range(max_passes + 1):
+            n = c.n_cand
+            rows = np.flatnonzero(c.overlap[:n] > 0)
+            radii = np.array([sum(row_radii(args, r)) for r in rows])
+            deep = rows[c.overlap[rows] > tolerance * radii]
+            if not len(deep):
+                break
+            if passes == max_passes:
+                names, _ = self._describe_bodies(int(deep[np.argmax(c.overlap[deep])]))
+                raise ValueError(f"separate_overlaps: {max_passes} passes left overlaps (e.g. {names})")
+            a, b = c.cand[deep, 3], c.cand[deep, 4]
+            wa, wb = inv[a], inv[b]
+            w = wa + wb
+            ok = w > 0
+            push = (c.overlap[deep] * (1.0 + tolerance))[:, None] * c.geo[deep, 0:3]
+            move = np.zeros((n_bodies, 3))
+            count = np.zeros(n_bodies)
+            np.add.at(move, a[ok], -push[ok] * (wa[ok] / w[ok])[:, None])
+            np.add.at(move, b[ok], push[ok] * (wb[ok] / w[ok])[:, None])
+            np.add.at(count, a[ok], 1.0)
+            np.add.at(count, b[ok], 1.0)
+            move /= np.maximum(count, 1.0)[:, None]
+            s.pos[on] += move[owner[on]]
+            c.refresh(s.pos, s.quat)
+            args = c.kernel_args()
+            self.update_forces()
+        self._set_energy_reference()
+        return passes
+
+    def _speed_limited(self, dt_auto: float) -> tuple[float, str]:
+        """(dt, which limit holds) of dt="auto" at the current speeds."""
+        c = self.contacts
+        if c is None:
+            return dt_auto, "critical"
+        surface = c.topology.node_body >= 0
+        dt_v, _ = speed_limited_dt(self.state.vel[surface], self.model.node_radius[surface], SPEED_FRACTION)
+        return (dt_v, "speed") if dt_v < dt_auto else (dt_auto, "critical")
+
+    def _update_auto_dt(self) -> bool:
+        """Re-estimate dt="auto" at the current speeds; True if it changed. The time stays
+        continuous: the time origin moves so that t = t_origin + step·dt holds."""
+        if self._auto_dt is None:
+            return False
+        dt, self.dt_limit = self._speed_limited(self._auto_dt)
+        if dt == self.dt:
+            return False
+        s = self.state
+        self.dt = dt
+        self._t_origin = s.time - s.step * dt
+        return True
 
     # ------------------------------------------------------------------ diagnostics
     def update_forces(self) -> None:
@@ -327,9 +552,37 @@ class Simulation:
                        m.load_node, m.load_force, m.load_window, m.load_frame_node,
                        s.pos, s.vel, s.quat, s.angmom, s.bond_broken, self.break_log,
                        self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
-                       self._energy_ref, self.check_every, self._status, *self._contact_args(),
+                       self._guard, self.check_every, self._status, *self._contact_args(),
                        m.node_master, m.node_body_offset, m.node_body_qrel, self._plastic_args(),
                        *self._bond_chunk_args(), *self._node_chunk_args())
+
+    def _unstable(self, backup, acc_backup, where=None):
+        """Restore the last good state and raise SimulationUnstable for the status of the last call
+        (``where``: what happened, if not the status's)."""
+        code, step, node, qty = (int(v) for v in self._status)
+        t = self._t_origin + step * self.dt
+        if where is not None:
+            pass
+        elif code == STATUS_CROSSING:
+            names, _ = self._describe_bodies(node)
+            ra_rb = np.array(row_radii(self.contacts.kernel_args(), node))
+            where = (f"the cores of {names} cross: overlap {self.contacts.overlap[node]:.4g} m reaches "
+                     f"{CORE_CROSSING_FRACTION:g} of the sum of their rounding radii {ra_rb.sum():.4g} m "
+                     f"(allow_core_crossing=True to go on)")
+            node = int(self.contacts.nodes[node, 0])
+        elif code == STATUS_NONFINITE:
+            where = f"non-finite value in {QUANTITY_NAMES[qty]} at node {node}"
+        elif qty == 4:
+            where = f"the energy balance broke (energy made, not conserved; fastest node {node})"
+        else:
+            where = f"runaway energy (fastest node {node})"
+        self.state = backup
+        self._acc[:] = acc_backup
+        self.update_forces()
+        raise SimulationUnstable(
+            f"simulation unstable at step {step} (t = {t:.6g} s): {where}; dt = {self.dt:.4g} s, critical "
+            f"estimate {self.critical.dt_crit:.4g} s. State restored to step {backup.step}; no frame "
+            f"was written past it.", step, node, QUANTITY_NAMES[qty])
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
             writer=None, frame_every: int | None = None, progress: bool = False, callback=None) -> int:
@@ -342,6 +595,8 @@ class Simulation:
         """
         if (duration is None) == (n_steps is None):
             raise ValueError("give exactly one of duration or n_steps")
+        self._update_auto_dt()
+        t_end = None if duration is None else self.state.time + duration
         total = int(round(duration / self.dt)) if n_steps is None else int(n_steps)
         if total < 0:
             raise ValueError("cannot run backwards")
@@ -359,22 +614,24 @@ class Simulation:
             backup = self.state.copy()
             acc_backup = self._acc.copy()
             ran = self._advance(k)
-            if self._status[0] == STATUS_REFRESH:
+            refreshed = self._status[0] == STATUS_REFRESH
+            if refreshed:
                 self.contacts.refresh(self.state.pos, self.state.quat)
+                inside = None if self.allow_core_crossing or not self._fixed_cores else \
+                    self._node_inside_a_core(self._fixed_cores)
+                if inside is not None:
+                    node, b_node, b_core, depth = inside
+                    self._status[:] = (STATUS_CROSSING, self.state.step + ran, node, 5)
+                    self._unstable(backup, acc_backup, f"the cores of {self._describe_pair((b_core, b_node))} "
+                                   f"cross: node {node} is {depth:.4g} m inside the fixed body's core (it went "
+                                   f"through; allow_core_crossing=True to go on)")
             elif self._status[0] != STATUS_OK:
-                code, step, node, qty = (int(v) for v in self._status)
-                self.state = backup
-                self._acc[:] = acc_backup
-                self.update_forces()
-                what = "non-finite value" if code == STATUS_NONFINITE else "runaway energy"
-                raise SimulationUnstable(
-                    f"simulation unstable at step {step} (t = {step * self.dt:.6g} s): {what} in "
-                    f"{QUANTITY_NAMES[qty]} at node {node}; dt = {self.dt:.4g} s, critical estimate "
-                    f"{self.critical.dt_crit:.4g} s. State restored to step {backup.step}; no frame "
-                    f"was written past it.", step, node, QUANTITY_NAMES[qty])
+                self._unstable(backup, acc_backup)
             s = self.state
             s.step += ran
             s.time = self._t_origin + s.step * self.dt
+            if refreshed and self._update_auto_dt() and t_end is not None:
+                total = done + ran + max(0, int(round((t_end - s.time) / self.dt)))
             s.work_external, s.dissipated = float(self._acc[0]), float(self._acc[1])
             s.plastic_work = float(self._acc[2])
             done += ran

@@ -138,7 +138,7 @@ def test_rigid_and_deformable_rocks_collide_with_exact_momentum():
     sb.add_particle(a, m, position=(0, 0, 0), velocity=(2.0, 0.1, 0), angular_velocity=(0, 0, 5))
     sb.add_particle(b, m, rigid=True, position=(0.3, 0.02, 0.01), velocity=(-1.0, 0, 0))
     model, state = sb.build()
-    sim = Simulation(model, state, dt="auto")
+    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True)     # they start 2 mm into each other
     P0, L0 = sim.linear_momentum(), sim.angular_momentum()
     touched = 0
     for _ in range(100):

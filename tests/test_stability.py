@@ -213,9 +213,9 @@ def test_a_scene_that_starts_with_overlaps_is_no_runaway(rigid):
     model, state = sb.build()
     errors = []
     for refine in (1, 4):
-        sim = Simulation(model, state.copy(), dt="auto")
+        sim = Simulation(model, state.copy(), dt="auto", accept_initial_overlap=True)
         if refine > 1:
-            sim = Simulation(model, state.copy(), dt=sim.dt / refine, force_dt=True)
+            sim = Simulation(model, state.copy(), dt=sim.dt / refine, force_dt=True, accept_initial_overlap=True)
         e0 = sim.energies()
         assert e0["contact_elastic"] == pytest.approx(200.0, rel=1e-9) and kinetic(sim) == 0.0
         sim.run(n_steps=4000 * refine)
@@ -230,13 +230,6 @@ def test_a_scene_that_starts_with_overlaps_is_no_runaway(rigid):
 
 
 # ----------------------------------------------------------------------------- 2. 50 m/s impacts
-DEFORMABLE_IMPACT_GAINS = ("deformable rocks gain energy at 50 m/s vertex-on (contacts of the deformed, no "
-                           "longer convex cubes appear and vanish at non-zero overlap): max balance "
-                           "+1.34 % of the kinetic energy (+0.93 % at dt/16). Edge-on it was +25 % "
-                           "until the edge–edge contacts were clipped to each other's wedges (now "
-                           "+0.15 %, 2026-12-17)")
-
-
 def rock_on_rock(lead, rigid, speed=50.0):
     """A 0.2 m cube (E = 1e10 Pa, 20 kg) at 50 m/s along +x onto the face of an equal cube at rest,
     edge- or vertex-on, off-centre by (0.03, 0.02) m; no friction, damping or gravity."""
@@ -252,14 +245,16 @@ def rock_on_rock(lead, rigid, speed=50.0):
 
 @pytest.mark.parametrize("lead, rigid", [
     ("edge", True), ("vertex", True), ("edge", False),
-    pytest.param("vertex", False, marks=pytest.mark.xfail(strict=True, reason=DEFORMABLE_IMPACT_GAINS))],
+    ("vertex", False)],
     ids=["edge-rigid", "vertex-rigid", "edge-deformable", "vertex-deformable"])
 def test_50ms_rock_on_rock_no_tunnelling_no_energy_gain_exact_momentum(lead, rigid):
-    """Rock on rock at 50 m/s, dt auto: the cores never cross (core clearance > 0, sampled every
-    step; measured ≥ 4.9 mm rigid, 0.8 mm deformable), the projectile ends behind the target and
-    slower, linear momentum to 1e-10 relative (measured ≤ 6.8e-16 rigid, 1.4e-15 deformable) and
-    the energy balance never above +1 % of the kinetic energy (measured 2026-12-17: rigid +0.034 %
-    edge-on, +0.017 % vertex-on; deformable edge-on +0.15 %, vertex-on +1.34 %: xfail)."""
+    """Rock on rock at 50 m/s, dt auto (speed-limited: at most 0.5 mm per step, SPEED_FRACTION
+    of the 10 mm rounding, against 1.4 mm at the critical estimate): the cores never cross (core clearance
+    > 0, sampled every step; measured ≥ 4.9 mm rigid, 0.94 mm deformable), the projectile ends
+    behind the target and slower, linear momentum to 1e-10 relative and the energy balance never
+    above +1 % of the kinetic energy (measured: rigid +0.033 % edge-on, +0.018 % vertex-on;
+    deformable +0.028 % edge-on, +0.94 % vertex-on, where the contacts of the deformed, no longer
+    convex cubes appear and vanish at non-zero overlap: +1.34 % at the critical-estimate dt)."""
     model, state = rock_on_rock(lead, rigid)
     sim = Simulation(model, state, dt="auto")
     a, b = model.particle_node_indices(0), model.particle_node_indices(1)

@@ -36,18 +36,23 @@ from numba import njit, prange
 
 from ..bonds import bond_forces, bond_forces_in_chunks
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
+from ..contact.crossing import crossing_energy, deepest_crossing
 from ..contact.law import add_chunk_buffers, contact_forces
 from ..parallel import split_ranges
 
 __all__ = ["advance", "compute_forces", "kinetic_energies", "gravity_potential", "node_chunk_split", "body_ranges",
            "PARALLEL_NODE_CHUNKS", "PARALLEL_MIN_NODES",
-           "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "STATUS_REFRESH", "QUANTITY_NAMES"]
+           "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY", "STATUS_REFRESH", "STATUS_CROSSING",
+           "QUANTITY_NAMES", "RUNAWAY_FACTOR"]
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_RUNAWAY = 2
 STATUS_REFRESH = 3      #: not an error: the contact candidates must be refreshed before going on
-QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy")
+STATUS_CROSSING = 4     #: a contact's cores cross (status[2]: its candidate row)
+QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy", "energy balance", "core crossing")
+#: the runaway guard: kinetic plus elastic energy above this many times the energy reference
+RUNAWAY_FACTOR = 10.0
 
 FIX_T = 1
 FIX_R = 2
@@ -582,7 +587,7 @@ def advance(n_steps, dt, t0, step0,
             bond_nodes, kn, ks, kr, ktw, length0, attach, rot0, strength,
             load_node, load_force, load_window, load_frame_node,
             pos, vel, quat, angmom, broken, break_log,
-            force, torque, qhalf, bond_energy, acc, energy_ref, check_every, status,
+            force, torque, qhalf, bond_energy, acc, guard, check_every, status,
             n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, plastic, bond_split,
             bond_work, node_split, node_chunk_acc, body_split):
     """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
@@ -596,16 +601,25 @@ def advance(n_steps, dt, t0, step0,
     ``bond_work``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node loops'
     ranges on the threads (see "node loops on threads" above; one range: serial); ``body_split``:
     their contact bodies (see compute_forces).
-    ``energy_ref`` = [E(0) of the balance, energy scale, U_gravity(0)]: every ``check_every`` steps the run stops with
-    STATUS_RUNAWAY if the energy magnitude exceeds 10 × (scale + |W_ext| + D + |ΔU_g|). Non-finite
-    values stop it with STATUS_NONFINITE. ``status`` receives [code, step, node, quantity]; the
-    function returns the number of steps completed (the state is that of the last good step only for
-    STATUS_OK; callers must discard it otherwise).
+    ``guard`` = [E(0) of the balance, energy scale, U_gravity(0), balance fraction, core-crossing
+    fraction]. Every ``check_every`` steps, with the reference ``R = scale + |W_ext| + D + |ΔU_g|``,
+    the run stops with STATUS_RUNAWAY if the kinetic plus elastic energy exceeds RUNAWAY_FACTOR × R
+    (quantity "energy") or if the energy balance ``|E − E(0)|`` exceeds the balance fraction × R
+    (quantity "energy balance": energy made, e.g. by a contact law at too large a dt, shows as
+    kinetic energy and dissipation growing together, which the first test admits). At every step a
+    contact whose overlap reaches the core-crossing fraction of its smaller rounding radius stops
+    it with STATUS_CROSSING (:mod:`prism.contact.crossing`; inf: off). Non-finite values stop it
+    with STATUS_NONFINITE. ``status`` receives [code, step, node (the candidate row for
+    STATUS_CROSSING), quantity]; the function returns the number of steps completed (the state is
+    that of the last good step only for STATUS_OK; callers must discard it otherwise).
     """
     hdt = 0.5 * dt
     t = t0 + step0 * dt          # time from the integer step: independent of how a run is chunked
     status[0] = STATUS_OK
-    ug0 = energy_ref[2]
+    ug0 = guard[2]
+    # the contact energy at which some contact could be crossing (O(candidates) once per call: the
+    # candidates change only at a refresh, which ends a call)
+    e_cross = crossing_energy(cargs, n_cand, guard[4]) if n_cand > 0 else math.inf
     chunked = node_split.shape[0] > 2
     loads = load_node.shape[0] > 0
     for s in range(n_steps):
@@ -655,6 +669,14 @@ def advance(n_steps, dt, t0, step0,
             return s + 1
         # a refresh when some node may have used up the margin, or when the skip bounds have grown
         # stale: the rows evaluated beyond the count after the last refresh reached their budget
+        if bond_energy[4] >= e_cross:
+            row, _ = deepest_crossing(cargs, n_cand, guard[4])
+            if row >= 0:
+                status[0] = STATUS_CROSSING
+                status[1] = step0 + s + 1
+                status[2] = row
+                status[3] = 5
+                return s + 1
         if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs.ref_pos, dt, half_margin)
                                   or cargs.stale[1] > cargs.stale[2]):
             status[0] = STATUS_REFRESH
@@ -664,12 +686,13 @@ def advance(n_steps, dt, t0, step0,
             et, er = kinetic_energies(mass, inertia, aspherical, vel, quat, angmom)
             ub = bond_energy[0] + bond_energy[1] + bond_energy[2] + bond_energy[3] + bond_energy[4]
             ug = gravity_potential(mass, pos, gravity)
-            magnitude = et + er + ub
-            allowed = 10.0 * (energy_ref[1] + abs(acc[0]) + abs(acc[1]) + abs(ug - ug0)) + 1e-300
-            if magnitude > allowed:
+            ref = guard[1] + abs(acc[0]) + abs(acc[1]) + abs(ug - ug0)
+            made = abs(et + er + ub + ug - acc[0] + acc[1] - guard[0])
+            qty = 3 if et + er + ub > RUNAWAY_FACTOR * ref + 1e-300 else (4 if made > guard[3] * ref + 1e-300 else -1)
+            if qty >= 0:
                 status[0] = STATUS_RUNAWAY
                 status[1] = step0 + s + 1
                 status[2] = _fastest_node(vel)
-                status[3] = 3
+                status[3] = qty
                 return s + 1
     return n_steps

@@ -26,10 +26,13 @@ import numpy as np
 
 from ..model import FIX_ROTATION, FIX_TRANSLATION, Model
 
-__all__ = ["CriticalStep", "critical_time_step", "rigid_contact_compliance", "DEFAULT_SAFETY"]
+__all__ = ["CriticalStep", "critical_time_step", "rigid_contact_compliance", "speed_limited_dt", "DEFAULT_SAFETY",
+           "SPEED_FRACTION"]
 
 #: ``dt="auto"`` uses DEFAULT_SAFETY × the critical estimate
 DEFAULT_SAFETY = 0.8
+#: ... and lets no surface node travel more than this fraction of its radius in one step
+SPEED_FRACTION = 0.05
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,21 @@ def rigid_contact_compliance(offset, radius, inertia, mass) -> np.ndarray:
     lam = np.linalg.eigvalsh(s)[..., -1]
     h = (np.sqrt(np.maximum(lam, 0.0)) + np.asarray(radius) * np.sqrt(a.max(axis=-1))) ** 2
     return 1.0 / np.asarray(mass, dtype=np.float64) + h
+
+
+def speed_limited_dt(vel, radius, fraction: float = SPEED_FRACTION) -> tuple[float, int]:
+    """(dt, node): the largest step in which no node travels more than ``fraction`` × its radius at
+    its velocity (``vel`` (n, 3) [m/s], ``radius`` (n,) [m]), and the index of the node that limits
+    it (inf and -1 if nothing moves). Two approaching surfaces then close by at most
+    ``fraction`` × the sum of their radii per step: a contact cannot be stepped over, and it takes
+    at least 1/``fraction`` steps to press one core to the other's rounded surface."""
+    speed = np.sqrt(np.einsum("ij,ij->i", vel, vel))
+    if not len(speed) or not np.any(speed > 0):
+        return np.inf, -1
+    with np.errstate(divide="ignore"):
+        t = np.where(speed > 0, radius / speed, np.inf)
+    k = int(np.argmin(t))
+    return float(fraction * t[k]), k
 
 
 def critical_time_step(model: Model, extra_translational_stiffness=None,
