@@ -263,8 +263,8 @@ class Simulation:
         return " and ".join(names)
 
     def _node_inside_a_core(self, bodies=None):
-        """(node, its body, the body whose core holds it, depth [m]) of the deepest surface node
-        that lies inside another body's core (the convex hull of its pfacets' nodes; of ``bodies``
+        """(node, its body, the body whose core holds it, depth [m]) of the deepest node of a body
+        (a deformable particle's centre too) that lies inside another body's core (the convex hull of its pfacets' nodes; of ``bodies``
         only, default all), or None. A body placed inside another touches it with no feature pair
         (a cube's edges cross the box's faces, and edges meet faces only through vertices), and a
         vertex pushed through a face's core plane shows a shrinking overlap: this test sees both."""

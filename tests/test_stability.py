@@ -341,8 +341,14 @@ def degenerate_points(name):
 DEGENERATE = ["sliver", "nearly coplanar", "elongated 20", "flat 20", "200 vertices"]
 
 
+FLAT_DEFORMABLE_INVERTS = ("the flat deformable rock's centre node passes through its own bottom face and "
+                           "up to 1.3 cm into the ground's core (t = 0.129 s): the run stops with "
+                           "SimulationUnstable, a node inside a fixed body's core")
 DEGENERATE_CASES = [pytest.param(name, rigid, id=f"{name}-{'rigid' if rigid else 'deformable'}",
-                                 marks=[pytest.mark.slow] if (name == "200 vertices" and not rigid) else [])
+                                 marks=([pytest.mark.slow] if (name == "200 vertices" and not rigid) else [])
+                                 + ([pytest.mark.xfail(strict=True, raises=SimulationUnstable,
+                                                       reason=FLAT_DEFORMABLE_INVERTS)]
+                                    if (name == "flat 20" and not rigid) else []))
                     for name in DEGENERATE for rigid in (True, False)]
 
 

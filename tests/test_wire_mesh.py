@@ -476,7 +476,7 @@ def test_sphere_sliding_along_a_twist_onto_a_wire_keeps_its_force():
     s = sb.add_node(start + [0, 0, h], rs, steel, fixed=True, velocity=(0.0, speed, 0.0))  # kinematic
     model, state = sb.build()
     from prism.simulation import Simulation
-    sim = Simulation(model, state, dt=dt)
+    sim = Simulation(model, state, dt=dt, accept_initial_overlap=True)       # the sphere starts pressed in
     forces = []
     for a, b in legs:
         d = b - a
@@ -531,7 +531,7 @@ def test_sphere_circling_a_wire_junction_feels_a_continuous_conservative_force()
     s = sb.add_node(path[0], rs, steel, fixed=True, velocity=(path[1] - path[0]) / dt)
     model, state = sb.build()
     from prism.simulation import Simulation
-    sim = Simulation(model, state, dt=dt)
+    sim = Simulation(model, state, dt=dt, accept_initial_overlap=True)       # the sphere starts pressed in
     forces, weights = [sim.force[s].copy()], set()
     for k in range(1, n + 1):
         state.vel[s] = (path[k] - path[k - 1]) / dt
