@@ -208,11 +208,11 @@ class Simulation:
         self._fixed_cores = []
         if self.contacts is not None:
             t = self.contacts.topology
-            held = (model.node_fixed & FIX_TRANSLATION) != 0
-            for b in range(len(t.body_face_ptr) - 1):
-                nodes = np.flatnonzero(t.node_body == b)
-                if t.body_face_ptr[b + 1] - t.body_face_ptr[b] >= 4 and len(nodes) and np.all(held[nodes]):
-                    self._fixed_cores.append(b)
+            on = t.node_body >= 0
+            n_b = len(t.body_face_ptr) - 1
+            nodes = np.bincount(t.node_body[on], minlength=n_b)
+            held = np.bincount(t.node_body[on], weights=(model.node_fixed[on] & FIX_TRANSLATION) != 0, minlength=n_b)
+            self._fixed_cores = np.flatnonzero((np.diff(t.body_face_ptr) >= 4) & (nodes > 0) & (held == nodes)).tolist()
         if not accept_initial_overlap:
             self._check_start()
         self.wall_time = 0.0
@@ -264,33 +264,65 @@ class Simulation:
 
     def _node_inside_a_core(self, bodies=None):
         """(node, its body, the body whose core holds it, depth [m]) of the deepest node of a body
-        (a deformable particle's centre too) that lies inside another body's core (the convex hull of its pfacets' nodes; of ``bodies``
-        only, default all), or None. A body placed inside another touches it with no feature pair
-        (a cube's edges cross the box's faces, and edges meet faces only through vertices), and a
-        vertex pushed through a face's core plane shows a shrinking overlap: this test sees both."""
+        (a deformable particle's centre too) inside another body's core (the convex hull of its
+        pfacets; of ``bodies`` only, default every closed body), or None. A body placed inside
+        another touches it with no feature pair (a cube's edges cross the box's faces, and edges
+        meet faces only through vertices), and a vertex pushed through a face's core plane shows a
+        shrinking overlap: this test sees both. Candidates: the nodes in each body's bounding
+        sphere (a k-d tree over all nodes) or, for a few ``bodies``, in each one's bounding box."""
         t = self.contacts.topology
-        pos, nb = self.state.pos, t.node_body
-        worst = None
-        for b in range(len(t.body_face_ptr) - 1) if bodies is None else bodies:
-            faces = t.body_face[t.body_face_ptr[b]:t.body_face_ptr[b + 1]]
-            if len(faces) < 4:
-                continue
-            fn = t.face_nodes[faces]
-            a = pos[fn[:, 0]]
-            n = np.cross(pos[fn[:, 1]] - a, pos[fn[:, 2]] - a)
-            n /= np.linalg.norm(n, axis=1)[:, None]
-            inward = ((pos[np.unique(fn)].mean(axis=0) - a) * n).sum(axis=1) > 0
-            n[inward] *= -1.0                                   # outward normals
-            corners = pos[fn.ravel()]
-            near = np.flatnonzero((nb >= 0) & (nb != b) & np.all(pos >= corners.min(axis=0), axis=1)
-                                  & np.all(pos <= corners.max(axis=0), axis=1))
-            if not len(near):
-                continue
-            depth = -np.einsum("pfk,fk->pf", pos[near][:, None, :] - a[None], n).max(axis=1)
-            k = int(np.argmax(depth))
-            if depth[k] > 0 and (worst is None or depth[k] > worst[3]):
-                worst = (int(near[k]), int(nb[near[k]]), b, float(depth[k]))
-        return worst
+        pos, nb, ptr = self.state.pos, t.node_body, t.body_face_ptr
+        count = np.diff(ptr)
+        face_body = np.repeat(np.arange(len(count)), count)
+        corners = pos[t.face_nodes[t.body_face]]                                    # (F, 3, 3)
+        a = corners[:, 0]
+        n = np.cross(corners[:, 1] - a, corners[:, 2] - a)
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        centre = np.zeros((len(count), 3))
+        np.add.at(centre, face_body, corners.mean(axis=1))
+        centre /= np.maximum(count, 1)[:, None]
+        inner = ((centre[face_body] - a) * n).sum(axis=1)
+        n[inner > 0] *= -1.0                                                       # outward normals
+        # a body with a volume: its centre strictly inside every face's plane (not a flat sheet)
+        solid = np.ones(len(count), bool)
+        np.logical_and.at(solid, face_body, np.abs(inner) > 1e-9 * np.abs(corners).max(initial=1.0))
+        closed = np.arange(len(count)) if bodies is None else np.asarray(bodies, dtype=np.int64)
+        closed = closed[(count[closed] >= 4) & solid[closed]]
+        if not len(closed):
+            return None
+        on = np.flatnonzero(nb >= 0)
+        if bodies is None:
+            from scipy.spatial import cKDTree
+            reach = np.zeros(len(count))
+            np.maximum.at(reach, face_body, np.linalg.norm(corners - centre[face_body][:, None], axis=2).max(axis=1))
+            hits = cKDTree(pos[on]).query_ball_point(centre[closed], reach[closed])
+            pair_b = np.repeat(closed, [len(h) for h in hits])
+            pair_n = on[np.concatenate([np.asarray(h, dtype=np.int64) for h in hits])] if len(pair_b) else pair_b
+        else:
+            pair_b, pair_n = [], []
+            for b in closed:
+                c = corners[ptr[b]:ptr[b + 1]].reshape(-1, 3)
+                near = on[np.all((pos[on] >= c.min(axis=0)) & (pos[on] <= c.max(axis=0)), axis=1)]
+                pair_b.append(np.full(len(near), b))
+                pair_n.append(near)
+            pair_b, pair_n = np.concatenate(pair_b), np.concatenate(pair_n)
+        other = nb[pair_n] != pair_b
+        pair_b, pair_n = pair_b[other], pair_n[other]
+        if not len(pair_b):
+            return None
+        # depth inside body b's core: −max over its faces of the signed distance, pairs in blocks
+        f_max = int(count[closed].max())
+        depth = np.empty(len(pair_b))
+        step = max(1, 200_000 // f_max)
+        k = np.arange(f_max)
+        for s0 in range(0, len(pair_b), step):
+            b, p = pair_b[s0:s0 + step], pos[pair_n[s0:s0 + step]]
+            f = np.minimum(ptr[b][:, None] + k, ptr[b + 1][:, None] - 1)            # padded by repeats
+            depth[s0:s0 + step] = -np.einsum("pfk,pfk->pf", p[:, None, :] - a[f], n[f]).max(axis=1)
+        w = int(np.argmax(depth))
+        if depth[w] <= 0:
+            return None
+        return int(pair_n[w]), int(nb[pair_n[w]]), int(pair_b[w]), float(depth[w])
 
     def _check_start(self) -> None:
         """Refuse a scene whose contacts cross cores, or (at step 0) hold more than
@@ -330,7 +362,8 @@ class Simulation:
     def separate_overlaps(self, tolerance: float = 1e-3, max_passes: int = 200) -> int:
         """Push overlapping bodies apart, each moved as a whole (its shape, bonds and rotation kept):
         every touching contact moves its two bodies along its normal by its overlap, shared in
-        inverse proportion to their masses (a fixed body does not move), the moves of a pass
+        inverse proportion to their masses (a body with a held node, e.g. a fixed box or a net held
+        along its border, does not move), the moves of a pass
         averaged over each body's contacts; passes are repeated until no overlap exceeds
         ``tolerance`` × the sum of the contact's rounding radii. The energy balance starts again from
         the separated state. Returns the number of passes; raises ValueError if ``max_passes`` do
