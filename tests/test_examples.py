@@ -1,0 +1,62 @@
+"""The examples in examples/ run (short versions) and print sane physics."""
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXAMPLES = os.path.join(ROOT, "examples")
+
+
+def _run(tmp_path, script, *args):
+    # this checkout's prism, as for the tests themselves (an example run alone imports the installed one)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, os.path.join(EXAMPLES, script), *args], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout
+
+
+def _number(text, pattern):
+    m = re.search(pattern, text)
+    assert m, f"{pattern!r} not in output:\n{text}"
+    return float(m.group(1))
+
+
+def test_rocks_in_a_box_conserve_energy_and_stay_in_the_box(tmp_path):
+    out = _run(tmp_path, "01_rocks_in_a_box.py", "--short", "--output", "box.h5")
+    assert (tmp_path / "box.h5").exists() and (tmp_path / "box.xdmf").exists()
+    released = _number(out, r"potential energy released ([-\d.e+]+) J")
+    assert released > 0.1                                     # the rocks fell
+    assert abs(_number(out, r"energy balance error ([-+\d.e]+) J")) < 1e-3 * released
+    assert 0.0 < _number(out, r"lowest rock centroid z = ([-\d.e+]+) m") < 0.3
+
+
+def test_rock_on_a_wire_net_moves_on_and_conserves_energy(tmp_path):
+    out = _run(tmp_path, "02_rock_on_wire_net.py", "--short")
+    assert _number(out, r"rock at x = ([-\d.e+]+) m") > 0.25   # started at x = 0.25 m, moving on
+    assert _number(out, r"largest sag of the net ([-\d.e+]+) mm") > 0.0
+    assert abs(_number(out, r"energy balance error ([-+\d.e]+) J")) < 1e-6
+
+
+def test_custom_gabion_impact_reports_a_balanced_impact(tmp_path):
+    out = _run(tmp_path, "03_custom_gabion_impact.py", "--short", "--speed", "6", "--mass", "20")
+    assert _number(out, r"kinetic energy ([-\d.e+]+) J") == pytest.approx(0.5 * 20 * 6 ** 2)
+    assert _number(out, r"penetration ([-\d.e+]+) mm") > 0.0
+    assert _number(out, r"front-face deformation [\d.]+ s after contact: ([-\d.e+]+) mm") > 0.0
+    assert abs(_number(out, r"\(([-\d.e+]+) of the boulder's\)")) < 0.01
+
+
+def test_energy_plot_reads_a_trajectory(tmp_path):
+    out = _run(tmp_path, "04_plot_energies.py", "--short", "--png", "energies.png")
+    assert (tmp_path / "energies.png").stat().st_size > 1000
+    assert _number(out, r"(\d+) frames") >= 2
+    assert _number(out, r"largest \|balance\| ([-\d.e+]+) J") < 1e-3
+
+
+def test_paraview_example_writes_xdmf_and_a_render(tmp_path):
+    out = _run(tmp_path, "05_paraview.py", "--short", "--png", "last.png")
+    assert ".xdmf" in out
+    assert (tmp_path / "last.png").stat().st_size > 1000
