@@ -10,11 +10,15 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLES = os.path.join(ROOT, "examples")
 
 
-def _run(tmp_path, script, *args):
-    # this checkout's prism, as for the tests themselves (an example run alone imports the installed one)
+def _python(tmp_path, *args):
+    # this checkout's prism, as for the tests themselves (a script run alone imports the installed one)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
-    out = subprocess.run([sys.executable, os.path.join(EXAMPLES, script), *args], cwd=tmp_path, env=env,
-                         capture_output=True, text=True, timeout=600)
+    return subprocess.run([sys.executable, *args], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
+
+
+def _run(tmp_path, script, *args):
+    out = _python(tmp_path, os.path.join(EXAMPLES, script), *args)
     assert out.returncode == 0, out.stderr[-2000:]
     return out.stdout
 
@@ -60,3 +64,14 @@ def test_paraview_example_writes_xdmf_and_a_render(tmp_path):
     out = _run(tmp_path, "05_paraview.py", "--short", "--png", "last.png")
     assert ".xdmf" in out
     assert (tmp_path / "last.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/user-guide.md"])
+def test_python_blocks_of_the_documentation_run(tmp_path, page):
+    """Every ```python block of the page, in order, as one script (later blocks use earlier names)."""
+    text = open(os.path.join(ROOT, page), encoding="utf-8").read()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks
+    (tmp_path / "page.py").write_text("\n".join(blocks), encoding="utf-8")
+    out = _python(tmp_path, "page.py")
+    assert out.returncode == 0, out.stderr[-2000:]
