@@ -14,6 +14,9 @@ rotated every round) to run the same workload and times it in the worker. Worklo
 - ``gabion-impact``: a window of the impact stage from a settled basket and fill (made once, saved
   to a temporary file, loaded by every worker), including the boulder's first contact.
 
+``--background-load N`` keeps N busy processes on the cores meanwhile (a machine that other work
+shares: the case where an OpenMP thread that spins or sleeps too long costs most).
+
 Variants: PRISM's own choice (no ``NUMBA_THREADING_LAYER``), ``workqueue``, and ``tbb`` for every
 oneTBB runtime found (``--tbb-lib DIR``: a directory holding ``libtbb.so.12``, e.g. Debian's
 package unpacked, or a ``pip install tbb`` wheel's ``lib``; this environment's ``lib`` is tried by
@@ -252,6 +255,8 @@ def main(argv=None) -> int:
                     help="also run a oneTBB before 2021.11 with two threads forced (piles and impact only)")
     ap.add_argument("--variant", action="append", default=[], type=_parse_variant, metavar="NAME:VAR=VALUE,...",
                     help="one more worker, with these environment variables (e.g. 'omp passive:OMP_WAIT_POLICY=PASSIVE')")
+    ap.add_argument("--background-load", type=int, default=0, metavar="N",
+                    help="N busy processes on the cores for the whole run (a machine other work shares)")
     ap.add_argument("--workloads", nargs="+", choices=WORKLOADS, default=list(WORKLOADS))
     ap.add_argument("--json", default=None, help="output file (default: results/threading_layers[_quick].json)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -259,8 +264,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.worker:
         return worker_main(a.mode)
-    if a.rounds < 1 or a.fill_rounds < 0:
-        ap.error("--rounds must be >= 1 and --fill-rounds >= 0")
+    if a.rounds < 1 or a.fill_rounds < 0 or a.background_load < 0:
+        ap.error("--rounds must be >= 1, --fill-rounds and --background-load >= 0")
     from _common import table, write
     mode = "quick" if a.quick else "full"
     procs = [_Proc(v, mode) for v in variants(a.tbb_lib, a.raw_old_tbb, a.variant)]
@@ -274,6 +279,7 @@ def main(argv=None) -> int:
         print("preparing the settled gabion (once) ...", file=sys.stderr, flush=True)
         procs[0].ask({"workload": "prepare-gabion", **files})
     runs = {w: {p.name: [] for p in procs} for w in a.workloads}
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(a.background_load)]
     try:
         for w in a.workloads:
             rounds = a.fill_rounds if w == "gabion-fill" else 1 if w == "region-cost" else a.rounds
@@ -288,6 +294,8 @@ def main(argv=None) -> int:
                     print(f"{w:20s} round {r}  {p.name:32s} {out['wall_s']:8.3f} s  {out['hash']}",
                           file=sys.stderr, flush=True)
     finally:
+        for h in hogs:
+            h.kill()
         for p in procs:
             p.close()
         tmp.cleanup()
@@ -310,7 +318,7 @@ def main(argv=None) -> int:
                        ("ratio_median", "time / PRISM's choice", ".2f"), ("ratio_min", "min", ".2f"),
                        ("ratio_max", "max", ".2f"), ("same_trajectory", "same trajectory", "s")]))
     out = write("threading_layers" + ("_quick" if a.quick else ""),
-                {"mode": mode, "rounds": a.rounds, "fill_rounds": a.fill_rounds,
+                {"mode": mode, "rounds": a.rounds, "fill_rounds": a.fill_rounds, "background_load": a.background_load,
                  "variants": [{"name": p.name, "runtime": p.runtime} for p in procs], "rows": rows, "runs": runs,
                  "command": "python benchmarks/threading_layers.py " + " ".join(argv or sys.argv[1:])}, a.json)
     if "region-cost" in runs:

@@ -24,6 +24,11 @@ explicitly wins. On a TBB layer with oneTBB before 2021.11 PRISM runs on one thr
 then cost < 1 µs and do not grow) and says so on stderr. PRISM's results never depend on the thread
 count: its parallel ranges are fixed by the scene, not by the threads (docs/performance.md).
 
+For OpenMP PRISM also sets libgomp's spin count (``GOMP_SPINCOUNT``, before libgomp loads, unless
+the user set it or ``OMP_WAIT_POLICY``): a short spin, which keeps a step's regions cheap on an idle
+machine without making every region wait for a spinning thread on a busy one
+(``OMP_SPIN_COUNT_DEFAULT``).
+
 OpenMP (GNU libgomp) is not fork-safe: a process that forks after running PRISM's parallel kernels
 must not run them in the child (use the ``spawn`` start method of :mod:`multiprocessing`, as Dask's
 worker processes do); Numba stops such a child with a message.
@@ -46,13 +51,16 @@ TBB_GROWING_REGION_COST_BEFORE = 12110
 #: environment variable: how many PRISM processes share this machine (the thread count is divided)
 PROCESSES_ENV = "PRISM_PROCESSES"
 
-#: OpenMP's wait policy when the user sets none: idle threads sleep at once instead of spinning
-#: (libgomp's default spins ~300,000 times per wait: on a machine whose cores other processes also
-#: use, every region then waits for a spinning thread's time slice; see docs/performance.md)
-OMP_WAIT_POLICY_DEFAULT = "PASSIVE"
+#: OpenMP's wait when the user sets none: an idle thread spins this many times, then sleeps
+#: (libgomp's GOMP_SPINCOUNT; its default, 300,000, keeps a thread spinning for milliseconds: on
+#: cores that other processes also use, every region then waits for a spinning thread's time
+#: slice, up to 30x slower steps; sleeping at once (OMP_WAIT_POLICY=PASSIVE) makes every region
+#: wake a sleeping core, ~50 us on a VM, 2x slower steps on an idle machine. 1,000 spins bridge the
+#: gaps between the regions of a step and no more: docs/performance.md, "Threading layers")
+OMP_SPIN_COUNT_DEFAULT = 1000
 
 _LAYER_ENV = "NUMBA_THREADING_LAYER"
-_OMP_WAIT_MARK = "PRISM_SET_OMP_WAIT_POLICY"       # marks PRISM's own setting for its child processes
+_OMP_WAIT_MARK = "PRISM_SET_GOMP_SPINCOUNT"       # marks PRISM's own setting for its child processes
 _THREADS_ENV = "NUMBA_NUM_THREADS"
 #: what choose_threading_layer decided: (requested layer or None, reason)
 _choice = {"requested": None, "reason": "not chosen yet", "by": None, "omp_wait": None}
@@ -85,24 +93,24 @@ def _libgomp_loaded() -> bool:
 
 
 def _set_omp_wait_policy() -> str:
-    """OpenMP's wait policy, set before libgomp loads (it reads its environment once, when it is
+    """OpenMP's wait, set before libgomp loads (it reads its environment once, when it is
     loaded); returns what applies, for the report."""
-    ours = f"OMP_WAIT_POLICY={OMP_WAIT_POLICY_DEFAULT} (PRISM's default)"
-    if os.environ.get(_OMP_WAIT_MARK) and os.environ.get("OMP_WAIT_POLICY") == os.environ[_OMP_WAIT_MARK]:
+    ours = f"GOMP_SPINCOUNT={OMP_SPIN_COUNT_DEFAULT} (PRISM's default)"
+    if os.environ.get(_OMP_WAIT_MARK) and os.environ.get("GOMP_SPINCOUNT") == os.environ[_OMP_WAIT_MARK]:
         return ours                                  # inherited from a PRISM parent process
     for name in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT"):
         if os.environ.get(name):
             return f"{name}={os.environ[name]} set in the environment"
     if _libgomp_loaded():
         return "libgomp's default (it was loaded before PRISM)"
-    os.environ["OMP_WAIT_POLICY"] = os.environ[_OMP_WAIT_MARK] = OMP_WAIT_POLICY_DEFAULT
+    os.environ["GOMP_SPINCOUNT"] = os.environ[_OMP_WAIT_MARK] = str(OMP_SPIN_COUNT_DEFAULT)
     return ours
 
 
 def choose_threading_layer() -> dict:
     """Choose Numba's threading layer for this process (before any parallel kernel runs): the
     user's explicit choice if there is one, else OpenMP if it loads, else workqueue; for OpenMP also
-    its wait policy (``OMP_WAIT_POLICY_DEFAULT`` unless the user set one). Returns
+    its spin count (``OMP_SPIN_COUNT_DEFAULT`` unless the user set a wait policy or spin count). Returns
     ``{"requested", "reason", "by", "omp_wait"}`` ("by": "user", "prism" or "already running")."""
     explicit = os.environ.get(_LAYER_ENV)
     if (explicit or "omp") == "omp" and not _layer_started():

@@ -39,7 +39,7 @@ needs_old_tbb = pytest.mark.skipif(OLD_TBB_LIB is None, reason="no oneTBB before
 def _child(code: str, tbb_lib: str | None = None, **env) -> subprocess.CompletedProcess:
     e = {k: v for k, v in os.environ.items()
          if k not in ("NUMBA_THREADING_LAYER", "NUMBA_NUM_THREADS", "PRISM_PROCESSES", "PYTEST_XDIST_WORKER_COUNT",
-                      "OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "PRISM_SET_OMP_WAIT_POLICY")}
+                      "OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "PRISM_SET_GOMP_SPINCOUNT")}
     e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
     if tbb_lib:
         e["LD_LIBRARY_PATH"] = tbb_lib + os.pathsep + e.get("LD_LIBRARY_PATH", "")
@@ -224,19 +224,22 @@ def test_every_threading_layer_gives_the_same_trajectory():
         assert o == outs[0], layer
 
 
-def test_openmp_waits_passively_unless_the_user_sets_a_wait_policy():
-    """libgomp's spinning wait makes every parallel region wait for a spinning thread's time slice
-    when other processes share the cores: PRISM sets OMP_WAIT_POLICY=PASSIVE before libgomp loads,
-    unless the user set OMP_WAIT_POLICY or GOMP_SPINCOUNT."""
-    code = _RUN_PARALLEL + "import os; print(json.dumps({'env': os.environ.get('OMP_WAIT_POLICY')}))\n"
+def test_openmp_spins_briefly_unless_the_user_sets_a_wait_policy():
+    """libgomp's default wait spins for milliseconds, and every region then waits for a spinning
+    thread's time slice when other processes share the cores: PRISM sets a short spin
+    (GOMP_SPINCOUNT) before libgomp loads, unless the user set OMP_WAIT_POLICY or GOMP_SPINCOUNT;
+    a child process of a PRISM process reports it as PRISM's, not the user's."""
+    from prism.runtime import OMP_SPIN_COUNT_DEFAULT
+    code = _RUN_PARALLEL + "import os; print(json.dumps({'env': os.environ.get('GOMP_SPINCOUNT')}))\n"
     r = _child(code)
     lines = [json.loads(x) for x in r.stdout.strip().splitlines()[-2:]]
     if lines[0]["layer"] != "omp":
         pytest.skip("Numba's OpenMP layer does not load here")
-    assert lines[1]["env"] == "PASSIVE" and "PRISM's default" in lines[0]["omp_wait_policy"]
-    r = _child(code, GOMP_SPINCOUNT="1000")
-    lines = [json.loads(x) for x in r.stdout.strip().splitlines()[-2:]]
-    assert lines[1]["env"] is None and lines[0]["omp_wait_policy"] == "GOMP_SPINCOUNT=1000 set in the environment"
+    assert lines[1]["env"] == str(OMP_SPIN_COUNT_DEFAULT) and "PRISM's default" in lines[0]["omp_wait_policy"]
+    for var, value in (("GOMP_SPINCOUNT", "50"), ("OMP_WAIT_POLICY", "PASSIVE")):
+        lines = [json.loads(x) for x in _child(code, **{var: value}).stdout.strip().splitlines()[-2:]]
+        assert lines[0]["omp_wait_policy"] == f"{var}={value} set in the environment"
+        assert lines[1]["env"] == (value if var == "GOMP_SPINCOUNT" else None)
     inherited = _child("import os, prism, subprocess, sys; sys.exit(subprocess.run([sys.executable, '-c', "
                        "'import prism.runtime as r; print(r._choice[\"omp_wait\"])']).returncode)")
     assert "PRISM's default" in inherited.stdout
