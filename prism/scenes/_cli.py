@@ -152,7 +152,7 @@ def kernels_cached():
 
 def announce_compile(quiet: bool) -> None:
     """On stderr, before a scene starts: the first run of this source compiles the kernels, which
-    takes minutes (260 s for the collision scene on a 2-core 2.00 GHz machine, measured)."""
+    takes minutes (the collision scene: `python benchmarks/compile_time.py`, docs/performance.md)."""
     if not quiet and kernels_cached() is False:
-        print("PRISM: first run of this source: compiling the Numba kernels (about 4 minutes on a 2-core "
-              "2 GHz machine); they are cached in __pycache__ for later runs ...", file=sys.stderr, flush=True)
+        print("PRISM: first run of this source: compiling the Numba kernels (a few minutes on a 2-core "
+              "machine); they are cached in __pycache__ for later runs ...", file=sys.stderr, flush=True)
