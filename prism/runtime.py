@@ -7,9 +7,9 @@ Numba's OpenMP layer loads, otherwise the workqueue layer (always built into Num
 ``benchmarks/threading_layers.py`` (docs/performance.md): a PRISM step opens several short parallel
 regions (the node loops, the contact kernel and its prologue, the bonds, the reductions), and
 Numba's TBB layer builds a new ``tbb::task_arena`` for every region; with oneTBB before 2021.11 the
-cost of that grows with every region opened before (measured with Debian 12's oneTBB 2021.8:
-18 µs per region at the start, 320 µs after 35,000 regions, so the gabion fill slows to a crawl),
-and the workqueue layer wakes its threads through a condition variable (~tens of µs per region).
+cost of that grows with every region opened before (Debian 12's oneTBB 2021.8: 44 µs per region
+over the first 5,000 regions, 479 µs over the eighth 5,000, so the gabion fill slows to a crawl),
+and the workqueue layer wakes its threads through a condition variable (~85 µs per region).
 
 A user's explicit choice wins: ``NUMBA_THREADING_LAYER`` set in the environment, or
 ``numba.config.THREADING_LAYER`` set before importing ``prism``; so does a layer already started
@@ -17,8 +17,8 @@ before ``prism`` was imported. PRISM says which layer runs and why (:func:`runti
 ``python -m prism info``, every scene's and benchmark's JSON).
 
 **Thread count** (:func:`configure_threads`, run by every :class:`prism.simulation.Simulation`).
-The cores this process may use (its CPU affinity and cgroup quota; Numba's own default counts every
-core of the machine) divided by the number of PRISM processes sharing the machine
+The cores this process may use (its CPU affinity and cgroup v2 quota: a container's quota, which
+Numba's own default does not see) divided by the number of PRISM processes sharing the machine
 (``PRISM_PROCESSES``, or pytest-xdist's worker count), at least one; ``NUMBA_NUM_THREADS`` set
 explicitly wins. On a TBB layer with oneTBB before 2021.11 PRISM runs on one thread (its regions
 then cost < 1 µs and do not grow) and says so on stderr. PRISM's results never depend on the thread
@@ -42,8 +42,9 @@ import sys
 
 import numba
 
-__all__ = ["choose_threading_layer", "configure_threads", "ensure_threads_configured", "runtime_info", "summary", "available_cores",
-           "tbb_runtime", "TBB_GROWING_REGION_COST_BEFORE", "PROCESSES_ENV"]
+__all__ = ["choose_threading_layer", "configure_threads", "ensure_threads_configured", "runtime_info", "summary",
+           "available_cores", "tbb_runtime", "TBB_GROWING_REGION_COST_BEFORE", "PROCESSES_ENV",
+           "OMP_SPIN_COUNT_DEFAULT"]
 
 #: oneTBB's runtime interface version from which Numba's per-region task arenas no longer grow in
 #: cost (oneTBB 2021.11; measured on 2021.8, 2021.9, 2021.10: growing; 2021.11 … 2023.2: flat)
@@ -127,8 +128,8 @@ def choose_threading_layer() -> dict:
     elif _layer_loads("omp"):
         numba.config.THREADING_LAYER = "omp"
         _choice.update(requested="omp", by="prism",
-                       reason="PRISM's choice: OpenMP loads here (its parallel regions are the cheapest "
-                              "to open; see docs/performance.md)")
+                       reason="PRISM's choice: OpenMP loads here (with a short spin its regions open in "
+                              "about 1 us and it does not stall on a busy machine; docs/performance.md)")
     else:
         numba.config.THREADING_LAYER = "workqueue"
         _choice.update(requested="workqueue", by="prism",
