@@ -2,8 +2,8 @@
 
     python benchmarks/machine_probe.py [--seconds T] [--json FILE]
 
-On a shared virtual machine the same run can be up to 2x slower at one time than at another (the
-EPYC VM of issue 7: see the README, Contacts, "Two speeds of the same run"). The probe times three
+On a shared virtual machine the same run can be up to 2x slower at one time than at another
+(docs/performance.md, "The machine"). The probe times three
 small kernels that do not depend on PRISM, each a few tens of milliseconds:
 
 - ``compute_2t_ms`` / ``compute_1t_ms``: a square-root loop over a private 32 kB array per thread,

@@ -16,7 +16,7 @@ candidate pass (from 20,000 candidates) the shares are of both threads' samples,
 thread's spin-wait in the OpenMP runtime between parallel regions shows as unattributed code.
 ``--annotate NAME`` counts the samples per instruction of one function (``objdump``): a cache miss
 shows on the instruction after its load, an out-of-line call's argument traffic as ``push``
-instructions (that is how the fifteenth session found both). Needs ``perf`` and ``nm`` (binutils) and
+instructions. Needs ``perf`` and ``nm`` (binutils) and
 ``kernel.perf_event_paranoid`` ≤ 2. Prints a table and writes JSON.
 """
 from __future__ import annotations

@@ -5,8 +5,7 @@ stale-bound budget (``prism.contact.engine.STALE_BUDGET_PER_CANDIDATE``).
 
 For each size, rigid and deformable: the settling benchmark's pile of cubes
 (``contact_speed.settling_scene``) runs the benchmark's warm-up and 500 steps more with stale
-refreshes switched off (``stale_budget = inf``: the margin alone refreshes, as before the
-stale-bound rule); the contact engine of that state (skip bounds grown over the fall) is kept, and
+refreshes switched off (``stale_budget = inf``: the margin alone refreshes); the contact engine of that state (skip bounds grown over the fall) is kept, and
 the state is refreshed five times
 (the best time is the refresh's cost). The force evaluation (``Simulation.update_forces``, contacts
 and the rigid bodies' reduction) is then timed alternately with the kept engine and the refreshed

@@ -1,4 +1,4 @@
-"""Speed-against-error report (issue 6): time-step sweeps of the torque, collision and quick gabion
+"""Speed-against-error report: time-step sweeps of the torque, collision and quick gabion
 scenes (deformable and rigid), and the cost of n cubes from 1 to 4096.
 
     python -m benchmarks [--quick] [--only torque,collision,gabion,scaling] [--sizes 1,8,64]
@@ -10,8 +10,8 @@ quick run never overwrites the full results):
 
 * ``report.json`` — every figure, the machine, the code's commit, the load average at the start and
   end of each section;
-* ``report.md`` — the tables, with the paper's figures beside ours (for the README's performance
-  section);
+* ``report.md`` — the tables, with the paper's figures beside ours (for docs/performance.md and
+  the README);
 * ``error_vs_wall.png`` (error against wall time, log–log, one curve per scene and model) and
   ``cost_vs_n.png`` — only when matplotlib is importable (``pip install -e ".[plot]"``); the report
   says when they were skipped.
@@ -71,7 +71,7 @@ from prism.scenes._cli import _clean  # noqa: E402  (NumPy scalars and arrays to
 
 SECTIONS = ("torque", "collision", "gabion", "scaling")
 
-#: the paper's figures quoted in issue 6 (Knowles, Ma & Evans; Yade)
+#: the paper's figures (Knowles, Ma & Evans; Yade)
 PAPER = {"steps_per_s_one_cube": 16350, "steps_per_s_one_cube_cpu": "3.77 GHz Xeon (Yade)",
          "torque_relative_error": 5e-5, "torque_dt": 1e-9,
          "angular_momentum_residual": 0.00086, "angular_momentum_residual_dt": 1e-10}
@@ -339,8 +339,7 @@ def section_findings(name: str, sec: dict) -> list[str]:
                                             else "."))
             seq = " → ".join(f"{100 * x:.2f} %" for x in b)
             out.append(f"{model} boulder: the energy balance error is {seq} of the boulder's kinetic energy over the "
-                       "same dts" + (" — it depends on the time step (the README's gabion section calls it "
-                                     "not a time-step error)" if b[-1] < 0.8 * b[0] else "") + ".")
+                       "same dts" + (" — it depends on the time step" if b[-1] < 0.8 * b[0] else "") + ".")
         d, r = models.get("deformable", {}).get("rows", []), models.get("rigid", {}).get("rows", [])
         if d and r and d[0].get("contact_time_s") and r[0].get("contact_time_s") \
                 and d[0]["contact_time_s"] < 0.25 * r[0]["contact_time_s"]:

@@ -753,7 +753,7 @@ def test_property_segment_triangle_optimal(pts):
 @PROP
 @given(st.one_of(points(6, coord), points(6, grid)))
 @example([(0.0, 1.0, 0.0)] * 3 + [(0.0, 2.0 ** -24, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)])
-@example([(0.0, 0.0, 1.0), (0.0, 0.0, 5e-05), (1.0, 2.0, 0.0)] + [(0.0, 0.0, 0.0)] * 3)  # found by CI, 2026-12-18
+@example([(0.0, 0.0, 1.0), (0.0, 0.0, 5e-05), (1.0, 2.0, 0.0)] + [(0.0, 0.0, 0.0)] * 3)  # a near tie once missed
 @example([(0.0, 0.0, 0.0)] * 3 + [(0.0, 0.0, 1.0), (0.0, 0.0, 5e-05), (1.0, 2.0, 0.0)])
 def test_property_triangle_triangle_optimal(pts):
     a, b, c, d, e, f = (F(x) for x in pts)

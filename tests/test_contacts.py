@@ -465,8 +465,7 @@ def test_collision_converges_with_dt():
     1.06e6) over the 1.7 ms to separation, ~1,700 rad, and the leapfrog's phase error of (ω dt)²/24 per
     radian adds up over the collision to 11, 0.7 and 0.2 rad at 0.4, 0.1 and 0.05 µs: until it is a
     small fraction of a radian, the phase in which the vibrating vertices meet the other cube, and
-    so the contacts they make, changes with every dt. (An earlier form of this test, over
-    1.6–0.05 µs, was a strict xfail for this reason.)"""
+    so the contacts they make, changes with every dt: the ladder of dts starts below that.)"""
     res = [run_collision(dt=dt) for dt in (25e-9, 12.5e-9, 6.25e-9, 3.125e-9)]
     assert all(r["separated"] for r in res)
     assert all(r["sum_u_error_relative"] < 1e-12 for r in res)
@@ -655,7 +654,7 @@ def test_stale_skip_bounds_set_off_refreshes_that_change_only_the_cost(rigid):
     refresh, so after the fall it evaluates ~5 times the rows it would just after a refresh. With
     the stale-bound budget (ContactEngine.stale_budget) the time loop refreshes when the excess
     rows reach it: the rows evaluated per step at the end fall to under half of those of the run
-    that refreshes only for the margin (measured 2026-12-17: 113 against 532 rigid after 2 stale
+    that refreshes only for the margin (measured: 113 against 532 rigid after 2 stale
     refreshes, 119 against 538 deformable after 19), the excess never stays above the budget, and
     the trajectory is that run's (measured: equal to the bit; required to 1e-12 m and 1e-12 m/s,
     since a refresh may reorder the body pairs and so the force sums)."""
@@ -734,8 +733,7 @@ def test_vertex_edge_rows_find_their_edge_edge_rows(scene):
     at each refresh (ContactEngine.ee_ptr, ee_pos): checked against a search of every row of the
     block, connection by connection, side A's edge first, and -1 exactly where the block has no
     such row or the connection is flat. (That the decisions are those of evaluating the pair
-    again: the trajectories are bit-identical to the code before the table, README "Where a rigid
-    step goes"; the handover tests above and the pruned/unpruned comparison exercise them.)"""
+    again: the handover tests above and the pruned/unpruned comparison exercise them.)"""
     from prism.contact.narrowphase import EE, EV, VE
 
     if scene == "thrown rocks":

@@ -1,4 +1,4 @@
-"""Stability suite of hard cases (issue 6): time-step limits, 50 m/s impacts, near-degenerate
+"""Stability suite of hard cases: time-step limits, 50 m/s impacts, near-degenerate
 polyhedra, stiffness and mass contrasts, a resting stack, a fast spin.
 
 Every test asserts physics (bounded energy, conserved momentum, no tunnelling, normalised
@@ -393,9 +393,7 @@ def test_mass_ratio_1e4_collision_is_stable_at_auto_dt(rigid):
     """A 2 g cube (density 0.25 kg/m³) at 5 m/s, turned 0.3 rad and spinning, hits a 20 kg cube of
     the same size (mass ratio 1e4), dt auto: it bounces back, linear and angular momentum to 1e-12
     relative (measured 1.0e-15 / 1.2e-13 rigid, 2.4e-14 / 3.1e-14 deformable), energy balance within
-    1 % of the kinetic energy (measured 2026-12-17: rigid 0.052 %, deformable 0.084 %; the
-    deformable pair gained 13.5 % — an xfail — until the edge–edge contacts were clipped to each
-    other's wedges, rigid 0.58 %)."""
+    1 % of the kinetic energy (measured: rigid 0.052 %, deformable 0.084 %)."""
     sb = SceneBuilder()
     heavy = sb.add_material(Material("heavy", young=1e9, density=2500.0))
     light = sb.add_material(Material("light", young=1e9, density=0.25))
@@ -547,8 +545,7 @@ def test_stack_of_cubes_comes_to_rest_at_its_p_delta_lean(rigid, n, seconds):
 
 
 ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1) gains energy: balance "
-                      "+2.2 J after 1 s at dt auto (measured 2026-12-17; +109 J before the edge–edge "
-                      "contacts were clipped to each other's wedges). 156 steps change it by more than "
+                      "+2.2 J after 1 s at dt auto (measured). 156 steps change it by more than "
                       "0.05 J (summing to +2.1 J, both signs, often as +/− pairs in consecutive steps): "
                       "frictionless, the cubes slide, and where a "
                       "crossing of two rim edges reaches a corner vertex the edge–edge contact hands "

@@ -31,11 +31,10 @@ __all__ = ["ContactEngine", "STALE_BUDGET_PER_CANDIDATE", "PARALLEL_CHUNKS", "PA
 #: geometry of 13,400 of their 100,000 candidates per step, against 3,500 just after a refresh). The
 #: kernel sums, over the steps since the last refresh, the rows it evaluated beyond the count of the
 #: first step after it; when that reaches this many times the number of candidates, the time loop
-#: refreshes (rent or buy: a refresh is bought once the excess has cost about as much as one). What a
-#: refresh costs in rows evaluated, per candidate (``python benchmarks/refresh_cost.py``, settled piles
-#: of 16, 64 and 512 cubes, two runs on 2026-12-17): 17–18, 15–22, 13–34 rigid and 16–17, 19–21, 8–10
-#: deformable (a refresh 396–640 ns per candidate, a row 17–52 ns; noisy). The decision depends on
-#: the state only, not on timings: a run is reproducible.
+#: refreshes (rent or buy: a refresh is bought once the excess has cost about as much as one). A
+#: refresh costs the time of 8–34 evaluated rows per candidate in settled piles of 16 to 512 cubes
+#: (``python benchmarks/refresh_cost.py``). The decision depends on the state only, not on timings:
+#: a run is reproducible.
 STALE_BUDGET_PER_CANDIDATE = 16.0
 
 #: the contact kernel runs its block loop (geometry, history, forces) in ``ContactEngine.chunks``
@@ -43,19 +42,16 @@ STALE_BUDGET_PER_CANDIDATE = 16.0
 #: ``PARALLEL_MIN_CANDIDATES`` candidates on (below it, serially: the parallel region's start and
 #: the buffers' sums cost more than they save on small scenes). The result depends on the number of
 #: chunks (the order of the chunks' sums), not on the number of threads: a fixed default, not one
-#: chunk per thread, so a scene gives the same result on every machine. In-process A/Bs on the
-#: 2-vCPU machine (``benchmarks/ab_trees.py . . --chunks 1 2``, settled 512 cubes): 1.34× rigid and
-#: 1.25× deformable (medians), but in one phase of the shared machine 0.97× (README, "Parallel
-#: chunks"). ``chunks = 1`` turns it off, also for the refresh (``REFRESH_PARALLEL_MIN_CANDIDATES``).
+#: chunk per thread, so a scene gives the same result on every machine. Two chunks against one:
+#: ``benchmarks/ab_trees.py . . --chunks 1 2`` (settled 512 cubes). ``chunks = 1`` turns it off, also
+#: for the refresh (``REFRESH_PARALLEL_MIN_CANDIDATES``).
 PARALLEL_CHUNKS = 2
 PARALLEL_MIN_CANDIDATES = 20_000
 #: a refresh runs its candidate search and region slacks in ``ContactEngine.chunks`` ranges on the
 #: threads from this many candidates (at the last refresh) on: the same candidates in the same
 #: order, gaps and skip distances as serially, so unlike the kernel's chunks it changes no result
-#: and pays from far fewer candidates. Serial against ranges, alternating in one process (twenty-first
-#: session, AMD EPYC 2 vCPUs; scratch script, 5 refreshes per round, 28 rounds): settled piles of 8,
-#: 16, 27 and 64 cubes (992, 2,270, 4,292 and 11,260 candidates) 0.70–0.86× the serial time, the
-#: full gabion impact (3,820 candidates, 492 body pairs) 0.69× (7.96 → 5.40 ms per refresh).
+#: and pays from far fewer candidates: from about 1,000 candidates (a settled pile of 8 cubes) the
+#: ranges take 0.7–0.86× the serial time on two threads, the gabion impact's refresh 0.69×.
 REFRESH_PARALLEL_MIN_CANDIDATES = 1_000
 
 _NJ = dict(cache=True, error_model="numpy")
