@@ -8,7 +8,6 @@ Python only sets up, writes frames between chunks and reports; the steps run ins
 """
 from __future__ import annotations
 
-import sys
 import time as _time
 
 import numpy as np
@@ -24,6 +23,7 @@ from .integrate.leapfrog import (PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, QUANT
 from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, rigid_contact_compliance,
                                  speed_limited_dt)
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
+from .progress import Progress
 from .runtime import ensure_threads_configured
 from .state import State
 
@@ -632,7 +632,7 @@ class Simulation:
             f"was written past it.", step, node, QUANTITY_NAMES[qty])
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
-            writer=None, frame_every: int | None = None, progress: bool = False, callback=None,
+            writer=None, frame_every: int | None = None, progress=False, callback=None,
             final_frame: bool = True) -> int:
         """Advance by ``duration`` seconds (rounded to whole steps) or ``n_steps`` steps.
 
@@ -642,7 +642,9 @@ class Simulation:
         interval is saved; a caller that runs in many short calls passes ``final_frame=False`` and
         saves the end with a last ``run(n_steps=0, writer=w)``). ``frame_every``, if given, must be
         the writer's (the file records one cadence). ``callback(sim)`` is called between chunks.
-        ``progress`` prints time, steps/s and the energy balance to stderr about every 2 s.
+        ``progress``: True for this run's own display on stderr (:class:`prism.progress.Progress`:
+        percent, steps/s, ETA, energy balance; in place on a terminal, a line every 10 s in a log), or
+        a :class:`~prism.progress.Progress` that a caller running many pieces shares and closes.
         Raises :class:`SimulationUnstable` on a blow-up, after restoring the last good state.
         """
         total, frame_every = self._run_plan(duration, n_steps, chunk, writer, frame_every, callback)
@@ -655,7 +657,9 @@ class Simulation:
             writer.write_frame(s, self.energies())
         done = 0
         t_wall0 = _time.perf_counter()
-        t_report = t_wall0
+        # progress: the caller's display (a scene's, over many calls), or this run's own
+        own = progress is True or (progress and not isinstance(progress, Progress))
+        display = Progress(t_end=s.time + total * self.dt) if own else (progress or None)
         while done < total:
             k = min(chunk, total - done)
             if writer is not None:
@@ -688,17 +692,12 @@ class Simulation:
                 writer.write_frame(s, self.energies())
             if callback is not None:
                 callback(self)
-            now = _time.perf_counter()
-            if progress and (now - t_report > 2.0 or done == total):
-                rate = done / max(now - t_wall0, 1e-12)
-                eta = (total - done) / max(rate, 1e-12)
-                e = self.energies()
-                print(f"  t = {s.time:.6g} s  step {s.step}  {100.0 * done / total:5.1f} %  "
-                      f"{rate:,.0f} steps/s  ETA {eta:.1f} s  energy balance {e['balance']:.3e} J",
-                      file=sys.stderr, flush=True)
-                t_report = now
+            if display is not None:
+                display.update(self)
         if writer is not None and final_frame and writer.last_step != self.state.step:
             writer.write_frame(self.state, self.energies())
+        if own:
+            display.close(self)
         self.wall_time += _time.perf_counter() - t_wall0
         self.steps_run += done
         return done

@@ -5,12 +5,13 @@ import argparse
 import json
 import re
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["SceneParser", "scene_parser", "parse_dt", "number", "whole", "output_file", "input_file", "emit",
-           "run_errors", "fail", "kernels_cached", "announce_compile"]
+           "run_errors", "fail", "kernels_cached", "announce_compile", "CompileNotice"]
 
 #: what a scene's main reports as one ``error:`` line and exit status 2 (anything else, a TypeError
 #: say, is a bug and keeps its traceback): bad values found while building or running, refused time
@@ -150,9 +151,26 @@ def kernels_cached():
         return None
 
 
-def announce_compile(quiet: bool) -> None:
+class CompileNotice:
+    """What :func:`announce_compile` printed; :meth:`done` says, once, how long compiling took."""
+
+    def __init__(self, started: float | None):
+        self.started = started
+
+    def done(self) -> None:
+        if self.started is not None:
+            print(f"PRISM: kernels compiled and cached in {time.perf_counter() - self.started:.0f} s",
+                  file=sys.stderr, flush=True)
+            self.started = None
+
+
+def announce_compile(quiet: bool) -> CompileNotice:
     """On stderr, before a scene starts: the first run of this source compiles the kernels, which
-    takes minutes (the collision scene: `python benchmarks/compile_time.py`, docs/performance.md)."""
+    takes minutes (the collision scene: `python benchmarks/compile_time.py`, docs/performance.md).
+    Returns a :class:`CompileNotice` whose ``done()`` (pass it as a Progress's ``on_start``) reports
+    the compile's duration."""
     if not quiet and kernels_cached() is False:
         print("PRISM: first run of this source: compiling the Numba kernels (a few minutes on a 2-core "
               "machine); they are cached in __pycache__ for later runs ...", file=sys.stderr, flush=True)
+        return CompileNotice(time.perf_counter())
+    return CompileNotice(None)

@@ -28,6 +28,7 @@ import numpy as np
 from ..geometry import build_particle, cube_points
 from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
+from ..progress import Progress
 from ..scene import SceneBuilder
 from ..simulation import Simulation
 from ._cli import announce_compile, emit, fail, number, run_errors, scene_parser
@@ -64,9 +65,12 @@ def _rigid_kinetic(sim, nodes):
 
 def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progress=False,
                   max_time=0.05, sample_time=2e-5, **scene):
-    """Run the collision test; returns a dict of results (SI units)."""
+    """Run the collision test; returns a dict of results (SI units). ``progress``: True, or a
+    :class:`prism.progress.Progress` (one display for the whole scene, to ``max_time``)."""
     model, state, info = build_collision_scene(**scene)
     sim = Simulation(model, state, dt=dt, force_dt=force_dt)
+    if progress is True:
+        progress = Progress(t_end=max_time, label="collision")
     a = model.particle_node_indices(0)
     b = model.particle_node_indices(1)
     P0 = sim.linear_momentum()
@@ -104,6 +108,8 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
                     break
         if writer is not None:
             sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
+        if progress:
+            progress.close(sim)
     finally:
         if writer is not None:
             writer.close()
@@ -154,10 +160,12 @@ def main(argv=None) -> int:
                     help="stop after this time at the latest [s]")
     ap.add_argument("--rigid", action="store_true", help="rigid PRISM cubes")
     a = ap.parse_args(argv)
-    announce_compile(a.quiet)
+    notice = announce_compile(a.quiet)
+    show = not a.quiet and not a.json
     try:
         r = run_collision(dt=a.dt, force_dt=a.force_dt, output=a.output, frame_every=a.frame_every,
-                          progress=not a.quiet and not a.json, max_time=a.max_time, speed=a.speed,
+                          progress=Progress(t_end=a.max_time, label="collision", on_start=notice.done) if show
+                          else False, max_time=a.max_time, speed=a.speed,
                           offset=a.offset, gap=a.gap, young=a.young, radius=a.radius,
                           vertex_mass_fraction=a.vertex_mass_fraction, rigid=a.rigid)
     except run_errors as exc:

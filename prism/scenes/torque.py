@@ -27,6 +27,7 @@ import numpy as np
 from ..geometry import build_particle, cube_points
 from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
+from ..progress import Progress
 from ..scene import SceneBuilder
 from ..simulation import Simulation
 from ._cli import announce_compile, emit, fail, number, run_errors, scene_parser
@@ -76,7 +77,8 @@ def _omega_of(sim, node):
 
 def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_every=100, progress=False,
                sample_steps=3000, **scene):
-    """Run the torque test and return a dict of results (SI units)."""
+    """Run the torque test and return a dict of results (SI units). ``progress``: True, or a
+    :class:`prism.progress.Progress` (one display for the whole run, to ``duration``)."""
     model, state, info = build_torque_scene(**scene)
     if scene.get("rigid") and dt == "auto":
         dt = scene.get("load_time", 1e-4) / 100   # nothing stiff in a lone rigid body: 100 steps per couple
@@ -91,6 +93,8 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
     if n_total < 1:
         raise ValueError(f"torque: duration = {duration:g} s is less than one time step (dt = {sim.dt:g} s)")
     n_sample = min(sample_steps, max(n_total // 2, 1))
+    if progress is True:
+        progress = Progress(t_end=duration, label="torque")
     t0 = time.perf_counter()
     try:
         sim.run(n_steps=n_total - n_sample, writer=writer, frame_every=frame_every, progress=progress,
@@ -99,10 +103,12 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
         # the last n_sample steps one at a time, sampling the centroid node's ω_z
         samples = np.empty(n_sample)
         for k in range(n_sample):
-            sim.run(n_steps=1, writer=writer, frame_every=frame_every, final_frame=False)
+            sim.run(n_steps=1, writer=writer, frame_every=frame_every, progress=progress, final_frame=False)
             samples[k] = _omega_of(sim, c)[2]
         if writer is not None:
             sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
+        if progress:
+            progress.close(sim)
     finally:
         if writer is not None:
             writer.close()
@@ -163,10 +169,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rigid", action="store_true",
                     help="one rigid PRISM cube (dt auto: load time / 100)")
     a = ap.parse_args(argv)
-    announce_compile(a.quiet)
+    notice = announce_compile(a.quiet)
     try:
         r = run_torque(dt=a.dt, duration=a.duration, force_dt=a.force_dt, output=a.output,
-                       frame_every=a.frame_every, progress=not a.quiet and not a.json,
+                       frame_every=a.frame_every,
+                       progress=Progress(t_end=a.duration, label="torque", on_start=notice.done)
+                       if not a.quiet and not a.json else False,
                        mass=a.mass, side=a.side, young=a.young, radius=a.radius, force=a.force,
                        load_time=a.load_time, follow=a.follow, vertex_mass_fraction=a.vertex_mass_fraction,
                        bond_stiffness="mass_scaled" if a.mass_scaled_bonds else "material", rigid=a.rigid)
