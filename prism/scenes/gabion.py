@@ -58,6 +58,7 @@ from ..geometry.rotation import quat_conj, quat_mul, quat_to_matrix
 from ..geometry.wire_mesh import gabion_basket
 from ..integrate.leapfrog import kinetic_energies
 from ..model import GABION_WIRE, Material, WireMaterial
+from ..progress import LOG_EVERY
 from ..scene import SceneBuilder
 from ..simulation import Simulation, TimeStepTooLarge
 from ._cli import (announce_compile, emit, fail, input_file, number, output_file, run_errors, scene_parser,
@@ -682,10 +683,11 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
     _progress(f"gabion impact: {model.n_nodes} nodes, {model.n_bonds} bonds, dt = {sim.dt:.3g} s "
               f"(critical estimate {sim.critical.dt_crit:.3g} s), {s.impact_time} s after contact", progress)
     t_imp = t_report = time.perf_counter()
+    report_every = 2.0 if sys.stderr.isatty() else LOG_EVERY    # a line every 10 s in a log
     try:
         while True:
             sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, final_frame=False)
-            if progress and time.perf_counter() - t_report > 2.0:
+            if progress and time.perf_counter() - t_report > report_every:
                 t_report = time.perf_counter()
                 _progress(f"  t = {sim.state.time:.5f} s  step {sim.state.step}  "
                           f"{sim.state.step / (t_report - t_imp):,.0f} steps/s  deformation "
