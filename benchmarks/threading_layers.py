@@ -164,19 +164,6 @@ def worker_main(mode: str) -> int:
 
 
 # ----------------------------------------------------------------------------- driver side
-def _tbb_version(lib_dir: str) -> str | None:
-    import ctypes
-    path = Path(lib_dir) / "libtbb.so.12"
-    if not path.is_file():
-        return None
-    try:
-        lib = ctypes.CDLL(str(path))
-        lib.TBB_runtime_version.restype = ctypes.c_char_p
-        return lib.TBB_runtime_version().decode()
-    except (OSError, AttributeError):
-        return None
-
-
 def _parse_variant(text: str) -> dict:
     """``"NAME:VAR=VALUE,VAR=VALUE"`` → a variant with that environment."""
     name, _, assignments = text.partition(":")
@@ -198,15 +185,16 @@ def variants(tbb_libs, raw_old_tbb: bool, extra=()) -> list[dict]:
     own = Path(sys.prefix) / "lib"
     if (own / "libtbb.so.12").is_file() and str(own) not in libs:
         libs.append(str(own))
+    from prism.runtime import TBB_GROWING_REGION_COST_BEFORE, tbb_runtime
     for d in libs:
-        v = _tbb_version(d)
-        if v is None:
+        tbb = tbb_runtime(d)
+        if tbb is None:
             print(f"threading_layers: no loadable libtbb.so.12 in {d}: skipped", file=sys.stderr)
             continue
+        v, interface = tbb
         env = {"NUMBA_THREADING_LAYER": "tbb", "LD_LIBRARY_PATH": d}
         out.append({"name": f"tbb {v}", "env": env})
-        major, minor = (int(x) for x in v.split(".")[:2])
-        if raw_old_tbb and (major, minor) < (2021, 11):
+        if raw_old_tbb and interface < TBB_GROWING_REGION_COST_BEFORE:
             out.append({"name": f"tbb {v}, 2 threads forced", "env": {**env, "NUMBA_NUM_THREADS": "2"},
                         "skip": ["gabion-fill"]})
     return out

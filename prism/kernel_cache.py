@@ -55,8 +55,9 @@ def cache_dirs(root: Path = _PACKAGE) -> list[Path]:
         return []                 # the user's own locators: not ours to manage
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
     dirs = []
-    for src_dir in sorted({p.parent for p in _kernel_sources(root)}):
-        some_file = str(next(p for p in _kernel_sources(root) if p.parent == src_dir))
+    one_file_per_dir = {p.parent: p for p in _kernel_sources(root)}
+    for src_dir in sorted(one_file_per_dir):
+        some_file = str(one_file_per_dir[src_dir])
         for cls in impl._locator_classes:
             try:
                 loc = cls.from_function(_probe, some_file)

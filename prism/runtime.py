@@ -174,11 +174,15 @@ def _processes_sharing() -> tuple[int, str]:
     return 1, ""
 
 
-def tbb_runtime() -> tuple[str, int] | None:
+def tbb_runtime(lib_dir=None) -> tuple[str, int] | None:
     """(version string, runtime interface version) of the oneTBB library loaded in this process,
-    or None if none is loaded."""
+    or None if none is loaded; with ``lib_dir``, of the ``libtbb.so.12`` in that directory (loaded
+    to ask it), or None if there is none that loads."""
     try:
-        lib = ctypes.CDLL("libtbb.so.12", mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_GLOBAL)
+        if lib_dir is None:
+            lib = ctypes.CDLL("libtbb.so.12", mode=getattr(os, "RTLD_NOLOAD", 0) | ctypes.RTLD_GLOBAL)
+        else:
+            lib = ctypes.CDLL(os.path.join(str(lib_dir), "libtbb.so.12"))
     except OSError:
         return None
     try:

@@ -658,7 +658,7 @@ class Simulation:
         done = 0
         t_wall0 = _time.perf_counter()
         # progress: the caller's display (a scene's, over many calls), or this run's own
-        own = progress is True or (progress and not isinstance(progress, Progress))
+        own = bool(progress) and not isinstance(progress, Progress)
         display = Progress(t_end=s.time + total * self.dt) if own else (progress or None)
         while done < total:
             k = min(chunk, total - done)
