@@ -3,6 +3,8 @@ must not change behaviour.
 
     python tools/bit_identity.py TREE_A TREE_B [TREE ...] [--scenes NAME ...] [--steps-scale S]
                                  [--workdir DIR] [--json FILE]
+    python tools/bit_identity.py TREE --json FILE.json        # one tree's hashes, kept
+    python tools/bit_identity.py TREE --against FILE.json     # against the first tree of that run
 
 Each TREE is a checkout of this repository. Its ``prism`` package is copied to
 ``<workdir>/tree<k>/prism`` (so that nothing is written into the checkout; an unchanged copy keeps
@@ -202,15 +204,25 @@ def main(argv=None) -> int:
     ap.add_argument("--workdir", default=str(Path(tempfile.gettempdir()) / "prism_bit_identity"),
                     help="where the trees' copies (and their Numba caches) are kept")
     ap.add_argument("--json", default=None, help="write the results here as JSON")
+    ap.add_argument("--against", default=None, metavar="FILE.json",
+                    help="compare with the first tree of an earlier run's --json (its scenes and steps)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
         return worker(a.scenes, a.steps_scale)
-    if len(a.trees) < 2:
-        ap.error("give two or more trees")
+    reference = None
+    if a.against:
+        reference = json.loads(Path(a.against).read_text())["results"][0]
+        missing = [n for n in a.scenes if n not in reference["scenes"]]
+        if missing:
+            ap.error(f"--against {a.against} has no hash of {', '.join(missing)}")
+        if reference.get("steps_scale", 1.0) != a.steps_scale:
+            ap.error(f"--against {a.against} was run at --steps-scale {reference.get('steps_scale', 1.0)}")
+    if not a.trees:
+        ap.error("give one or more trees (one alone gives its hashes, to compare later with --against)")
     if not a.steps_scale > 0:
         ap.error("--steps-scale must be positive")
-    results = []
+    results = [] if reference is None else [dict(reference, tree=f"{reference['tree']} ({a.against})")]
     for k, tree in enumerate(a.trees):
         where = _copy_tree(tree, Path(a.workdir) / f"tree{k}")
         env = dict(os.environ, PYTHONPATH=str(where))
@@ -227,6 +239,7 @@ def main(argv=None) -> int:
             print(f"{tree}: the worker imported {res['prism']}, not the copy")
             return 2
         res["tree"] = tree
+        res["steps_scale"] = a.steps_scale
         results.append(res)
         print(f"{tree}: done in {time.perf_counter() - t:.0f} s on {res['threads']} threads", flush=True)
     all_same = True
