@@ -21,10 +21,11 @@ __all__ = ["compute_forces"]
 
 
 @njit(**NJ_NO_NRT)
-def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bonds, force, torque, energy, time, n_cand, cargs, dt,
-                   friction, acc, node_master, bond_split, bond_work, zeroed, node_split, body_split):
+def compute_forces(nodes, bonds, energy, time, n_cand, cargs, dt, friction, acc, bond_split, bond_work, zeroed,
+                   node_split, body_split):
     """Zero (unless ``zeroed``: the caller did) and accumulate all internal forces/torques at the
-    current configuration.
+    current configuration into ``nodes.force`` and ``nodes.torque`` (``nodes``: the nodes' arrays
+    by name, :class:`prism.node_arrays.NodeArrays`).
 
     ``energy`` (6,) receives the bonds' axial, shear, bending and twisting energies, the contacts'
     elastic energy and the number of touching contacts (slots ENERGY_AXIAL … TOUCHING_CONTACTS of
@@ -43,6 +44,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bonds, force, to
     their masters, in those ranges on the threads (:func:`_reduce_in_chunks`): the same forces to
     the bit.
     """
+    pos, quat, node_master, force, torque = nodes.pos, nodes.quat, nodes.node_master, nodes.force, nodes.torque
     if not zeroed:
         force[:, :] = 0.0
         torque[:, :] = 0.0
@@ -53,8 +55,7 @@ def compute_forces(pos, vel, quat, angmom, inertia, aspherical, bonds, force, to
     energy[ENERGY_CONTACT] = 0.0
     energy[TOUCHING_CONTACTS] = 0.0
     if n_cand > 0:
-        e, nt = contact_forces(pos, vel, quat, angmom, inertia, aspherical, cargs, node_master, dt, friction, force,
-                               torque, acc, node_split, body_split)
+        e, nt = contact_forces(nodes, cargs, dt, friction, acc, node_split, body_split)
         energy[ENERGY_CONTACT] = e
         energy[TOUCHING_CONTACTS] = nt
         if dt == 0.0:

@@ -25,6 +25,7 @@ from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_CROSSING, STATUS_NONFINI
 from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, rigid_contact_compliance,
                                  speed_limited_dt)
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
+from .node_arrays import node_arrays
 from .parallel import (PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, body_ranges,
                        bond_ranges, node_chunk_split)
 from .progress import Progress
@@ -751,9 +752,8 @@ class Simulation:
         n_cand, cargs, friction, _ = self._contact_args()
         acc = self._acc.copy()     # a re-evaluation must not count dissipation twice
         node_split, _, body_split = self._node_chunk_args()
-        compute_forces(s.pos, s.vel, s.quat, s.angmom, m.node_inertia, m.node_aspherical, bond_arrays(m, s),
-                       self.force, self.torque, self.bond_energy, s.time, n_cand, cargs, 0.0, friction, acc,
-                       m.node_master, *self._bond_chunk_args(), False, node_split, body_split)
+        compute_forces(node_arrays(m, s, self.force, self.torque, self._qhalf), bond_arrays(m, s), self.bond_energy,
+                       s.time, n_cand, cargs, 0.0, friction, acc, *self._bond_chunk_args(), False, node_split, body_split)
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force

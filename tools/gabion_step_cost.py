@@ -27,6 +27,7 @@ else:
 
 from prism.bonds import BondArrays, bond_forces, bond_forces_in_chunks  # noqa: E402
 from prism.forces import compute_forces  # noqa: E402
+from prism.node_arrays import node_arrays  # noqa: E402
 from prism.scenes.gabion import GabionSetup, impact_simulation, load_fill, load_settled  # noqa: E402
 
 
@@ -82,9 +83,9 @@ def main(argv=None) -> int:
                              m.bond_rupture_strain, broken, log, *plastic)
 
     def forces(n_cand):
-        return lambda: compute_forces(st.pos, st.vel, st.quat, st.angmom, m.node_inertia, m.node_aspherical,
-                                      bond_arrays, force, torque, energy, st.time, n_cand, cargs, 0.0, eng.friction,
-                                      acc, m.node_master, split, work, False, node_split, body_split)
+        nodes = node_arrays(m, st, force, torque, np.zeros((m.n_nodes, 4)))
+        return lambda: compute_forces(nodes, bond_arrays, energy, st.time, n_cand, cargs, 0.0, eng.friction, acc, split,
+                                      work, False, node_split, body_split)
 
     def bonds():                      # as compute_forces runs them (in parallel ranges if split)
         if len(split) > 2:

@@ -828,9 +828,9 @@ def add_chunk_buffers(i0, i1, chunk_force, chunk_torque, n_buffers, force, torqu
 
 
 @njit(**NJ_NO_NRT)
-def contact_forces(pos, vel, quat, angmom, inertia, aspherical, ca, node_master, dt, friction, force, torque, acc,
-                   node_split, body_split):
-    """Add all contact forces and moments of the candidates (the rows of the blocks ``ca.blk_ptr``).
+def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
+    """Add all contact forces and moments of the candidates (the rows of the blocks ``ca.blk_ptr``)
+    to ``nodes.force`` and ``nodes.torque`` (``nodes``: :class:`prism.node_arrays.NodeArrays`).
 
     ``ca`` holds the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`, from
     ``ContactEngine.kernel_args()``); the names below are its fields. Returns (elastic energy [J],
@@ -909,6 +909,9 @@ def contact_forces(pos, vel, quat, angmom, inertia, aspherical, ca, node_master,
     the chunks' buffers are left for the caller to add (``compute_forces`` adds them with the rigid
     reduction, in the node ranges: :func:`add_chunk_buffers`).
     """
+    pos, vel, quat, angmom = nodes.pos, nodes.vel, nodes.quat, nodes.angmom
+    inertia, aspherical, node_master = nodes.inertia, nodes.aspherical, nodes.node_master
+    force, torque = nodes.force, nodes.torque
     if body_split.shape[0] > 2:
         _displacements_in_chunks(node_split, body_split, pos, ca.ref_pos, ca.node_disp, ca.node_body, ca.body_disp,
                                  ca.body_frames, ca.rigid_masters, quat, angmom, inertia, ca.node_omega)

@@ -41,6 +41,7 @@ from ..contact.slots import (ACC_DISSIPATED, ACC_WORK_EXTERNAL, ENERGY_AXIAL, EN
                              ENERGY_SHEAR, ENERGY_TWISTING, NODE_CHUNK_DISSIPATED, NODE_CHUNK_WORK, STALE_BUDGET,
                              STALE_EXCESS)
 from ..forces import compute_forces
+from ..node_arrays import NodeArrays
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
 from ..model import FIX_ROTATION, FIX_TRANSLATION, RIGID_SLAVE
 from ..numba_options import NJ, NJ_NO_NRT
@@ -474,6 +475,8 @@ def advance(n_steps, dt, t0, step0,
     STATUS_CROSSING), quantity]; the function returns the number of steps completed (the state is
     that of the last good step only for STATUS_OK; callers must discard it otherwise).
     """
+    nodes = NodeArrays(mass, inertia, aspherical, fixed, node_master, body_offset, body_qrel, pos, vel, quat, angmom,
+                       qhalf, force, torque)
     hdt = 0.5 * dt
     t = t0 + step0 * dt          # time from the integer step: independent of how a run is chunked
     status[0] = STATUS_OK
@@ -499,8 +502,8 @@ def advance(n_steps, dt, t0, step0,
             _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
             _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, True)
         t = t0 + (step0 + s + 1) * dt
-        compute_forces(pos, vel, quat, angmom, inertia, aspherical, bonds, force, torque, bond_energy, t, n_cand, cargs,
-                       dt, friction, acc, node_master, bond_split, bond_work, chunked, node_split, body_split)
+        compute_forces(nodes, bonds, bond_energy, t, n_cand, cargs, dt, friction, acc, bond_split, bond_work, chunked,
+                       node_split, body_split)
         if chunked:
             # with loads, their impulses (on a rigid master too) come before the surface nodes follow
             _kick_and_follow_in_chunks(node_split, node_chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity,
