@@ -1,7 +1,7 @@
 """Speed-against-error report: time-step sweeps of the torque, collision and quick gabion
 scenes (deformable and rigid), and the cost of n cubes from 1 to 4096.
 
-    python -m benchmarks [--quick] [--only torque,collision,gabion,scaling] [--sizes 1,8,64]
+    python -m benchmarks [--quick] [--only torque,collision,gabion,elastic,scaling] [--sizes 1,8,64]
                          [--no-paper-dt] [--out DIR] [--render]
     python benchmarks/run.py ...                      (the same)
 
@@ -47,6 +47,11 @@ scaling
     free cubes that never touch (``torque_speed.bench_free_cubes``), n = 1 … 4096 (1 … 512 with
     ``--quick``); body-steps/s, touching contacts and contact-steps/s, bytes per node and per contact,
     the peak resident memory of each case, and the growth exponent of the cost per step in n.
+elastic
+    The elastic contact scenes of :mod:`prism.scenes.elastic` (a ten-cube rigid stack, 50 m/s rock on
+    rock edge- and vertex-on, rigid and deformable, a cube sliding off another's edge and corner, a
+    tumbling cube), nothing dissipating: the largest |energy balance| of each run at dt/dt_auto = 1,
+    0.5, 0.25, 0.1 (1, 0.5 with ``--quick``) and its observed order.
 
 Wall times exclude Numba compilation: every scene and model gets a warm-up run first (the settling
 runs time their steps after an equal warm-up), and short runs are repeated (best of up to 3).
@@ -69,7 +74,7 @@ if __package__ in (None, ""):     # run as a script: import this worktree's benc
 from benchmarks._common import RESULTS, PeakRSS, loadavg, machine  # noqa: E402
 from prism.scenes._cli import _clean  # noqa: E402  (NumPy scalars and arrays to JSON, non-finite to null)
 
-SECTIONS = ("torque", "collision", "gabion", "scaling")
+SECTIONS = ("torque", "collision", "gabion", "elastic", "scaling")
 
 #: the paper's figures (Knowles, Ma & Evans; Yade)
 PAPER = {"steps_per_s_one_cube": 16350, "steps_per_s_one_cube_cpu": "3.77 GHz Xeon (Yade)",
@@ -348,6 +353,28 @@ def section_findings(name: str, sec: dict) -> list[str]:
                        "`|Σ F| > 0` on the boulder's nodes fires on the round-off of its internal bond forces "
                        "(~1e-22 N), so the scene's 'δ 0.02 s after contact' is measured 0.02 s after the start. "
                        "The sweep compares at the fixed time t*, which this does not affect.")
+    elif name == "elastic":
+        for case, c in sec.get("cases", {}).items():
+            runs = c.get("runs", [])
+            if len(runs) < 2 or not runs[-1]["max_abs_balance"] > 0:
+                continue
+            first, last = runs[0], runs[-1]
+            overall = math.log(first["max_abs_balance"] / last["max_abs_balance"]) / math.log(
+                first["factor"] / last["factor"])
+            orders = ", ".join(format(o, ".2f") for o in c.get("orders", []) if o is not None)
+            at = (f"{last['max_abs_balance_relative']:.2e} of its scale at dt/dt_auto = {last['factor']:g}, "
+                  f"largest gain {last['max_gain_relative']:+.2e}")
+            if overall >= 1.5:
+                out.append(f"{case}: the balance falls with dt (order {overall:.2f} from dt/dt_auto = "
+                           f"{first['factor']:g} to {last['factor']:g}; per halving {orders}), to {at}: the "
+                           "integrator's error.")
+            elif overall < 0.5:
+                out.append(f"{case}: the balance does not fall with dt (order {overall:.2f} from dt/dt_auto = "
+                           f"{first['factor']:g} to {last['factor']:g}; {at}): energy made or lost where contacts "
+                           "hand a touching point over at non-zero overlap, not the integrator's error.")
+            else:
+                out.append(f"{case}: the balance falls with dt, more slowly than dt² (order {overall:.2f} from "
+                           f"dt/dt_auto = {first['factor']:g} to {last['factor']:g}; {at}).")
     elif name == "scaling":
         for k, ser in sec.get("series", {}).items():
             rows = sorted(ser["rows"], key=lambda r: r["n_cubes"])
@@ -438,6 +465,22 @@ def markdown_report(report: dict) -> str:
                                      ("asymptotic", "asymptotic", "s")]), "",
                   md_table(rows, sweep_cols + extra[name])]
         for note in section_findings(name, s):
+            lines += ["", f"- {note}"]
+    el = sec.get("elastic")
+    if el:
+        lines += ["", "## Elastic contacts: the energy balance against dt", "", _load_line(el) + ".", "",
+                  el.get("description", ""), ""]
+        rows = []
+        for name, c in el["cases"].items():
+            for k, r in enumerate(c["runs"]):
+                rows.append({**r, "case": name if k == 0 else "", "order": c["orders"][k - 1] if k else None})
+        lines += [md_table(rows, [("case", "case", "s"), ("factor", "dt/dt_auto", ".3g"), ("dt", "dt [s]", ".3g"),
+                                  ("steps", "steps", ",d"), ("energy_scale", "scale [J]", ".4g"),
+                                  ("max_abs_balance", "max abs(balance) [J]", ".3g"),
+                                  ("max_abs_balance_relative", "/ scale", ".2e"),
+                                  ("max_gain_relative", "max gain / scale", ".2e"), ("order", "order", ".2f"),
+                                  ("wall_time_s", "wall [s]", ".3g")])]
+        for note in section_findings("elastic", el):
             lines += ["", f"- {note}"]
     sc = sec.get("scaling")
     if sc:
@@ -751,7 +794,21 @@ def scaling(quick: bool, sizes=None, **_) -> dict:
             "sizes": sizes, "one_cube": one, "series": series, "memory_note": MEMORY_NOTE}
 
 
-RUNNERS = {"torque": sweep_torque, "collision": sweep_collision, "gabion": sweep_gabion, "scaling": scaling}
+def elastic(quick: bool, **_) -> dict:
+    from prism.scenes.elastic import CASES, run_elastic
+    factors = (1.0, 0.5) if quick else (1.0, 0.5, 0.25, 0.1)
+    res = run_elastic(list(CASES), factors, progress=True)
+    return {"description": "The elastic contact scenes of `prism.scenes.elastic` (no damping, no friction, "
+                           "restitution 1): the largest |energy balance| over each run, sampled at the same "
+                           "times at every dt, over the case's energy scale (the stack: its gravity potential "
+                           "above the ground; else the kinetic energy, the tumbling cube's at its first touch). "
+                           "dt: fixed, the factor × the smallest step of a dt=\"auto\" run of the case. Observed order: log2 of the fall per halving of dt "
+                           "(2: the leapfrog's error; about 0: a force that jumps as contacts hand over).",
+            **res}
+
+
+RUNNERS = {"torque": sweep_torque, "collision": sweep_collision, "gabion": sweep_gabion, "elastic": elastic,
+           "scaling": scaling}
 
 
 # ============================================================================ command line

@@ -16,6 +16,7 @@ from prism.geometry import build_particle, cube_points, random_rock_points, weld
 from prism.geometry.rotation import quat_from_axis_angle, quat_mul, quat_to_matrix
 from prism.model import Material
 from prism.builder import SceneBuilder
+from prism.scenes.elastic import cube_stack, lead_extent, leading_quaternion, rock_on_rock
 from prism.simulation import ApproachTooFast, Simulation, SimulationUnstable, TimeStepTooLarge
 from tests.test_geometry import surface_integral_mass_properties
 
@@ -50,24 +51,6 @@ def core_clearance(sim, a, b):
         d = (sim.state.pos[p[:-1]] @ eq[:, :3].T + eq[:, 3]).max(axis=1)
         out = min(out, float(d.min()))
     return out
-
-
-def leading_quaternion(lead, axis):
-    """Orientation of an axis-aligned cube that points an edge ("edge") or a corner ("vertex")
-    along the coordinate axis ``axis``."""
-    a = np.zeros(3)
-    a[axis] = 1.0
-    if lead == "edge":
-        other = np.zeros(3)
-        other[(axis + 2) % 3] = 1.0              # a 45° turn about an axis normal to the approach
-        return quat_from_axis_angle(other, np.pi / 4)
-    d = np.ones(3) / np.sqrt(3.0)                # body diagonal onto the approach axis
-    return quat_from_axis_angle(np.cross(d, a), np.arccos(d @ a))
-
-
-def lead_extent(lead):
-    """Half-extent of the leading cube along the approach axis (its core)."""
-    return 0.5 * SIDE * (np.sqrt(2.0) if lead == "edge" else np.sqrt(3.0))
 
 
 def vibrating_cube(young=1e11, seed=0):
@@ -230,19 +213,6 @@ def test_a_scene_that_starts_with_overlaps_is_no_runaway(rigid):
 
 
 # ----------------------------------------------------------------------------- 2. 50 m/s impacts
-def rock_on_rock(lead, rigid, speed=50.0):
-    """A 0.2 m cube (E = 1e10 Pa, 20 kg) at 50 m/s along +x onto the face of an equal cube at rest,
-    edge- or vertex-on, off-centre by (0.03, 0.02) m; no friction, damping or gravity."""
-    sb = SceneBuilder()
-    m = sb.add_material(Material("rock", young=1e10, density=2500.0))
-    part = build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1)
-    x = -(lead_extent(lead) + SIDE / 2 + 2 * SKIN + 1e-3)
-    sb.add_particle(part, m, position=(x, 0.03, 0.02), quaternion=leading_quaternion(lead, 0),
-                    velocity=(speed, 0, 0), rigid=rigid)
-    sb.add_particle(part, m, position=(0, 0, 0), rigid=rigid)
-    return sb.build()
-
-
 @pytest.mark.parametrize("lead, rigid", [
     ("edge", True), ("vertex", True), ("edge", False),
     ("vertex", False)],
@@ -478,20 +448,6 @@ def test_stiffness_contrast_1e4_between_bonds_is_stable_at_auto_dt():
 
 
 # ----------------------------------------------------------------------------- 5. resting stack
-def cube_stack(rigid, n=10, local_damping=0.2, friction=30.0, restitution=0.3):
-    """n 0.2 m cubes (E = 1e8 Pa) stacked 0.5 mm apart on a pfacet ground, each shifted by
-    (1, −0.5) mm from the one below, under gravity."""
-    sb = SceneBuilder(gravity=G, local_damping=local_damping)
-    m = sb.add_material(Material("rock", young=1e8, density=2500.0, friction_angle=np.radians(friction),
-                                 restitution=restitution))
-    sb.add_fixed_box((0, 0, -0.05), (2.0, 2.0, 0.1), m, SKIN)
-    part = build_particle(cube_points(SIDE), 2500.0, SKIN, vertex_mass_fraction=0.1)
-    for k in range(n):
-        z = 2 * SKIN + SIDE / 2 + 5e-4 + k * (SIDE + 2 * SKIN + 5e-4)
-        sb.add_particle(part, m, position=(1e-3 * k, -5e-4 * k, z), rigid=rigid)
-    return sb.build()
-
-
 def rest_stack(rigid, n=10, seconds=5.0, local_damping=0.2):
     """Run the stack; every 0.1 s the top cube's centre of mass (and at t = 0) and the kinetic
     energy; also returns the top cube's mass."""
@@ -593,11 +549,12 @@ ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1)
 @pytest.mark.xfail(strict=True, reason=ELASTIC_STACK_GAIN)
 def test_elastic_rigid_stack_keeps_its_energy():
     """Ten rigid cubes dropped 0.5 mm onto each other and the ground, nothing dissipating: the energy
-    balance stays within 1 J (of the 2.2 kJ gravity potential) over 1 s at dt auto."""
+    balance stays within 0.05 J (of the 1.9 kJ gravity potential above the ground) over 1 s at dt
+    auto (``python -m prism.scenes.elastic --case stack`` gives it against dt)."""
     model, state = cube_stack(True, local_damping=0.0, friction=0.0, restitution=1.0)
     sim = Simulation(model, state, dt="auto")
     sim.run(duration=1.0)
-    assert abs(sim.energies()["balance"]) < 1.0
+    assert abs(sim.energies()["balance"]) < 0.05
 
 
 # ----------------------------------------------------------------------------- 6. fast spin

@@ -160,3 +160,26 @@ def test_rigid_vs_deformable_usable_dt_is_where_every_finer_run_stays_within():
     assert usable_dt(rows, 1e-7) is None
     rows[-1]["u_b_error"] = float("nan")                    # a failed finest run: nothing usable
     assert usable_dt(rows, 1e-2) is None
+
+
+def _elastic_runs(balances, factors=(1.0, 0.5, 0.25, 0.1)):
+    return [{"factor": f, "dt": 1e-5 * f, "steps": int(100 / f), "energy_scale": 10.0, "max_abs_balance": b,
+             "max_abs_balance_relative": b / 10.0, "max_gain_relative": b / 10.0, "wall_time_s": 0.1}
+            for f, b in zip(factors, balances)]
+
+
+@pytest.mark.parametrize("balances, says", [
+    ([1.0, 0.25, 1 / 16, 0.01], "the integrator's error"),          # order 2
+    ([1.0, 1.0, 1.0, 1.0], "does not fall with dt"),                # a contact's jumps
+    ([1.0, 0.7, 0.5, 0.1], "more slowly than dt²")])                 # order 1
+def test_elastic_findings_tell_the_integrators_error_from_energy_made_by_contacts(balances, says):
+    from benchmarks.run import section_findings
+    from prism.scenes.elastic import observed_orders
+    runs = _elastic_runs(balances)
+    sec = {"cases": {"case": {"runs": runs, "orders": observed_orders(runs)}}}
+    (note,) = section_findings("elastic", sec)
+    assert says in note
+    report = {"machine": {}, "sections": {"elastic": {**sec, "description": "d", "loadavg_start": [0, 0, 0],
+                                                      "loadavg_end": [0, 0, 0], "date": "-", "section_wall_s": 1}}}
+    md = markdown_report(report)
+    assert "## Elastic contacts" in md and says in md
