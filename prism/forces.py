@@ -21,41 +21,43 @@ __all__ = ["compute_forces"]
 
 
 @njit(**NJ_NO_NRT)
-def compute_forces(nodes, bonds, energy, time, n_cand, cargs, dt, friction, acc, bond_split, bond_work, zeroed,
-                   node_split, body_split):
+def compute_forces(nodes, bonds, energy, time, n_cand, cargs, dt, friction, acc, ranges, zeroed):
     """Zero (unless ``zeroed``: the caller did) and accumulate all internal forces/torques at the
     current configuration into ``nodes.force`` and ``nodes.torque`` (``nodes``: the nodes' arrays
-    by name, :class:`prism.node_arrays.NodeArrays`).
+    by name, :class:`prism.node_arrays.NodeArrays`) at ``time`` [s].
 
     ``energy`` (6,) receives the bonds' axial, shear, bending and twisting energies, the contacts'
     elastic energy and the number of touching contacts (slots ENERGY_AXIAL … TOUCHING_CONTACTS of
-    :mod:`prism.contact.slots`). ``n_cand`` = 0 skips contacts entirely; ``cargs`` is
-    ContactEngine.kernel_args() (the contact arrays by name,
-    :class:`prism.contact.kernel_arrays.ContactArrays`).
+    :mod:`prism.contact.slots`). ``n_cand`` (the candidates to evaluate) = 0 skips contacts
+    entirely; ``cargs`` is ContactEngine.kernel_args() (the contact arrays by name,
+    :class:`prism.contact.kernel_arrays.ContactArrays`); ``dt`` the step (0: an evaluation outside
+    the time loop), ``friction`` whether any contact has friction.
     ``bonds``: the bonds' arrays by name (:class:`prism.bonds.BondArrays`,
     :func:`prism.bonds.bond_arrays`; see :func:`prism.bonds.kernel.bond_forces`);
-    ``acc[ACC_PLASTIC_WORK]`` receives their plastic work. With ``bond_split``
+    ``acc[ACC_PLASTIC_WORK]`` receives their plastic work, ``acc[ACC_DISSIPATED]`` the contacts'
+    dissipation. ``ranges`` (:class:`prism.parallel.ParallelRanges`): with a ``bond_split``
     (:func:`prism.parallel.bond_ranges`) of more than one range the bonds run in those ranges on
     Numba's threads (:func:`prism.bonds.kernel.bond_forces_in_chunks`, work arrays ``bond_work``:
     :class:`prism.bonds.BondWork`).
-    With ``node_split`` (:func:`prism.parallel.node_chunk_split`) of more than one range, the
+    With a ``node_split`` (:func:`prism.parallel.node_chunk_split`) of more than one range, the
     contact kernel's prologue runs in those ranges (``body_split``: :func:`prism.parallel.body_ranges`),
     and its parallel chunks' force buffers are added, and the rigid particles' forces reduced to
     their masters, in those ranges on the threads (:func:`_reduce_in_chunks`): the same forces to
     the bit.
     """
     pos, quat, node_master, force, torque = nodes.pos, nodes.quat, nodes.node_master, nodes.force, nodes.torque
+    bond_split, node_split = ranges.bond_split, ranges.node_split
     if not zeroed:
         force[:, :] = 0.0
         torque[:, :] = 0.0
     if bond_split.shape[0] > 2:
-        nb = bond_forces_in_chunks(bond_split, bonds, bond_work, pos, quat, force, torque, energy, time, acc)
+        nb = bond_forces_in_chunks(bond_split, bonds, ranges.bond_work, pos, quat, force, torque, energy, time, acc)
     else:
-        nb = bond_forces(bonds, bond_work, pos, quat, force, torque, energy, time, acc)
+        nb = bond_forces(bonds, ranges.bond_work, pos, quat, force, torque, energy, time, acc)
     energy[ENERGY_CONTACT] = 0.0
     energy[TOUCHING_CONTACTS] = 0.0
     if n_cand > 0:
-        e, nt = contact_forces(nodes, cargs, dt, friction, acc, node_split, body_split)
+        e, nt = contact_forces(nodes, cargs, dt, friction, acc, node_split, ranges.body_split)
         energy[ENERGY_CONTACT] = e
         energy[TOUCHING_CONTACTS] = nt
         if dt == 0.0:

@@ -15,9 +15,12 @@ step by its cost estimate (:func:`prism.contact.law.contact_forces`).
 """
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 
-__all__ = ["split_ranges", "bond_chunk_split", "bond_ranges", "bond_deferral", "node_chunk_split", "body_ranges",
+__all__ = ["ParallelRanges", "PARALLEL_RANGE_FIELDS", "split_ranges", "bond_chunk_split", "bond_ranges",
+           "bond_deferral", "node_chunk_split", "body_ranges",
            "PARALLEL_BOND_CHUNKS", "PARALLEL_MIN_BONDS", "PARALLEL_NODE_CHUNKS", "PARALLEL_MIN_NODES"]
 
 #: the bonds are evaluated in ``Simulation.bond_chunks`` ranges on Numba's threads, by default this
@@ -33,6 +36,19 @@ PARALLEL_MIN_BONDS = 1024
 #: not depend on the machine)
 PARALLEL_NODE_CHUNKS = 2
 PARALLEL_MIN_NODES = 2048
+
+#: (field, what it holds) of :class:`ParallelRanges`: the ranges of a step's loops on the threads
+#: and their work arrays (one range: the loop runs serially)
+PARALLEL_RANGE_FIELDS = (
+    ("bond_split", "(C + 1,) int64: the bond ranges' boundaries (bond_ranges)"),
+    ("bond_work", "the bond ranges' work arrays (prism.bonds.BondWork)"),
+    ("node_split", "(C + 1,) int64: the node ranges' boundaries (node_chunk_split)"),
+    ("node_work", "(C, 2+) per node range: the kicks' constraint work and dissipation (NODE_CHUNK_* slots)"),
+    ("body_split", "(C + 1,) int64: the contact bodies of each node range (body_ranges)"),
+)
+
+ParallelRanges = namedtuple("ParallelRanges", [f[0] for f in PARALLEL_RANGE_FIELDS])
+ParallelRanges.__doc__ = "The parallel ranges of a step's loops by name (:data:`PARALLEL_RANGE_FIELDS`)."
 
 
 def split_ranges(n_items, first, last, n_chunks):

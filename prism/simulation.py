@@ -20,14 +20,15 @@ from .contact.slots import (ACC_DISSIPATED, ACC_PLASTIC_WORK, ACC_WORK_EXTERNAL,
                             ENERGY_CONTACT, ENERGY_SHEAR, ENERGY_TWISTING, N_BOND_ENERGIES)
 from .forces import compute_forces
 from .geometry.rotation import quat_to_matrix
+from .integrate.arrays import RunControl, load_arrays
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_CROSSING, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
                                  gravity_potential, kinetic_energies)
 from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, rigid_contact_compliance,
                                  speed_limited_dt)
 from .model import FIX_ROTATION, FIX_TRANSLATION, Model
 from .node_arrays import node_arrays
-from .parallel import (PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS, body_ranges,
-                       bond_ranges, node_chunk_split)
+from .parallel import (PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS,
+                       ParallelRanges, body_ranges, bond_ranges, node_chunk_split)
 from .progress import Progress
 from .runtime import ensure_threads_configured
 from .state import State
@@ -751,9 +752,8 @@ class Simulation:
         m, s = self.model, self.state
         n_cand, cargs, friction, _ = self._contact_args()
         acc = self._acc.copy()     # a re-evaluation must not count dissipation twice
-        node_split, _, body_split = self._node_chunk_args()
         compute_forces(node_arrays(m, s, self.force, self.torque, self._qhalf), bond_arrays(m, s), self.bond_energy,
-                       s.time, n_cand, cargs, 0.0, friction, acc, *self._bond_chunk_args(), False, node_split, body_split)
+                       s.time, n_cand, cargs, 0.0, friction, acc, self._parallel_ranges(), False)
 
     def touching_contacts_per_particle(self) -> np.ndarray:
         """Number of contacts of each particle (n_particles,) that touched at the last force
@@ -808,6 +808,12 @@ class Simulation:
             self._splits["body_ranges"] = cached = (split, bodies)
         return split, work, cached[1]
 
+    def _parallel_ranges(self) -> ParallelRanges:
+        """The bond and node loops' ranges and work arrays (:class:`prism.parallel.ParallelRanges`)."""
+        bond_split, bond_work_arrays = self._bond_chunk_args()
+        node_split, node_work, body_split = self._node_chunk_args()
+        return ParallelRanges(bond_split, bond_work_arrays, node_split, node_work, body_split)
+
     @property
     def break_log(self) -> np.ndarray:
         """(nb, 2): per bond the time [s] and mode (1 tension, 2 shear, 3 bending strength, 4 rupture)
@@ -815,6 +821,8 @@ class Simulation:
         return self.state.bond_break_log
 
     def _contact_args(self):
+        """(candidates to evaluate, the contact arrays: :class:`prism.contact.kernel_arrays.ContactArrays`,
+        whether any contact has friction, half the Verlet margin; 0 without contacts)."""
         c = self.contacts
         if c is None:
             return 0, _EMPTY_CONTACT_ARGS, False, 0.0
@@ -871,17 +879,14 @@ class Simulation:
 
     # ------------------------------------------------------------------ running
     def _advance(self, n_steps: int) -> int:
+        """Up to ``n_steps`` steps in the compiled loop (:func:`prism.integrate.leapfrog.advance`):
+        the number done; ``_status`` says why it stopped."""
         m, s = self.model, self.state
-        return advance(n_steps, self.dt, self._t_origin, s.step,
-                       m.node_mass, m.node_inertia, m.node_aspherical, m.node_fixed, m.gravity,
-                       m.local_damping,
-                       bond_arrays(m, s),
-                       m.load_node, m.load_force, m.load_window, m.load_frame_node,
-                       s.pos, s.vel, s.quat, s.angmom,
-                       self.force, self.torque, self._qhalf, self.bond_energy, self._acc,
-                       self._guard, self.check_every, self._status, *self._contact_args(),
-                       m.node_master, m.node_body_offset, m.node_body_qrel,
-                       *self._bond_chunk_args(), *self._node_chunk_args())
+        n_cand, cargs, friction, half_margin = self._contact_args()
+        control = RunControl(self._acc, self.bond_energy, self._guard, self._status, self.check_every, half_margin)
+        nodes = node_arrays(m, s, self.force, self.torque, self._qhalf)
+        return advance(n_steps, self.dt, self._t_origin, s.step, nodes, bond_arrays(m, s), load_arrays(m), n_cand,
+                       cargs, friction, self._parallel_ranges(), control)
 
     def _unstable(self, backup, acc_backup, where=None):
         """Restore the last good state and raise SimulationUnstable for the status of the last call

@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     plastic = tuple(x.copy() for x in (st.bond_plastic_elongation, st.bond_plastic_path, st.bond_axial_force))
     cargs = eng.kernel_args()
     split, work = sim._bond_chunk_args()
-    node_split, _, body_split = sim._node_chunk_args()
+    ranges = sim._parallel_ranges()
 
     # the bonds' arrays on copies of their state (the timed evaluations must not change the run's)
     bond_arrays = BondArrays(m.bond_nodes, m.bond_kn, m.bond_ks, m.bond_kr, m.bond_ktw, m.bond_length0, m.bond_attach,
@@ -84,8 +84,8 @@ def main(argv=None) -> int:
 
     def forces(n_cand):
         nodes = node_arrays(m, st, force, torque, np.zeros((m.n_nodes, 4)))
-        return lambda: compute_forces(nodes, bond_arrays, energy, st.time, n_cand, cargs, 0.0, eng.friction, acc, split,
-                                      work, False, node_split, body_split)
+        return lambda: compute_forces(nodes, bond_arrays, energy, st.time, n_cand, cargs, 0.0, eng.friction, acc,
+                                      ranges, False)
 
     def bonds():                      # as compute_forces runs them (in parallel ranges if split)
         if len(split) > 2:

@@ -41,10 +41,12 @@ from ..contact.slots import (ACC_DISSIPATED, ACC_WORK_EXTERNAL, ENERGY_AXIAL, EN
                              ENERGY_SHEAR, ENERGY_TWISTING, NODE_CHUNK_DISSIPATED, NODE_CHUNK_WORK, STALE_BUDGET,
                              STALE_EXCESS)
 from ..forces import compute_forces
-from ..node_arrays import NodeArrays
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz, rotate_xyz
 from ..model import FIX_ROTATION, FIX_TRANSLATION, RIGID_SLAVE
 from ..numba_options import NJ, NJ_NO_NRT
+from .slots import (GUARD_BALANCE, GUARD_CROSSING, GUARD_E0, GUARD_GRAVITY0, GUARD_SCALE, QUANTITY_ANGULAR_MOMENTUM,
+                    QUANTITY_BALANCE, QUANTITY_CROSSING, QUANTITY_ENERGY, QUANTITY_POSITION, QUANTITY_VELOCITY,
+                    STATUS_CODE, STATUS_NODE, STATUS_QUANTITY, STATUS_STEP)
 
 __all__ = ["advance", "kinetic_energies", "gravity_potential", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY",
            "STATUS_REFRESH", "STATUS_CROSSING", "QUANTITY_NAMES", "RUNAWAY_FACTOR"]
@@ -53,7 +55,8 @@ STATUS_OK = 0
 STATUS_NONFINITE = 1
 STATUS_RUNAWAY = 2
 STATUS_REFRESH = 3      #: not an error: the contact candidates must be refreshed before going on
-STATUS_CROSSING = 4     #: a contact's cores cross (status[2]: its candidate row)
+STATUS_CROSSING = 4     #: a contact's cores cross (status[STATUS_NODE]: its candidate row)
+#: the quantity a stop names, by its index (QUANTITY_* of :mod:`prism.integrate.slots`)
 QUANTITY_NAMES = ("position", "velocity", "angular momentum", "energy", "energy balance", "core crossing")
 #: the runaway guard: kinetic plus elastic energy above this many times the energy reference
 RUNAWAY_FACTOR = 10.0
@@ -62,18 +65,20 @@ MAX_MIDPOINT_ITERATIONS = 50
 
 
 @njit(**NJ_NO_NRT)
-def _update_slaves(pos, vel, quat, angmom, inertia, node_master, offset, qrel, positions):
-    """Surface nodes of rigid particles follow their master: position and orientation (only if
-    ``positions``: after a kick they have not changed) and velocity.
+def _update_slaves(nodes, positions):
+    """Surface nodes of rigid particles follow their master (``nodes``: :class:`NodeArrays`):
+    position and orientation (only if ``positions``: after a kick they have not changed) and velocity.
 
     The master's angular velocity is computed once for a run of consecutive slaves of one master
     (the scene builder adds a particle's nodes together), not once per slave."""
-    _update_slaves_range(np.int64(0), node_master.shape[0], pos, vel, quat, angmom, inertia, node_master, offset, qrel,
-                         positions)
+    _update_slaves_range(np.int64(0), nodes.node_master.shape[0], nodes, positions)
 
 
 @njit(**NJ_NO_NRT)
-def _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, positions):
+def _update_slaves_range(i0, i1, nodes, positions):
+    """:func:`_update_slaves` for the nodes i0 <= i < i1."""
+    pos, vel, quat, angmom, inertia = nodes.pos, nodes.vel, nodes.quat, nodes.angmom, nodes.inertia
+    node_master, offset, qrel = nodes.node_master, nodes.body_offset, nodes.body_qrel
     last = -1
     wx = wy = wz = 0.0
     for i in range(i0, i1):
@@ -125,21 +130,23 @@ def _sign(x):
 
 
 @njit(**NJ_NO_NRT)
-def _kick(hdt, t_a, t_b, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-          force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master):
-    """Half kick over [t_a, t_b] (= hdt long). acc[ACC_WORK_EXTERNAL] += load/constraint work,
-    acc[ACC_DISSIPATED] += dissipation."""
-    work, diss = _kick_nodes(np.int64(0), mass.shape[0], hdt, mass, inertia, aspherical, fixed, gravity, damping, vel,
-                             angmom, quat, force, torque)
+def _kick(hdt, t_a, t_b, nodes, loads, acc):
+    """Half kick over [t_a, t_b] (= hdt long) of the nodes (:class:`NodeArrays`) with their forces,
+    gravity, local damping and the loads (``loads``: :class:`prism.integrate.arrays.Loads`).
+    acc[ACC_WORK_EXTERNAL] += load/constraint work, acc[ACC_DISSIPATED] += dissipation."""
+    work, diss = _kick_nodes(np.int64(0), nodes.mass.shape[0], hdt, nodes, loads)
     acc[ACC_WORK_EXTERNAL] += work
     acc[ACC_DISSIPATED] += diss
-    _kick_loads(t_a, t_b, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
-                load_frame_node, acc, pos, node_master)
+    _kick_loads(t_a, t_b, nodes, loads, acc)
 
 
 @njit(**NJ_NO_NRT)
-def _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat, force, torque):
-    """The node loop of :func:`_kick` over nodes i0 <= i < i1: returns (constraint work, dissipation)."""
+def _kick_nodes(i0, i1, hdt, nodes, loads):
+    """The node loop of :func:`_kick` over nodes i0 <= i < i1 (forces, gravity and local damping of
+    ``loads``): returns (constraint work, dissipation)."""
+    mass, inertia, aspherical, fixed = nodes.mass, nodes.inertia, nodes.aspherical, nodes.fixed
+    vel, angmom, quat, force, torque = nodes.vel, nodes.angmom, nodes.quat, nodes.force, nodes.torque
+    gravity, damping = loads.gravity, loads.local_damping
     gx, gy, gz = gravity[0], gravity[1], gravity[2]
     # the work and dissipation of the node loop are summed in locals, added to acc once: ``acc[k] -=``
     # in the loop is a load–add–store chain the compiler cannot keep in a register (acc might alias
@@ -190,10 +197,13 @@ def _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping,
 
 
 @njit(**NJ_NO_NRT)
-def _kick_loads(t_a, t_b, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
-                load_frame_node, acc, pos, node_master):
-    """The external loads of :func:`_kick`: exact impulse over the overlap of [t_a, t_b] with each
-    load's window; acc[ACC_WORK_EXTERNAL] += their work."""
+def _kick_loads(t_a, t_b, nodes, loads, acc):
+    """The external loads of :func:`_kick` (``loads``: :class:`prism.integrate.arrays.Loads`): exact
+    impulse over the overlap of [t_a, t_b] with each load's window; acc[ACC_WORK_EXTERNAL] += their
+    work."""
+    mass, inertia, fixed, node_master = nodes.mass, nodes.inertia, nodes.fixed, nodes.node_master
+    pos, vel, angmom, quat = nodes.pos, nodes.vel, nodes.angmom, nodes.quat
+    load_node, load_force, load_window, load_frame_node = loads.node, loads.force, loads.window, loads.frame_node
     for l in range(load_node.shape[0]):
         overlap = min(t_b, load_window[l, 1]) - max(t_a, load_window[l, 0])
         if overlap <= 0.0:
@@ -247,13 +257,15 @@ def _qdot_step(qw, qx, qy, qz, h, wx, wy, wz):
 
 
 @njit(**NJ_NO_NRT)
-def _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf):
-    """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick)."""
-    _predict_range(np.int64(0), quat.shape[0], dt, inertia, aspherical, quat, angmom, qhalf)
+def _half_step_predictor(dt, nodes):
+    """q(n+½) for aspherical nodes from q(n) and L(n) (before the first kick), into ``nodes.qhalf``."""
+    _predict_range(np.int64(0), nodes.quat.shape[0], dt, nodes)
 
 
 @njit(**NJ_NO_NRT)
-def _predict_range(i0, i1, dt, inertia, aspherical, quat, angmom, qhalf):
+def _predict_range(i0, i1, dt, nodes):
+    """:func:`_half_step_predictor` for the nodes i0 <= i < i1."""
+    inertia, aspherical, quat, angmom, qhalf = nodes.inertia, nodes.aspherical, nodes.quat, nodes.angmom, nodes.qhalf
     for i in range(i0, i1):
         if not aspherical[i]:
             continue
@@ -269,12 +281,17 @@ def _predict_range(i0, i1, dt, inertia, aspherical, quat, angmom, qhalf):
 
 
 @njit(**NJ_NO_NRT)
-def _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
-    _drift_range(np.int64(0), pos.shape[0], dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
+def _drift(dt, nodes):
+    """Drift by dt: positions, and orientations from the angular momenta (``nodes.qhalf``: the
+    aspherical nodes' half-step predictor); the rigid particles' surface nodes are left."""
+    _drift_range(np.int64(0), nodes.pos.shape[0], dt, nodes)
 
 
 @njit(**NJ_NO_NRT)
-def _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed):
+def _drift_range(i0, i1, dt, nodes):
+    """:func:`_drift` for the nodes i0 <= i < i1."""
+    inertia, aspherical, fixed, qhalf = nodes.inertia, nodes.aspherical, nodes.fixed, nodes.qhalf
+    pos, vel, quat, angmom = nodes.pos, nodes.vel, nodes.quat, nodes.angmom
     for i in range(i0, i1):
         if fixed[i] & RIGID_SLAVE:
             continue
@@ -345,28 +362,30 @@ def _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf,
 # regions per step: (half-step predictor + first half kick), (drift + surface nodes placed + the
 # range's forces zeroed for compute_forces, so their cache lines stay with the thread),
 # (second half kick + surface nodes' velocities); the kicks' constraint work and dissipation are
-# summed per range (``node_chunk_acc``) and added in range order.
+# summed per range (``ranges.node_work`` of prism.parallel.ParallelRanges) and added in range order.
 @njit(parallel=True, **NJ_NO_NRT)
-def _predict_and_kick_in_chunks(split, chunk_acc, dt, hdt, mass, inertia, aspherical, fixed, gravity, damping,
-                                vel, angmom, quat, qhalf, force, torque):
+def _predict_and_kick_in_chunks(split, chunk_acc, dt, hdt, nodes, loads):
+    """Per node range of ``split`` on the threads: the half-step predictor and the first half kick
+    of the node loop (no loads); each range's work and dissipation into its row of ``chunk_acc``."""
     for ch in prange(split.shape[0] - 1):
         i0 = split[ch]
         i1 = split[ch + 1]
-        _predict_range(i0, i1, dt, inertia, aspherical, quat, angmom, qhalf)
-        w, d = _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-                           force, torque)
+        _predict_range(i0, i1, dt, nodes)
+        w, d = _kick_nodes(i0, i1, hdt, nodes, loads)
         chunk_acc[ch, NODE_CHUNK_WORK] = w
         chunk_acc[ch, NODE_CHUNK_DISSIPATED] = d
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _drift_and_place_in_chunks(split, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed, node_master,
-                               offset, qrel, force, torque):
+def _drift_and_place_in_chunks(split, dt, nodes):
+    """Per node range of ``split`` on the threads: the drift, the surface nodes placed on their
+    masters and the range's forces zeroed."""
+    force, torque = nodes.force, nodes.torque
     for ch in prange(split.shape[0] - 1):
         i0 = split[ch]
         i1 = split[ch + 1]
-        _drift_range(i0, i1, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
-        _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, True)
+        _drift_range(i0, i1, dt, nodes)
+        _update_slaves_range(i0, i1, nodes, True)
         # the step's forces start from zero, each range's rows zeroed by the thread that kicks them
         for i in range(i0, i1):
             for k in range(3):
@@ -375,17 +394,17 @@ def _drift_and_place_in_chunks(split, dt, inertia, aspherical, pos, vel, quat, a
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _kick_and_follow_in_chunks(split, chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel,
-                               angmom, quat, force, torque, pos, node_master, offset, qrel, follow):
+def _kick_and_follow_in_chunks(split, chunk_acc, hdt, nodes, loads, follow):
+    """Per node range of ``split`` on the threads: the second half kick of the node loop (no loads)
+    and, if ``follow``, the surface nodes' velocities from their masters'."""
     for ch in prange(split.shape[0] - 1):
         i0 = split[ch]
         i1 = split[ch + 1]
-        w, d = _kick_nodes(i0, i1, hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-                           force, torque)
+        w, d = _kick_nodes(i0, i1, hdt, nodes, loads)
         chunk_acc[ch, NODE_CHUNK_WORK] = w
         chunk_acc[ch, NODE_CHUNK_DISSIPATED] = d
         if follow:
-            _update_slaves_range(i0, i1, pos, vel, quat, angmom, inertia, node_master, offset, qrel, False)
+            _update_slaves_range(i0, i1, nodes, False)
 
 
 @njit(**NJ_NO_NRT)
@@ -424,12 +443,12 @@ def _find_bad(pos, vel, angmom):
     for i in range(pos.shape[0]):
         for k in range(3):
             if not math.isfinite(pos[i, k]):
-                return i, 0
+                return i, QUANTITY_POSITION
             if not math.isfinite(vel[i, k]):
-                return i, 1
+                return i, QUANTITY_VELOCITY
             if not math.isfinite(angmom[i, k]):
-                return i, 2
-    return -1, 3
+                return i, QUANTITY_ANGULAR_MOMENTUM
+    return -1, QUANTITY_ENERGY
 
 
 @njit(**NJ_NO_NRT)
@@ -442,123 +461,153 @@ def _fastest_node(vel):
     return arg
 
 
+# ----------------------------------------------------------------------------- the time loop
+@njit(inline="always", **NJ)
+def _first_half(dt, hdt, t, nodes, loads, acc, ranges, chunked):
+    """Steps 1–2 of a step from ``t``: the half-step predictor, the first half kick (with the loads'
+    impulse over [t, t + ½dt]), the drift and the surface nodes placed on their masters; in the node
+    ranges of ``ranges`` on the threads if ``chunked`` (which also zero the forces there)."""
+    if chunked:
+        _predict_and_kick_in_chunks(ranges.node_split, ranges.node_work, dt, hdt, nodes, loads)
+        _add_chunk_work(ranges.node_work, acc)
+        _kick_loads(t, t + hdt, nodes, loads, acc)
+        _drift_and_place_in_chunks(ranges.node_split, dt, nodes)
+    else:
+        _half_step_predictor(dt, nodes)
+        _kick(hdt, t, t + hdt, nodes, loads, acc)
+        _drift(dt, nodes)
+        _update_slaves(nodes, True)
+
+
+@njit(inline="always", **NJ)
+def _second_half(hdt, t, nodes, loads, acc, ranges, chunked):
+    """Step 4 of a step to ``t``: the second half kick with the new forces (and the loads' impulse
+    over [t − ½dt, t]) and the surface nodes' velocities from their masters'."""
+    if chunked:
+        # with loads, their impulses (on a rigid master too) come before the surface nodes follow
+        with_loads = loads.node.shape[0] > 0
+        _kick_and_follow_in_chunks(ranges.node_split, ranges.node_work, hdt, nodes, loads, not with_loads)
+        _add_chunk_work(ranges.node_work, acc)
+        if with_loads:
+            _kick_loads(t - hdt, t, nodes, loads, acc)
+            _update_slaves(nodes, False)
+    else:
+        _kick(hdt, t - hdt, t, nodes, loads, acc)
+        _update_slaves(nodes, False)
+
+
+@njit(inline="always", **NJ)
+def _stop(status, code, step, node, quantity):
+    """Fill ``status`` (slots STATUS_* of :mod:`prism.integrate.slots`); True."""
+    status[STATUS_CODE] = code
+    status[STATUS_STEP] = step
+    status[STATUS_NODE] = node
+    status[STATUS_QUANTITY] = quantity
+    return True
+
+
+@njit(inline="always", **NJ)
+def _energy_guard(nodes, gravity, control):
+    """The runaway and balance guards (see :func:`advance`) at the current state: the quantity that
+    fails (QUANTITY_ENERGY, QUANTITY_BALANCE) or -1."""
+    energy, acc, guard = control.energy, control.acc, control.guard
+    et, er = kinetic_energies(nodes.mass, nodes.inertia, nodes.aspherical, nodes.vel, nodes.quat, nodes.angmom)
+    ub = (energy[ENERGY_AXIAL] + energy[ENERGY_SHEAR] + energy[ENERGY_BENDING] + energy[ENERGY_TWISTING]
+          + energy[ENERGY_CONTACT])
+    ug = gravity_potential(nodes.mass, nodes.pos, gravity)
+    ref = guard[GUARD_SCALE] + abs(acc[ACC_WORK_EXTERNAL]) + abs(acc[ACC_DISSIPATED]) + abs(ug - guard[GUARD_GRAVITY0])
+    made = abs(et + er + ub + ug - acc[ACC_WORK_EXTERNAL] + acc[ACC_DISSIPATED] - guard[GUARD_E0])
+    if et + er + ub > RUNAWAY_FACTOR * ref + 1e-300:
+        return QUANTITY_ENERGY
+    return QUANTITY_BALANCE if made > guard[GUARD_BALANCE] * ref + 1e-300 else -1
+
+
+@njit(inline="always", **NJ)
+def _stops(s, step0, dt, nodes, gravity, n_cand, cargs, control, e_cross):
+    """The guards and the refresh test after step ``s`` of the call (``step0`` the step on entry):
+    True, with ``control.status`` filled, if the loop must stop there. ``e_cross``: the contact
+    energy from which some contact could be crossing."""
+    pos, vel, angmom = nodes.pos, nodes.vel, nodes.angmom
+    energy, status = control.energy, control.status
+    step = step0 + s + 1
+    # cheap per-step finiteness check on one accumulated scalar
+    chk = 0.0
+    for i in range(pos.shape[0]):
+        chk += vel[i, 0] + vel[i, 1] + vel[i, 2] + angmom[i, 0] + angmom[i, 1] + angmom[i, 2]
+    if not math.isfinite(chk) or not math.isfinite(energy[ENERGY_AXIAL] + energy[ENERGY_SHEAR]
+                                                   + energy[ENERGY_CONTACT]):
+        node, qty = _find_bad(pos, vel, angmom)
+        return _stop(status, STATUS_NONFINITE, step, node, qty)
+    if energy[ENERGY_CONTACT] >= e_cross:
+        row, _ = deepest_crossing(cargs, n_cand, control.guard[GUARD_CROSSING])
+        if row >= 0:
+            return _stop(status, STATUS_CROSSING, step, row, QUANTITY_CROSSING)
+    # a refresh when some node may have used up the margin, or when the skip bounds have grown
+    # stale: the rows evaluated beyond the count after the last refresh reached their budget
+    half_margin = control.half_margin
+    if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs.ref_pos, dt, half_margin)
+                              or cargs.stale[STALE_EXCESS] > cargs.stale[STALE_BUDGET]):
+        status[STATUS_CODE] = STATUS_REFRESH
+        status[STATUS_STEP] = step
+        return True
+    check_every = control.check_every
+    if check_every > 0 and (s + 1) % check_every == 0:
+        qty = _energy_guard(nodes, gravity, control)
+        if qty >= 0:
+            return _stop(status, STATUS_RUNAWAY, step, _fastest_node(vel), qty)
+    return False
+
+
 @njit(**NJ_NO_NRT)
-def advance(n_steps, dt, t0, step0,
-            mass, inertia, aspherical, fixed, gravity, damping,
-            bonds,
-            load_node, load_force, load_window, load_frame_node,
-            pos, vel, quat, angmom,
-            force, torque, qhalf, bond_energy, acc, guard, check_every, status,
-            n_cand, cargs, friction, half_margin, node_master, body_offset, body_qrel, bond_split,
-            bond_work, node_split, node_chunk_acc, body_split):
-    """Advance ``n_steps`` steps in compiled code; the state arrays are updated in place.
+def advance(n_steps, dt, t0, step0, nodes, bonds, loads, n_cand, cargs, friction, ranges, control):
+    """Advance ``n_steps`` steps of ``dt`` in compiled code; the state arrays are updated in place.
 
     The time at step k is ``t0 + k·dt`` (``t0`` = the time origin of the run, ``step0`` = the step
     on entry), so the trajectory does not depend on how a run is split into calls.
 
-    ``force``/``torque`` must hold the forces at the current state on entry (see compute_forces) and
-    hold those of the final state on return. ``acc`` = [work_external, dissipated, plastic work]
-    running totals (the plastic work is part of the dissipated one); ``bonds`` (the bonds' arrays by
-    name, :class:`prism.bonds.BondArrays`: the model's parameters and the bonds' state, updated in
-    place), ``bond_split``, ``bond_work``: see compute_forces; ``node_split``, ``node_chunk_acc``: the node loops'
-    ranges on the threads (see "node loops on threads" above; one range: serial); ``body_split``:
-    their contact bodies (see compute_forces).
-    ``guard`` = [E(0) of the balance, energy scale, U_gravity(0), balance fraction, core-crossing
-    fraction]. Every ``check_every`` steps, with the reference ``R = scale + |W_ext| + D + |ΔU_g|``,
+    ``nodes`` (:class:`prism.node_arrays.NodeArrays`): the nodes' model and state arrays; its
+    ``force``/``torque`` must hold the forces at the current state on entry (see
+    :func:`prism.forces.compute_forces`) and hold those of the final state on return. ``bonds``:
+    the bonds' arrays by name (:class:`prism.bonds.BondArrays`: the model's parameters and the
+    bonds' state, updated in place); ``loads`` (:class:`prism.integrate.arrays.Loads`): gravity,
+    local damping and the external loads; ``n_cand``, ``cargs``, ``friction``: the candidates to
+    evaluate, the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`) and whether
+    any has friction; ``ranges`` (:class:`prism.parallel.ParallelRanges`): the bond and node loops'
+    ranges on the threads (see "node loops on threads" above; one range: serial) and their work
+    arrays; ``control`` (:class:`prism.integrate.arrays.RunControl`): the running totals ``acc``
+    (slots ACC_* of :mod:`prism.contact.slots`; the plastic work is part of the dissipated
+    energy), the last force evaluation's ``energy``, the guards' references ``guard``, the stop
+    report ``status`` (slots GUARD_*, STATUS_* of :mod:`prism.integrate.slots`), ``check_every``
+    and ``half_margin``.
+
+    Every ``check_every`` steps, with the reference ``R = scale + |W_ext| + D + |ΔU_g|``,
     the run stops with STATUS_RUNAWAY if the kinetic plus elastic energy exceeds RUNAWAY_FACTOR × R
     (quantity "energy") or if the energy balance ``|E − E(0)|`` exceeds the balance fraction × R
     (quantity "energy balance": energy made, e.g. by a contact law at too large a dt, shows as
     kinetic energy and dissipation growing together, which the first test admits). At every step a
     contact whose overlap reaches the core-crossing fraction of its smaller rounding radius stops
     it with STATUS_CROSSING (:mod:`prism.contact.crossing`; inf: off). Non-finite values stop it
-    with STATUS_NONFINITE. ``status`` receives [code, step, node (the candidate row for
-    STATUS_CROSSING), quantity]; the function returns the number of steps completed (the state is
-    that of the last good step only for STATUS_OK; callers must discard it otherwise).
+    with STATUS_NONFINITE. A node that may have moved ``half_margin`` since the last refresh, or
+    stale skip bounds, stop it with STATUS_REFRESH. ``status`` receives [code, step, node (the
+    candidate row for STATUS_CROSSING), quantity]; the function returns the number of steps
+    completed (the state is that of the last good step only for STATUS_OK; callers must discard it
+    otherwise).
     """
-    nodes = NodeArrays(mass, inertia, aspherical, fixed, node_master, body_offset, body_qrel, pos, vel, quat, angmom,
-                       qhalf, force, torque)
+    acc = control.acc
     hdt = 0.5 * dt
     t = t0 + step0 * dt          # time from the integer step: independent of how a run is chunked
-    status[0] = STATUS_OK
-    ug0 = guard[2]
+    control.status[STATUS_CODE] = STATUS_OK
     # the contact energy at which some contact could be crossing (O(candidates) once per call: the
     # candidates change only at a refresh, which ends a call)
-    e_cross = crossing_energy(cargs, n_cand, guard[4]) if n_cand > 0 else math.inf
-    chunked = node_split.shape[0] > 2
-    loads = load_node.shape[0] > 0
+    e_cross = crossing_energy(cargs, n_cand, control.guard[GUARD_CROSSING]) if n_cand > 0 else math.inf
+    chunked = ranges.node_split.shape[0] > 2
     for s in range(n_steps):
-        if chunked:
-            _predict_and_kick_in_chunks(node_split, node_chunk_acc, dt, hdt, mass, inertia, aspherical, fixed,
-                                        gravity, damping, vel, angmom, quat, qhalf, force, torque)
-            _add_chunk_work(node_chunk_acc, acc)
-            _kick_loads(t, t + hdt, mass, inertia, fixed, vel, angmom, quat, load_node, load_force, load_window,
-                        load_frame_node, acc, pos, node_master)
-            _drift_and_place_in_chunks(node_split, dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed,
-                                       node_master, body_offset, body_qrel, force, torque)
-        else:
-            _half_step_predictor(dt, inertia, aspherical, quat, angmom, qhalf)
-            _kick(hdt, t, t + hdt, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-                  force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
-            _drift(dt, inertia, aspherical, pos, vel, quat, angmom, qhalf, fixed)
-            _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, True)
+        _first_half(dt, hdt, t, nodes, loads, acc, ranges, chunked)
         t = t0 + (step0 + s + 1) * dt
-        compute_forces(nodes, bonds, bond_energy, t, n_cand, cargs, dt, friction, acc, bond_split, bond_work, chunked,
-                       node_split, body_split)
-        if chunked:
-            # with loads, their impulses (on a rigid master too) come before the surface nodes follow
-            _kick_and_follow_in_chunks(node_split, node_chunk_acc, hdt, mass, inertia, aspherical, fixed, gravity,
-                                       damping, vel, angmom, quat, force, torque, pos, node_master, body_offset,
-                                       body_qrel, not loads)
-            _add_chunk_work(node_chunk_acc, acc)
-            if loads:
-                _kick_loads(t - hdt, t, mass, inertia, fixed, vel, angmom, quat, load_node, load_force,
-                            load_window, load_frame_node, acc, pos, node_master)
-                _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
-        else:
-            _kick(hdt, t - hdt, t, mass, inertia, aspherical, fixed, gravity, damping, vel, angmom, quat,
-                  force, torque, load_node, load_force, load_window, load_frame_node, acc, pos, node_master)
-            _update_slaves(pos, vel, quat, angmom, inertia, node_master, body_offset, body_qrel, False)
+        compute_forces(nodes, bonds, control.energy, t, n_cand, cargs, dt, friction, acc, ranges, chunked)
+        _second_half(hdt, t, nodes, loads, acc, ranges, chunked)
         if cargs.damp_pending.shape[0] > 0:
-            damping_dissipation(cargs, vel, dt, acc)
-        # cheap per-step finiteness check on one accumulated scalar
-        chk = 0.0
-        for i in range(pos.shape[0]):
-            chk += vel[i, 0] + vel[i, 1] + vel[i, 2] + angmom[i, 0] + angmom[i, 1] + angmom[i, 2]
-        if not math.isfinite(chk) or not math.isfinite(bond_energy[ENERGY_AXIAL] + bond_energy[ENERGY_SHEAR]
-                                                       + bond_energy[ENERGY_CONTACT]):
-            node, qty = _find_bad(pos, vel, angmom)
-            status[0] = STATUS_NONFINITE
-            status[1] = step0 + s + 1
-            status[2] = node
-            status[3] = qty
+            damping_dissipation(cargs, nodes.vel, dt, acc)
+        if _stops(s, step0, dt, nodes, loads.gravity, n_cand, cargs, control, e_cross):
             return s + 1
-        # a refresh when some node may have used up the margin, or when the skip bounds have grown
-        # stale: the rows evaluated beyond the count after the last refresh reached their budget
-        if bond_energy[ENERGY_CONTACT] >= e_cross:
-            row, _ = deepest_crossing(cargs, n_cand, guard[4])
-            if row >= 0:
-                status[0] = STATUS_CROSSING
-                status[1] = step0 + s + 1
-                status[2] = row
-                status[3] = 5
-                return s + 1
-        if half_margin > 0.0 and (_moved_beyond(pos, vel, cargs.ref_pos, dt, half_margin)
-                                  or cargs.stale[STALE_EXCESS] > cargs.stale[STALE_BUDGET]):
-            status[0] = STATUS_REFRESH
-            status[1] = step0 + s + 1
-            return s + 1
-        if check_every > 0 and (s + 1) % check_every == 0:
-            et, er = kinetic_energies(mass, inertia, aspherical, vel, quat, angmom)
-            ub = (bond_energy[ENERGY_AXIAL] + bond_energy[ENERGY_SHEAR] + bond_energy[ENERGY_BENDING]
-                  + bond_energy[ENERGY_TWISTING] + bond_energy[ENERGY_CONTACT])
-            ug = gravity_potential(mass, pos, gravity)
-            ref = guard[1] + abs(acc[ACC_WORK_EXTERNAL]) + abs(acc[ACC_DISSIPATED]) + abs(ug - ug0)
-            made = abs(et + er + ub + ug - acc[ACC_WORK_EXTERNAL] + acc[ACC_DISSIPATED] - guard[0])
-            qty = 3 if et + er + ub > RUNAWAY_FACTOR * ref + 1e-300 else (4 if made > guard[3] * ref + 1e-300 else -1)
-            if qty >= 0:
-                status[0] = STATUS_RUNAWAY
-                status[1] = step0 + s + 1
-                status[2] = _fastest_node(vel)
-                status[3] = qty
-                return s + 1
     return n_steps
