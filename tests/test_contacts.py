@@ -137,7 +137,7 @@ def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
     """Rocks dropped onto a sagging welded mesh (one body of several hundred features, searched
     through its grid of feature boxes): the candidate list equals, row for row and in order, the
     one found by scanning every feature of the net, and the grid is really used."""
-    from prism.contact.broadphase import feature_candidates
+    from prism.contact.broadphase import SearchWork, feature_candidates, search_arrays
 
     model, state = rocks_on_a_net(height=2e-3)
     sim = Simulation(model, state, dt="auto")
@@ -150,10 +150,9 @@ def test_grid_search_of_a_wire_net_gives_the_candidates_of_a_full_scan():
 
     def candidates(body_grid):
         cand, gap0 = np.zeros_like(c.cand), np.zeros(len(c.cand))
-        n = feature_candidates(c.pairs, c.n_pairs, c.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
-                               t.body_edge, t.body_face_ptr, t.body_face, c.vbox, c.ebox, c.fbox, c.scratch, cand,
-                               sim.state.pos, c.node_radius, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes,
-                               c.margin, gap0, body_grid, *grids, c.stamp, c.query, c.ubox)
+        search = search_arrays(t, c.node_radius, c.vbox, c.ebox, c.fbox, c.bbox, body_grid, grids)
+        n = feature_candidates(c.pairs, c.n_pairs, search, sim.state.pos, c.margin,
+                               SearchWork(c.scratch, c.stamp, c.query, c.ubox), cand, gap0)
         return cand[:n], gap0[:n]
 
     with_grid, gap_grid = candidates(c.body_grid)

@@ -22,6 +22,7 @@ they could have touched.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -30,7 +31,60 @@ from ..numba_options import NJ, NJ_NO_NRT
 from .narrowphase import EE, EV, FV, VE, VF, VV, core_gap
 
 __all__ = ["body_boxes", "sweep_and_prune", "feature_candidates", "feature_candidates_in_chunks",
-           "build_feature_grid", "max_displacement2", "GRID_MIN_FEATURES"]
+           "build_feature_grid", "max_displacement2", "GRID_MIN_FEATURES", "SearchArrays", "SEARCH_ARRAY_FIELDS",
+           "search_arrays", "SearchWork", "SEARCH_WORK_FIELDS"]
+
+#: (field, what it holds) of :class:`SearchArrays`, the arrays the feature search of a refresh reads:
+#: the features' geometry (the contact topology's, named as in
+#: :class:`prism.contact.kernel_arrays.ContactArrays`), each body's features, this refresh's boxes
+#: and the grids of the bodies that have one (:func:`build_feature_grid`)
+SEARCH_ARRAY_FIELDS = (
+    ("node_radius", "radius of every node [m]"),
+    ("vert_node", "node of each vertex feature"),
+    ("edge_nodes", "the two nodes of each edge feature"),
+    ("edge_radius", "radius of each edge feature [m]"),
+    ("face_nodes", "the three nodes of each face feature"),
+    ("body_vert_ptr", "CSR offsets of each body's vertices"),
+    ("body_vert", "those vertices"),
+    ("body_edge_ptr", "CSR offsets of each body's edges"),
+    ("body_edge", "those edges"),
+    ("body_face_ptr", "CSR offsets of each body's faces"),
+    ("body_face", "those faces"),
+    ("vbox", "(vertices, 6) each vertex's box (min xyz, max xyz) grown by half the margin [m]"),
+    ("ebox", "(edges, 6) each edge's box [m]"),
+    ("fbox", "(faces, 6) each face's box [m]"),
+    ("bbox", "(bodies, 6) each body's box, the union of its features' [m]"),
+    ("body_grid", "(bodies,) int64: the grid of each body (-1: none, its features are scanned)"),
+    ("grid_geom", "(G, 7) each grid's origin, 1/h and box max corner (build_feature_grid)"),
+    ("grid_dims", "(G, 4) int64: each grid's nx, ny, nz and the offset of its cells in cell_ptr"),
+    ("cell_ptr", "CSR offsets of every grid cell's items, the grids one after the other"),
+    ("items", "the cells' features, each type·2^40 + feature (type 0 vertex, 1 edge, 2 face)"),
+)
+
+SearchArrays = namedtuple("SearchArrays", [f[0] for f in SEARCH_ARRAY_FIELDS])
+SearchArrays.__doc__ = "The feature search's arrays by name (:data:`SEARCH_ARRAY_FIELDS`)."
+
+#: (field, what it holds) of :class:`SearchWork`, the feature search's work arrays (in the ranges of
+#: :func:`feature_candidates_in_chunks`: one of each per range, stacked on a first axis)
+SEARCH_WORK_FIELDS = (
+    ("scratch", "int64, 6 × the largest body's feature count: the six feature lists of a body pair"),
+    ("stamp", "(3, features) int64: the grid query that last saw each feature"),
+    ("query", "(1,) int64: the grid queries' counter"),
+    ("ubox", "(2, 6) the union boxes of A's and of B's selected features [m]"),
+)
+
+SearchWork = namedtuple("SearchWork", [f[0] for f in SEARCH_WORK_FIELDS])
+SearchWork.__doc__ = "The feature search's work arrays by name (:data:`SEARCH_WORK_FIELDS`)."
+
+
+def search_arrays(topology, node_radius, vbox, ebox, fbox, bbox, body_grid, grids) -> SearchArrays:
+    """The :class:`SearchArrays` of a contact topology (:mod:`prism.contact.topology`), its nodes'
+    radii, the boxes of a refresh, each body's grid (-1: none) and the grids ``(grid_geom,
+    grid_dims, cell_ptr, items)``."""
+    t = topology
+    return SearchArrays(node_radius, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, t.body_vert_ptr,
+                        t.body_vert, t.body_edge_ptr, t.body_edge, t.body_face_ptr, t.body_face, vbox, ebox, fbox,
+                        bbox, body_grid, *grids)
 
 
 
@@ -266,11 +320,14 @@ def _sort_ints(a, n):
 
 
 @njit(inline="always", **NJ)
-def _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox, stamp, query,
-                 out_v, out_e, out_f):
-    """The grid version of :func:`_filter` over a body's lists, for the three feature types at once: the same features
-    in the same (increasing) order. ``stamp`` (one row per type, one entry per feature) marks the
-    features already seen by query ``query``."""
+def _grid_select(g, sa, box, stamp, query, out_v, out_e, out_f):
+    """The grid version of :func:`_filter` over a body's lists, for the three feature types at once:
+    the same features in the same (increasing) order, those of grid ``g`` of ``sa``
+    (:class:`SearchArrays`) whose boxes overlap ``box``, into ``out_v``, ``out_e``, ``out_f``.
+    ``stamp`` (one row per type, one entry per feature) marks the features already seen by query
+    ``query``."""
+    grid_geom, grid_dims, cell_ptr, items = sa.grid_geom, sa.grid_dims, sa.cell_ptr, sa.items
+    vbox, ebox, fbox = sa.vbox, sa.ebox, sa.fbox
     geom = grid_geom[g]
     dims = grid_dims[g, 0:3]
     off = grid_dims[g, 3]
@@ -310,22 +367,24 @@ def _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox
 
 
 @njit(**NJ_NO_NRT)      # per body pair, at a refresh: out of line (two call sites)
-def _select_all(bdy, box, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr, body_face,
-                vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items, stamp, query, out_v, out_e,
-                out_f):
-    g = body_grid[bdy]
+def _select_all(bdy, box, sa, stamp, query, out_v, out_e, out_f):
+    """Body ``bdy``'s vertices, edges and faces whose boxes overlap ``box``, in increasing order,
+    into ``out_v``, ``out_e``, ``out_f`` (through its grid if it has one: ``stamp``, ``query`` its
+    work arrays, :class:`SearchWork`): their three counts."""
+    g = sa.body_grid[bdy]
     if g >= 0:
         query[0] += 1
-        return _grid_select(g, grid_geom, grid_dims, cell_ptr, items, box, vbox, ebox, fbox, stamp, query[0],
-                            out_v, out_e, out_f)
-    return (_filter(body_vert, body_vert_ptr[bdy], body_vert_ptr[bdy + 1], vbox, box, out_v),
-            _filter(body_edge, body_edge_ptr[bdy], body_edge_ptr[bdy + 1], ebox, box, out_e),
-            _filter(body_face, body_face_ptr[bdy], body_face_ptr[bdy + 1], fbox, box, out_f))
+        return _grid_select(g, sa, box, stamp, query[0], out_v, out_e, out_f)
+    return (_filter(sa.body_vert, sa.body_vert_ptr[bdy], sa.body_vert_ptr[bdy + 1], sa.vbox, box, out_v),
+            _filter(sa.body_edge, sa.body_edge_ptr[bdy], sa.body_edge_ptr[bdy + 1], sa.ebox, box, out_e),
+            _filter(sa.body_face, sa.body_face_ptr[bdy], sa.body_face_ptr[bdy + 1], sa.fbox, box, out_f))
 
 
 @njit(inline="always", **NJ)
-def _union_box(lv, nv, le, ne, lf, nf, vbox, ebox, fbox, out):
-    """Bounding box of the boxes of the listed features (empty: lo > hi)."""
+def _union_box(lv, nv, le, ne, lf, nf, sa, out):
+    """Bounding box of the boxes (those of ``sa``, :class:`SearchArrays`) of the listed features
+    ``lv[:nv]``, ``le[:ne]``, ``lf[:nf]`` into ``out`` (empty: lo > hi)."""
+    vbox, ebox, fbox = sa.vbox, sa.ebox, sa.fbox
     for k in range(3):
         out[k] = np.inf
         out[3 + k] = -np.inf
@@ -364,57 +423,50 @@ def _edge_gap_bound(fa, fb, pos, edge_nodes, edge_radius):
 
 
 @njit(**NJ_NO_NRT)
-def feature_candidates(pairs, n_pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
-                       body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand,
-                       pos, node_radius, vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0,
-                       body_grid, grid_geom, grid_dims, cell_ptr, items, stamp, query, ubox):
-    """Candidate feature pairs of the body pairs: rows (kind, feature of A, feature of B, A, B).
+def feature_candidates(pairs, n_pairs, sa, pos, margin, work, cand, gap0):
+    """Candidate feature pairs of the body pairs ``pairs[:n_pairs]``: rows (kind, feature of A,
+    feature of B, A, B) into ``cand``, the features' arrays and boxes those of ``sa``
+    (:class:`SearchArrays`) at the positions ``pos``.
 
     A pair is kept when the features' enlarged boxes overlap and the lower bound of their gap
-    (:func:`prism.contact.narrowphase.core_gap`) is below the margin (edge pairs whose cheaper bound
-    :func:`_edge_gap_bound` already reaches the margin are not computed); ``gap0`` receives that gap
-    (the narrowphase skips the pair while the nodes' displacements since cannot have closed it).
+    (:func:`prism.contact.narrowphase.core_gap`) is below the ``margin`` (edge pairs whose cheaper
+    bound :func:`_edge_gap_bound` already reaches the margin are not computed); ``gap0`` receives
+    that gap (the narrowphase skips the pair while the nodes' displacements since cannot have closed
+    it).
 
     The features paired are narrowed in three exact steps: A's features overlapping B's box, then
     B's features overlapping the union U_A of those features' boxes, then A's overlapping the union
     U_B of B's — a pair of overlapping feature boxes survives every step, so the candidates (and
-    their order) are those of pairing all features of A and B. Bodies with a grid (``body_grid`` ≥
-    0, :func:`build_feature_grid`) are searched through it.
+    their order) are those of pairing all features of A and B. Bodies with a grid
+    (``sa.body_grid`` ≥ 0, :func:`build_feature_grid`) are searched through it.
 
-    ``scratch`` is an int64 work array at least as long as the largest body's feature count × 6;
-    ``stamp`` (3 × max feature count, int64), ``query`` (1,) and ``ubox`` (2, 6) are work arrays.
+    ``work`` (:class:`SearchWork`): ``scratch`` at least as long as the largest body's feature
+    count × 6, ``stamp`` (3 × max feature count), ``query`` (1,) and ``ubox`` (2, 6).
     Returns the number of candidates written, or −(needed) if ``cand`` is too short.
     """
-    return _candidates_of_pairs(np.int64(0), n_pairs, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
-                                body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius,
-                                vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0, body_grid, grid_geom,
-                                grid_dims, cell_ptr, items, stamp, query, ubox)
+    return _candidates_of_pairs(np.int64(0), n_pairs, pairs, sa, pos, margin, work, cand, gap0)
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def feature_candidates_in_chunks(pair_split, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge,
-                                 body_face_ptr, body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius,
-                                 vert_node, edge_nodes, edge_radius, face_nodes, margin, gap0, body_grid, grid_geom,
-                                 grid_dims, cell_ptr, items, stamp, query, ubox, counts):
+def feature_candidates_in_chunks(pair_split, pairs, sa, pos, margin, work, cand, gap0, counts):
     """:func:`feature_candidates` of the body pairs ``pair_split[c]:pair_split[c+1]`` for each
     range c on Numba's threads, into range c's own arrays ``cand[c]``, ``gap0[c]`` with its own work
-    arrays ``scratch[c]``, ``stamp[c]``, ``query[c]``, ``ubox[c]``; ``counts[c]`` receives its
-    count (or −needed). Concatenated in range order they are the serial candidates, in the same
-    order."""
+    arrays (``work``: a :class:`SearchWork` of arrays with one row per range); ``counts[c]``
+    receives its count (or −needed). Concatenated in range order they are the serial candidates, in
+    the same order."""
     for ch in prange(pair_split.shape[0] - 1):
-        counts[ch] = _candidates_of_pairs(pair_split[ch], pair_split[ch + 1], pairs, bbox, body_vert_ptr, body_vert,
-                                          body_edge_ptr, body_edge, body_face_ptr, body_face, vbox, ebox, fbox,
-                                          scratch[ch], cand[ch], pos, node_radius, vert_node, edge_nodes,
-                                          edge_radius, face_nodes, margin, gap0[ch], body_grid, grid_geom,
-                                          grid_dims, cell_ptr, items, stamp[ch], query[ch], ubox[ch])
+        own = SearchWork(work.scratch[ch], work.stamp[ch], work.query[ch], work.ubox[ch])
+        counts[ch] = _candidates_of_pairs(pair_split[ch], pair_split[ch + 1], pairs, sa, pos, margin, own, cand[ch],
+                                          gap0[ch])
 
 
 @njit(**NJ_NO_NRT)
-def _candidates_of_pairs(p0, p1, pairs, bbox, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,
-                         body_face, vbox, ebox, fbox, scratch, cand, pos, node_radius, vert_node, edge_nodes,
-                         edge_radius, face_nodes, margin, gap0, body_grid, grid_geom, grid_dims, cell_ptr, items,
-                         stamp, query, ubox):
+def _candidates_of_pairs(p0, p1, pairs, sa, pos, margin, work, cand, gap0):
     """The candidates of body pairs p0 <= p < p1 (see :func:`feature_candidates`)."""
+    bbox, vbox, ebox, fbox = sa.bbox, sa.vbox, sa.ebox, sa.fbox
+    node_radius, vert_node, edge_nodes, edge_radius, face_nodes = (sa.node_radius, sa.vert_node, sa.edge_nodes,
+                                                                   sa.edge_radius, sa.face_nodes)
+    scratch, stamp, query, ubox = work.scratch, work.stamp, work.query, work.ubox
     m = 0
     cap = cand.shape[0]
     nsc = scratch.shape[0] // 6
@@ -429,18 +481,14 @@ def _candidates_of_pairs(p0, p1, pairs, bbox, body_vert_ptr, body_vert, body_edg
     for p in range(p0, p1):
         A = pairs[p, 0]
         B = pairs[p, 1]
-        nva, nea, nfa = _select_all(A, bbox[B], body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,
-                                    body_face, vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items,
-                                    stamp, query, va, ea, fa)
+        nva, nea, nfa = _select_all(A, bbox[B], sa, stamp, query, va, ea, fa)
         if nva + nea + nfa == 0:
             continue
-        _union_box(va, nva, ea, nea, fa, nfa, vbox, ebox, fbox, ua)
-        nvb, neb, nfb = _select_all(B, ua, body_vert_ptr, body_vert, body_edge_ptr, body_edge, body_face_ptr,
-                                    body_face, vbox, ebox, fbox, body_grid, grid_geom, grid_dims, cell_ptr, items,
-                                    stamp, query, vb, eb, fb)
+        _union_box(va, nva, ea, nea, fa, nfa, sa, ua)
+        nvb, neb, nfb = _select_all(B, ua, sa, stamp, query, vb, eb, fb)
         if nvb + neb + nfb == 0:
             continue
-        _union_box(vb, nvb, eb, neb, fb, nfb, vbox, ebox, fbox, ub)
+        _union_box(vb, nvb, eb, neb, fb, nfb, sa, ub)
         nva = _filter(va, 0, nva, vbox, ub, va)
         nea = _filter(ea, 0, nea, ebox, ub, ea)
         nfa = _filter(fa, 0, nfa, fbox, ub, fa)

@@ -15,12 +15,12 @@ from numba import njit
 
 from ..model import FIX_TRANSLATION, Model
 from ..numba_options import NJ, NJ_NO_NRT
-from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
-                         feature_candidates_in_chunks, sweep_and_prune)
+from .broadphase import (GRID_MIN_FEATURES, SearchWork, body_boxes, build_feature_grid, feature_boxes,
+                         feature_candidates, feature_candidates_in_chunks, search_arrays, sweep_and_prune)
 from .kernel_arrays import ContactArrays
 from .law import contact_physics, damping_ratio
 from .narrowphase import EE, EV, VE, rigid_surface_frames, surface_frames
-from .region_slack import prune_by_region
+from .region_slack import prune_by_region, slack_arrays
 from .slots import STALE_BUDGET, STALE_EXCESS
 from .topology import build_contact_topology
 
@@ -405,25 +405,21 @@ class ContactEngine:
                 break
             self.pairs = np.zeros((2 * -m, 2), dtype=np.int64)
         self.n_pairs = m
-        grid_geom, grid_dims, cell_ptr, items = self._feature_grids()
+        search = search_arrays(t, self.node_radius, self.vbox, self.ebox, self.fbox, self.bbox, self.body_grid,
+                               self._feature_grids())
         old = (self.cand, self.n_cand, self.shear, self.active, self.point, self.fn)
         cap = len(self.cand)
         # from refresh_parallel_min_candidates candidates on, the refresh's two big loops run in
         # `chunks` ranges on the threads (the same candidates in the same order)
         n_chunks = int(self.chunks) if self.n_cand >= self.refresh_parallel_min_candidates and m >= 2 else 1
         if n_chunks > 1:
-            n, cap, new_cand, new_gap0 = self._candidates_in_chunks(m, n_chunks, pos, cap, grid_geom, grid_dims,
-                                                                   cell_ptr, items)
+            n, cap, new_cand, new_gap0 = self._candidates_in_chunks(m, n_chunks, pos, cap, search)
         else:
             new_cand = np.zeros((cap, 5), dtype=np.int64)
             new_gap0 = np.zeros(cap)
+            work = SearchWork(self.scratch, self.stamp, self.query, self.ubox)
             while True:
-                n = feature_candidates(self.pairs, m, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
-                                       t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox,
-                                       self.fbox, self.scratch, new_cand, pos, self.node_radius, t.vert_node,
-                                       t.edge_nodes, t.edge_radius, t.face_nodes, self.margin, new_gap0,
-                                       self.body_grid, grid_geom, grid_dims, cell_ptr, items, self.stamp,
-                                       self.query, self.ubox)
+                n = feature_candidates(self.pairs, m, search, pos, self.margin, work, new_cand, new_gap0)
                 if n >= 0:
                     break
                 cap = 2 * -n
@@ -437,9 +433,7 @@ class ContactEngine:
                 rigid_surface_frames(quat, self.body_master, t.body_framed_edge_ptr, t.body_framed_edge,
                                      t.body_face_ptr, t.body_face, self.edge_inward_body, self.face_normal_body,
                                      self.edge_inward, self.face_normal)
-            n = prune_by_region(n, new_cand, new_gap0, skip0, pos, t.vert_node, t.vert_nbr_ptr, t.vert_nbr,
-                                t.vert_wire, t.edge_nodes, t.edge_faces, t.edge_third, t.face_nodes, t.face_edges,
-                                t.face_flat_sign, t.face_edge_slot, self.edge_inward, self.face_normal,
+            n = prune_by_region(n, new_cand, new_gap0, skip0, pos, slack_arrays(t, self.edge_inward, self.face_normal),
                                 self.margin, np.empty(n), n_chunks)
         if cap != len(self.cand):
             self._alloc(cap)
@@ -464,28 +458,24 @@ class ContactEngine:
             self.stale_refreshes += 1
         self.stale[:] = (-1.0, 0.0, self._stale_limit(), 0.0)
 
-    def _candidates_in_chunks(self, m, n_chunks, pos, cap, grid_geom, grid_dims, cell_ptr, items):
+    def _candidates_in_chunks(self, m, n_chunks, pos, cap, search):
         """The refresh's feature candidates of the ``m`` body pairs in ``n_chunks`` equal ranges of
-        pairs on the threads (:func:`feature_candidates_in_chunks`), each into its own arrays (not
-        zeroed: only the rows written are touched), concatenated in range order: (n, cap, cand,
-        gap0) as the serial loop gives them."""
-        t = self.topology
-        if self._chunk_work is None or len(self._chunk_work[0]) != n_chunks:
-            self._chunk_work = (np.zeros((n_chunks,) + self.scratch.shape, dtype=np.int64),
-                                np.zeros((n_chunks,) + self.stamp.shape, dtype=np.int64),
-                                np.zeros((n_chunks, 1), dtype=np.int64), np.zeros((n_chunks, 2, 6)))
-        scratch, stamp, query, ubox = self._chunk_work
+        pairs on the threads (:func:`feature_candidates_in_chunks`; ``search``: the search's arrays,
+        :class:`prism.contact.broadphase.SearchArrays`), each into its own arrays (not zeroed: only
+        the rows written are touched), concatenated in range order: (n, cap, cand, gap0) as the
+        serial loop gives them."""
+        if self._chunk_work is None or len(self._chunk_work.scratch) != n_chunks:
+            self._chunk_work = SearchWork(np.zeros((n_chunks,) + self.scratch.shape, dtype=np.int64),
+                                          np.zeros((n_chunks,) + self.stamp.shape, dtype=np.int64),
+                                          np.zeros((n_chunks, 1), dtype=np.int64), np.zeros((n_chunks, 2, 6)))
         split = (m * np.arange(n_chunks + 1, dtype=np.int64)) // n_chunks
         counts = np.zeros(n_chunks, dtype=np.int64)
         per = cap
         while True:
             cand = np.empty((n_chunks, per, 5), dtype=np.int64)
             gap0 = np.empty((n_chunks, per))
-            feature_candidates_in_chunks(split, self.pairs, self.bbox, t.body_vert_ptr, t.body_vert, t.body_edge_ptr,
-                                         t.body_edge, t.body_face_ptr, t.body_face, self.vbox, self.ebox, self.fbox,
-                                         scratch, cand, pos, self.node_radius, t.vert_node, t.edge_nodes,
-                                         t.edge_radius, t.face_nodes, self.margin, gap0, self.body_grid, grid_geom,
-                                         grid_dims, cell_ptr, items, stamp, query, ubox, counts)
+            feature_candidates_in_chunks(split, self.pairs, search, pos, self.margin, self._chunk_work, cand, gap0,
+                                         counts)
             if counts.min() >= 0:
                 break
             per = 2 * int(np.abs(counts).max())

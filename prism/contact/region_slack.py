@@ -44,6 +44,7 @@ Tests per pair type (those of :func:`prism.contact.narrowphase.pair_geometry` th
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -51,7 +52,38 @@ from numba import njit, prange
 from ..numba_options import NJ, NJ_NO_NRT
 from .narrowphase import EE, EV, FV, VE, VF, VV
 
-__all__ = ["region_slack", "prune_by_region"]
+__all__ = ["region_slack", "prune_by_region", "SlackArrays", "SLACK_ARRAY_FIELDS", "slack_arrays"]
+
+#: (field, what it holds) of :class:`SlackArrays`, the arrays the slacks read: the contact
+#: topology's (named as in :class:`prism.contact.kernel_arrays.ContactArrays`, which can be passed
+#: in its place) and the surface frames at the positions the slacks are computed at
+SLACK_ARRAY_FIELDS = (
+    ("vert_node", "node of each vertex feature"),
+    ("vert_nbr_ptr", "CSR offsets of each vertex's neighbours along connections"),
+    ("vert_nbr", "those neighbour nodes"),
+    ("vert_wire", "1 for a wire vertex (its connections have no pfacet)"),
+    ("edge_nodes", "the two nodes of each edge feature"),
+    ("edge_faces", "the pfacets on either side of each edge (-1 none)"),
+    ("edge_third", "the third node of each of those pfacets (-1 none)"),
+    ("face_nodes", "the three nodes of each pfacet"),
+    ("face_edges", "the edge feature of each pfacet's edge (k, k + 1)"),
+    ("face_flat_sign", "flat edges: +1 where this pfacet owns the boundary, -1 else; 0 real"),
+    ("face_edge_slot", "the slot of the in-plane inward vector each region test reads"),
+    ("edge_inward", "(edges, 2, 3) each edge's in-plane inward vectors of its two pfacets"),
+    ("face_normal", "(faces, 4) each pfacet's unit outward normal, and twice its area [m^2]"),
+)
+
+SlackArrays = namedtuple("SlackArrays", [f[0] for f in SLACK_ARRAY_FIELDS])
+SlackArrays.__doc__ = "The region slacks' arrays by name (:data:`SLACK_ARRAY_FIELDS`)."
+
+
+def slack_arrays(topology, edge_inward, face_normal) -> SlackArrays:
+    """The :class:`SlackArrays` of a contact topology (:mod:`prism.contact.topology`) with the
+    surface frames ``edge_inward``, ``face_normal``
+    (:func:`prism.contact.narrowphase.surface_frames`)."""
+    t = topology
+    return SlackArrays(t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.vert_wire, t.edge_nodes, t.edge_faces, t.edge_third,
+                       t.face_nodes, t.face_edges, t.face_flat_sign, t.face_edge_slot, edge_inward, face_normal)
 
 #: the kernels allocate nothing: compiled without reference counting (NJ_NO_NRT), and region_slack
 #: inlined into prune_by_region's slack loop (_slacks_range) — a call of a Numba function with
@@ -120,8 +152,10 @@ def _line_plane_slack(pos, p, a, b, ux, uy, uz, sign, third):
 
 
 @njit(inline="always", **NJ)
-def _wedge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, e, p):
-    """Largest slack of node p against edge e's wedge planes (over an adjacent face)."""
+def _wedge_slack(pos, sa, e, p):
+    """Largest slack of node p against edge e's wedge planes (over an adjacent face; ``sa``:
+    :class:`SlackArrays`)."""
+    edge_nodes, edge_faces, edge_third, edge_inward = sa.edge_nodes, sa.edge_faces, sa.edge_third, sa.edge_inward
     a = edge_nodes[e, 0]
     b = edge_nodes[e, 1]
     best = 0.0
@@ -135,21 +169,23 @@ def _wedge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, e, p):
 
 
 @njit(inline="always", **NJ)
-def _vertex_edge_slack(pos, vert_node, edge_nodes, edge_faces, edge_third, edge_inward, v, e):
-    p = vert_node[v]
-    a = edge_nodes[e, 0]
-    b = edge_nodes[e, 1]
-    return max(_end_slack(pos, p, a, b), _end_slack(pos, p, b, a),
-               _wedge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, e, p))
+def _vertex_edge_slack(pos, sa, v, e):
+    """Slack of the pair vertex v – edge e (``sa``: :class:`SlackArrays`)."""
+    p = sa.vert_node[v]
+    a = sa.edge_nodes[e, 0]
+    b = sa.edge_nodes[e, 1]
+    return max(_end_slack(pos, p, a, b), _end_slack(pos, p, b, a), _wedge_slack(pos, sa, e, p))
 
 
 @njit(inline="always", **NJ)
-def _cone_slack(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, p):
-    """Largest slack of node p against vertex v's cone planes (none at a wire vertex)."""
-    if vert_wire[v]:
+def _cone_slack(pos, sa, v, p):
+    """Largest slack of node p against vertex v's cone planes (none at a wire vertex; ``sa``:
+    :class:`SlackArrays`)."""
+    if sa.vert_wire[v]:
         return 0.0
     best = 0.0
-    x = vert_node[v]
+    x = sa.vert_node[v]
+    vert_nbr_ptr, vert_nbr = sa.vert_nbr_ptr, sa.vert_nbr
     for k in range(vert_nbr_ptr[v], vert_nbr_ptr[v + 1]):
         best = max(best, _cone_plane_slack(pos, p, x, vert_nbr[k]))
     return best
@@ -170,9 +206,13 @@ def _cone_plane_slack(pos, p, x, j):
 
 
 @njit(inline="always", **NJ)
-def _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_edges, face_flat_sign,
-                       face_edge_slot, edge_inward, face_normal, v, f, dmax):
-    p = vert_node[v]
+def _vertex_face_slack(pos, sa, v, f, dmax):
+    """Slack of the pair vertex v – face f (``sa``: :class:`SlackArrays`; ``dmax``: see
+    :func:`region_slack`)."""
+    edge_nodes, edge_third, face_nodes, face_edges = sa.edge_nodes, sa.edge_third, sa.face_nodes, sa.face_edges
+    face_flat_sign, face_edge_slot, edge_inward, face_normal = (sa.face_flat_sign, sa.face_edge_slot, sa.edge_inward,
+                                                                sa.face_normal)
+    p = sa.vert_node[v]
     a = face_nodes[f, 0]
     b = face_nodes[f, 1]
     c = face_nodes[f, 2]
@@ -212,7 +252,9 @@ def _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_
 
 
 @njit(inline="always", **NJ)
-def _edge_edge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, ea, eb):
+def _edge_edge_slack(pos, sa, ea, eb):
+    """Slack of the pair edge ea – edge eb (``sa``: :class:`SlackArrays`)."""
+    edge_nodes, edge_faces, edge_third, edge_inward = sa.edge_nodes, sa.edge_faces, sa.edge_third, sa.edge_inward
     a0 = edge_nodes[ea, 0]
     a1 = edge_nodes[ea, 1]
     b0 = edge_nodes[eb, 0]
@@ -238,66 +280,52 @@ def _edge_edge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, ea, e
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def region_slack(kind, fa, fb, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
-                 edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
-                 dmax):
+def region_slack(kind, fa, fb, pos, sa, dmax):
     """Region slack [m] of candidate ``(kind, fa, fb)`` at ``pos`` (0 when no test fails by a
-    margin); ``edge_inward``/``face_normal`` from :func:`prism.contact.narrowphase.surface_frames`
-    at ``pos``; ``dmax`` the largest node displacement the slack must hold for (the margin)."""
+    margin); ``sa`` (:class:`SlackArrays`): the topology and the surface frames ``edge_inward``,
+    ``face_normal`` from :func:`prism.contact.narrowphase.surface_frames` at ``pos``; ``dmax`` the
+    largest node displacement the slack must hold for (the margin)."""
     if kind == VV:
-        return max(_cone_slack(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fb, vert_node[fa]),
-                   _cone_slack(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, fa, vert_node[fb]))
+        vert_node = sa.vert_node
+        return max(_cone_slack(pos, sa, fb, vert_node[fa]), _cone_slack(pos, sa, fa, vert_node[fb]))
     # one call site per slack function (its inlined body then appears once in the compiled code)
     if kind == VE or kind == EV:
         v, e = (fa, fb) if kind == VE else (fb, fa)
-        return _vertex_edge_slack(pos, vert_node, edge_nodes, edge_faces, edge_third, edge_inward, v, e)
+        return _vertex_edge_slack(pos, sa, v, e)
     if kind == VF or kind == FV:
         v, f = (fa, fb) if kind == VF else (fb, fa)
-        return _vertex_face_slack(pos, vert_node, edge_nodes, edge_third, face_nodes, face_edges,
-                                  face_flat_sign, face_edge_slot, edge_inward, face_normal, v, f, dmax)
-    return _edge_edge_slack(pos, edge_nodes, edge_faces, edge_third, edge_inward, fa, fb)
+        return _vertex_face_slack(pos, sa, v, f, dmax)
+    return _edge_edge_slack(pos, sa, fa, fb)
 
 
 @njit(**NJ_NO_NRT)
-def _slacks_range(c0, c1, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
-                  edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
-                  margin, slack):
+def _slacks_range(c0, c1, cand, pos, sa, margin, slack):
     """``slack[c]`` = the region slack of candidates c0 <= c < c1 (region_slack inlined here, its one
-    call site)."""
+    call site; ``sa``: :class:`SlackArrays`)."""
     for c in range(c0, c1):
-        slack[c] = region_slack(cand[c, 0], cand[c, 1], cand[c, 2], pos, vert_node, vert_nbr_ptr, vert_nbr,
-                                vert_wire, edge_nodes, edge_faces, edge_third, face_nodes, face_edges,
-                                face_flat_sign, face_edge_slot, edge_inward, face_normal, margin)
+        slack[c] = region_slack(cand[c, 0], cand[c, 1], cand[c, 2], pos, sa, margin)
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _slacks_in_chunks(n_chunks, n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
-                      edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
-                      face_normal, margin, slack):
+def _slacks_in_chunks(n_chunks, n, cand, pos, sa, margin, slack):
+    """:func:`_slacks_range` of the first ``n`` candidates in ``n_chunks`` equal ranges on the threads."""
     for ch in prange(n_chunks):
-        _slacks_range(n * ch // n_chunks, n * (ch + 1) // n_chunks, cand, pos, vert_node, vert_nbr_ptr, vert_nbr,
-                      vert_wire, edge_nodes, edge_faces, edge_third, face_nodes, face_edges, face_flat_sign,
-                      face_edge_slot, edge_inward, face_normal, margin, slack)
+        _slacks_range(n * ch // n_chunks, n * (ch + 1) // n_chunks, cand, pos, sa, margin, slack)
 
 
 @njit(**NJ_NO_NRT)
-def prune_by_region(n, cand, gap0, skip0, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
-                    edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward,
-                    face_normal, margin, slack, n_chunks):
-    """Drop the first ``n`` candidates whose region slack reaches the margin (compacting ``cand`` and
-    ``gap0`` in place, order kept) and set ``skip0`` = max(gap, slack) of the others: the
-    narrowphase skips a pair while its two bodies' displacements sum to less. Returns the new count.
+def prune_by_region(n, cand, gap0, skip0, pos, sa, margin, slack, n_chunks):
+    """Drop the first ``n`` candidates whose region slack at ``pos`` reaches the margin (compacting
+    ``cand`` and ``gap0`` in place, order kept) and set ``skip0`` = max(gap, slack) of the others:
+    the narrowphase skips a pair while its two bodies' displacements sum to less. Returns the new
+    count. ``sa``: the topology and surface frames (:class:`SlackArrays`).
 
     ``slack`` is a work array (at least n); with ``n_chunks`` > 1 the slacks are computed in that
     many equal ranges of candidates on Numba's threads (each candidate's alone: the same result)."""
     if n_chunks > 1:
-        _slacks_in_chunks(n_chunks, n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
-                          edge_faces, edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                          edge_inward, face_normal, margin, slack)
+        _slacks_in_chunks(n_chunks, n, cand, pos, sa, margin, slack)
     else:
-        _slacks_range(np.int64(0), n, cand, pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes, edge_faces,
-                      edge_third, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal,
-                      margin, slack)
+        _slacks_range(np.int64(0), n, cand, pos, sa, margin, slack)
     m = 0
     for c in range(n):
         s = slack[c]
