@@ -10,6 +10,8 @@ have a zero friction angle skips the shear history.
 """
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -173,18 +175,25 @@ def _feature_key(cand, c, nf):
     return (cand[c, 0] * nf + cand[c, 1]) * nf + cand[c, 2]
 
 
+#: a candidate list and the history its rows carry, by name: what :func:`_transfer` copies from
+#: the list before a refresh to the list after it
+History = namedtuple("History", ["cand", "n", "shear", "active", "point", "fn"])
+History.__doc__ = ("Candidates (``cand``, the first ``n`` rows) and their history: stored shear force, touching "
+                   "flag, contact point and last normal force.")
+
+
 @njit(**NJ)
-def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point, old_fn,
-              new_shear, new_active, new_point, new_fn):
-    """Copy the history (and the last normal force) of candidates present before and after a
-    refresh (same feature pair); the new arrays hold zeros for the others.
+def _transfer(old, new, nb, nf):
+    """Copy the history (and the last normal force) of candidates present before (``old``) and
+    after (``new``) a refresh (same feature pair; both :class:`History`); ``new``'s history arrays
+    hold zeros for the others. ``nb``: bodies, ``nf``: features per kind.
 
     Both lists come from :func:`feature_candidates`: one block per body pair, and inside a block
     the rows in increasing (kind, feature of A, feature of B) order, so the blocks are matched by
     body pair and their rows by one linear merge: O(n + blocks · log blocks).
     """
-    so, ko, oo = _blocks(old, n_old, nb)
-    sn, kn, on = _blocks(new, n_new, nb)
+    so, ko, oo = _blocks(old.cand, old.n, nb)
+    sn, kn, on = _blocks(new.cand, new.n, nb)
     i = 0
     j = 0
     while i < len(ko) and j < len(kn):
@@ -198,18 +207,18 @@ def _transfer(old, n_old, new, n_new, nb, nf, old_shear, old_active, old_point, 
             a = so[bo]
             b = sn[bn]
             while a < so[bo + 1] and b < sn[bn + 1]:
-                ka = _feature_key(old, a, nf)
-                kb = _feature_key(new, b, nf)
+                ka = _feature_key(old.cand, a, nf)
+                kb = _feature_key(new.cand, b, nf)
                 if ka < kb:
                     a += 1
                 elif ka > kb:
                     b += 1
                 else:
                     for k in range(3):
-                        new_shear[b, k] = old_shear[a, k]
-                        new_point[b, k] = old_point[a, k]
-                    new_active[b] = old_active[a]
-                    new_fn[b] = old_fn[a]
+                        new.shear[b, k] = old.shear[a, k]
+                        new.point[b, k] = old.point[a, k]
+                    new.active[b] = old.active[a]
+                    new.fn[b] = old.fn[a]
                     a += 1
                     b += 1
             i += 1
@@ -407,7 +416,7 @@ class ContactEngine:
         self.n_pairs = m
         search = search_arrays(t, self.node_radius, self.vbox, self.ebox, self.fbox, self.bbox, self.body_grid,
                                self._feature_grids())
-        old = (self.cand, self.n_cand, self.shear, self.active, self.point, self.fn)
+        old = History(self.cand, self.n_cand, self.shear, self.active, self.point, self.fn)
         cap = len(self.cand)
         # from refresh_parallel_min_candidates candidates on, the refresh's two big loops run in
         # `chunks` ranges on the threads (the same candidates in the same order)
@@ -441,8 +450,7 @@ class ContactEngine:
         active = np.zeros(cap, dtype=np.uint8)
         point = np.zeros((cap, 3))
         fn = np.zeros(cap)
-        _transfer(old[0], old[1], new_cand, n, max(t.n_bodies, 1), self.n_features, old[2], old[3],
-                  old[4], old[5], shear, active, point, fn)
+        _transfer(old, History(new_cand, n, shear, active, point, fn), max(t.n_bodies, 1), self.n_features)
         self.cand, self.shear, self.active, self.point, self.gap0 = new_cand, shear, active, point, new_gap0
         self.fn = fn
         self.overlap = np.zeros(cap)
