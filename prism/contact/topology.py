@@ -89,6 +89,7 @@ class ContactTopology:
 
 
 def _csr(keys, values, n):
+    """(ptr (n + 1,), values grouped by key): ``values`` listed per key 0 … n − 1 (stable order)."""
     order = np.argsort(keys, kind="stable")
     ptr = np.zeros(n + 1, dtype=np.int64)
     np.add.at(ptr, keys + 1, 1)
@@ -99,10 +100,32 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     """Bodies and surface features of ``model`` at the rest positions ``pos`` (flatness is decided
     there, once). A body is *fixed* (never paired with another fixed body) when all its nodes are
     held (FIX_TRANSLATION) at zero velocity (``vel``; imposed-velocity bodies move)."""
-    n = model.n_nodes
     conn = np.sort(model.connection_nodes, axis=1).astype(np.int64) if len(model.connection_nodes) \
         else np.zeros((0, 2), dtype=np.int64)
     faces = model.facet_nodes.astype(np.int64)
+    surface, node_body, nbodies = _bodies(model, conn, faces)
+    body_fixed, body_mass = _body_fixity_and_mass(model, vel, node_body, nbodies)
+    edge_faces, edge_third, face_edges = _edge_faces(conn, faces)
+    edge_flat, face_flat_sign, face_edge_slot = _flatness(pos, faces, edge_faces, face_edges)
+    vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire = _vertices(model.n_nodes, surface, conn,
+                                                                            edge_faces, edge_flat)
+    lists = _body_feature_lists(node_body, nbodies, vert_node, conn, faces, edge_faces, edge_flat)
+    return ContactTopology(
+        n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
+        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge,
+        vert_wire=vert_wire,
+        edge_nodes=conn, edge_radius=np.ascontiguousarray(model.connection_radius, dtype=np.float64),
+        edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
+        face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,
+        face_edge_slot=face_edge_slot, **lists)
+
+
+def _bodies(model: Model, conn, faces):
+    """(surface, node_body, number of bodies): which nodes are on a surface (in a connection
+    ``conn`` or a pfacet ``faces``, or isolated: free spheres), and each node's body (a connected
+    set of nodes, by bonds, connections, pfacets and rigid links, that holds surface nodes; -1 for
+    the nodes of no body), numbered from 0."""
+    n = model.n_nodes
     slaves = np.flatnonzero(model.node_master >= 0)
     rigid_links = np.column_stack([slaves, model.node_master[slaves]])
     links = [model.bond_nodes, conn, faces[:, [0, 1]], faces[:, [1, 2]], rigid_links]
@@ -120,7 +143,11 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     roots = np.unique(comp[surface])
     body_of_root = {r: k for k, r in enumerate(roots)}
     node_body = np.array([body_of_root.get(c, -1) for c in comp], dtype=np.int64)
-    nbodies = len(roots)
+    return surface, node_body, len(roots)
+
+
+def _body_fixity_and_mass(model: Model, vel, node_body, nbodies):
+    """(body_fixed, body_mass) of the bodies ``node_body`` (see :func:`build_contact_topology`)."""
     fixed = (model.node_fixed & FIX_TRANSLATION) != 0
     if vel is not None:
         fixed &= np.all(vel == 0.0, axis=1)
@@ -132,8 +159,13 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     np.logical_or.at(free_body, node_body[member & ~fixed], True)
     body_fixed[free_body] = 0
     body_mass[body_fixed == 1] = np.inf
+    return body_fixed, body_mass
 
-    # edges and their adjacent faces
+
+def _edge_faces(conn, faces):
+    """(edge_faces, edge_third, face_edges): each edge's (connection's, ``conn``) adjacent pfacets
+    and their third nodes (-1: none), and each pfacet's edge (k, k+1); a ValueError for a pfacet
+    edge without a connection or an edge of more than two pfacets."""
     ne = len(conn)
     edge_index = {(int(a), int(b)): k for k, (a, b) in enumerate(conn)}
     edge_faces = -np.ones((ne, 2), dtype=np.int64)
@@ -154,7 +186,14 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
             edge_faces[e, slot] = f
             edge_third[e, slot] = c
             face_edges[f, k] = e
-    # flatness at rest
+    return edge_faces, edge_third, face_edges
+
+
+def _flatness(pos, faces, edge_faces, face_edges):
+    """(edge_flat, face_flat_sign, face_edge_slot) at the rest positions ``pos``: the edges between
+    coplanar pfacets (FLAT_COS), which face owns a flat edge's boundary, and the slot of the
+    in-plane inward vector each face's region test reads (see :class:`ContactTopology`)."""
+    ne, nf = len(edge_faces), len(faces)
     normals = np.zeros((nf, 3))
     if nf:
         a, b, c = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
@@ -175,7 +214,15 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
                 face_edge_slot[f, k] = 0 if edge_faces[e, 0] < edge_faces[e, 1] else 1
             else:
                 face_edge_slot[f, k] = 0 if edge_faces[e, 0] == f else 1
-    # vertices: surface nodes, minus flat vertices (every incident edge flat)
+    return edge_flat, face_flat_sign, face_edge_slot
+
+
+def _vertices(n, surface, conn, edge_faces, edge_flat):
+    """(vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire) of the ``n`` nodes: the vertex
+    features (the ``surface`` nodes minus flat vertices, whose every incident edge is flat), their
+    neighbours along the connections ``conn`` with the edge feature to each (-1: flat), and which
+    are wire vertices (every incident connection without an adjacent pfacet: a net's junctions)."""
+    ne = len(conn)
     incident = np.zeros(n, dtype=np.int64)
     flat_incident = np.zeros(n, dtype=np.int64)
     np.add.at(incident, conn.ravel(), 1)
@@ -201,6 +248,14 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
         has_face = edge_faces[:, 0] >= 0
         faced[conn[has_face].ravel()] = True
     vert_wire = ((incident[vert_node] > 0) & ~faced[vert_node]).astype(np.uint8)
+    return vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire
+
+
+def _body_feature_lists(node_body, nbodies, vert_node, conn, faces, edge_faces, edge_flat) -> dict:
+    """The per-body feature lists (CSR) of :class:`ContactTopology` (``body_vert_ptr``, ``body_vert``,
+    …, ``body_framed_edge``): each body's vertices, real (not flat) edges, faces, and edges with an
+    adjacent pfacet."""
+    ne, nf = len(conn), len(faces)
     real_edges = np.flatnonzero(edge_flat == 0)
     bvp, bv = _csr(node_body[vert_node], np.arange(len(vert_node)), nbodies)
     bep, be = _csr(node_body[conn[real_edges, 0]] if len(real_edges) else np.zeros(0, np.int64),
@@ -208,13 +263,5 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     bfp, bf = _csr(node_body[faces[:, 0]] if nf else np.zeros(0, np.int64), np.arange(nf), nbodies)
     framed = np.flatnonzero(edge_faces[:, 0] >= 0) if ne else np.zeros(0, np.int64)
     bxp, bx = _csr(node_body[conn[framed, 0]] if len(framed) else np.zeros(0, np.int64), framed, nbodies)
-    return ContactTopology(
-        n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
-        vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge,
-        vert_wire=vert_wire,
-        edge_nodes=conn, edge_radius=np.ascontiguousarray(model.connection_radius, dtype=np.float64),
-        edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
-        face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,
-        face_edge_slot=face_edge_slot,
-        body_vert_ptr=bvp, body_vert=bv, body_edge_ptr=bep, body_edge=be, body_face_ptr=bfp, body_face=bf,
-        body_framed_edge_ptr=bxp, body_framed_edge=bx)
+    return dict(body_vert_ptr=bvp, body_vert=bv, body_edge_ptr=bep, body_edge=be, body_face_ptr=bfp,
+                body_face=bf, body_framed_edge_ptr=bxp, body_framed_edge=bx)
