@@ -373,6 +373,8 @@ class SceneBuilder:
 
     # ------------------------------------------------------------------ build
     def build(self) -> tuple[Model, State]:
+        """The scene's ``(Model, State)``: the parts added so far as structure-of-arrays, the bonds'
+        rest lengths, stiffnesses, plasticity and attachment frames at the current positions."""
         if not self._nodes:
             raise ValueError("the scene has no nodes")
         N = self._nodes
@@ -380,6 +382,48 @@ class SceneBuilder:
         quat = np.array([d["quat"] for d in N])
         inertia = np.array([d["inertia"] for d in N])
         mass = np.array([d["mass"] for d in N])
+        bonds = self._bond_arrays(pos, quat)
+        nf = len(self._facets)
+        facets = np.array([f[:3] for f in self._facets], dtype=np.int64).reshape(nf, 3)
+        offsets = np.zeros(len(self._particles) + 1, dtype=np.int64)
+        for p, d in enumerate(self._particles):
+            offsets[p + 1] = offsets[p] + len(d["nodes"])
+        master = np.array([d["master"] for d in N], dtype=np.int64)
+        offset, qrel = _rigid_frames(pos, quat, master)
+        model = Model(
+            node_mass=mass, node_inertia=inertia,
+            node_aspherical=np.array([d["aspherical"] for d in N], dtype=np.uint8),
+            node_radius=np.array([d["radius"] for d in N]),
+            node_material=np.array([d["material"] for d in N], dtype=np.int64),
+            node_particle=np.array([d["particle"] for d in N], dtype=np.int64),
+            node_fixed=np.array([d["fixed"] for d in N], dtype=np.uint8),
+            node_master=master, node_body_offset=offset, node_body_qrel=qrel,
+            **bonds,
+            connection_nodes=np.array([c[:2] for c in self._connections], dtype=np.int64).reshape(-1, 2),
+            connection_radius=np.array([c[2] for c in self._connections], dtype=np.float64),
+            facet_nodes=facets, facet_particle=np.array([f[3] for f in self._facets], dtype=np.int64),
+            particle_nodes=offsets,
+            particle_node_index=(np.concatenate([d["nodes"] for d in self._particles]).astype(np.int64)
+                                 if self._particles else np.zeros(0, dtype=np.int64)),
+            particle_centroid_node=np.array([d["centroid"] for d in self._particles], dtype=np.int64),
+            **self._load_arrays(quat),
+            gravity=self.gravity.copy(), local_damping=self.local_damping,
+            materials=tuple(self.materials), node_names=dict(self._names),
+        )
+        model.validate()
+        # angular momentum of each node from its angular velocity: L = R I Rᵀ ω
+        R = quat_to_matrix(quat)
+        omega = np.array([d["omega"] for d in N])
+        wb = np.einsum("nji,nj->ni", R, omega)
+        angmom = np.einsum("nij,nj->ni", R, inertia * wb)
+        state = State(pos=pos, vel=np.array([d["vel"] for d in N]), quat=np.ascontiguousarray(quat),
+                      angmom=np.ascontiguousarray(angmom), bond_broken=np.zeros(len(self._bonds), dtype=np.uint8))
+        return model, state
+
+    def _bond_arrays(self, pos, quat) -> dict:
+        """The Model's bond fields (``bond_*``) of the bonds added, from the nodes' positions ``pos``
+        and orientations ``quat`` at build time: nodes, rest length, stiffness, strength,
+        plasticity, the attachment points in each node's frame and the rest relative rotation."""
         nb = len(self._bonds)
         bond_nodes = np.array([b["nodes"] for b in self._bonds], dtype=np.int64).reshape(nb, 2)
         radius = np.array([b["radius"] for b in self._bonds], dtype=np.float64)
@@ -387,6 +431,31 @@ class SceneBuilder:
         if np.any(L0 <= 0):
             bad = int(np.flatnonzero(L0 <= 0)[0])
             raise ValueError(f"bond {bad} joins two nodes at the same position")
+        k, plastic = self._bond_laws(L0)
+        mid = 0.5 * (pos[bond_nodes[:, 0]] + pos[bond_nodes[:, 1]]) if nb else np.zeros((0, 3))
+        Ri = quat_to_matrix(quat[bond_nodes[:, 0]]) if nb else np.zeros((0, 3, 3))
+        Rj = quat_to_matrix(quat[bond_nodes[:, 1]]) if nb else np.zeros((0, 3, 3))
+        attach = np.zeros((nb, 2, 3))
+        if nb:
+            attach[:, 0] = np.einsum("bji,bj->bi", Ri, mid - pos[bond_nodes[:, 0]])
+            attach[:, 1] = np.einsum("bji,bj->bi", Rj, mid - pos[bond_nodes[:, 1]])
+        rot0 = quat_mul(quat_conj(quat[bond_nodes[:, 0]]), quat[bond_nodes[:, 1]]) if nb else np.zeros((0, 4))
+        return dict(
+            bond_nodes=bond_nodes, bond_kn=np.ascontiguousarray(k[:, 0]),
+            bond_ks=np.ascontiguousarray(k[:, 1]), bond_kr=np.ascontiguousarray(k[:, 2]),
+            bond_ktw=np.ascontiguousarray(k[:, 3]), bond_length0=L0, bond_radius=radius,
+            bond_attach=attach, bond_rot0=np.ascontiguousarray(rot0),
+            bond_strength=np.array([b["strength"] for b in self._bonds], dtype=np.float64).reshape(nb, 3),
+            bond_yield_force=np.ascontiguousarray(plastic[:, 0]),
+            bond_hardening=np.ascontiguousarray(plastic[:, 1]),
+            bond_rupture_strain=np.ascontiguousarray(plastic[:, 2]))
+
+    def _bond_laws(self, L0):
+        """(stiffness (nb, 4): kn, ks, kr, ktw; plasticity (nb, 3): yield force, hardening, rupture
+        strain) of the bonds added, with rest lengths ``L0``: the given values, else the defaults of
+        the first node's material (and of a bond's wire material)."""
+        N = self._nodes
+        nb = len(self._bonds)
         k = np.zeros((nb, 4))
         for b, d in enumerate(self._bonds):
             mat = self.materials[N[d["nodes"][0]]["material"]]
@@ -401,69 +470,33 @@ class SceneBuilder:
             for c, given in enumerate(d["plastic"]):
                 if given is not None:
                     plastic[b, c] = float(given)
-        mid = 0.5 * (pos[bond_nodes[:, 0]] + pos[bond_nodes[:, 1]]) if nb else np.zeros((0, 3))
-        Ri = quat_to_matrix(quat[bond_nodes[:, 0]]) if nb else np.zeros((0, 3, 3))
-        Rj = quat_to_matrix(quat[bond_nodes[:, 1]]) if nb else np.zeros((0, 3, 3))
-        attach = np.zeros((nb, 2, 3))
-        if nb:
-            attach[:, 0] = np.einsum("bji,bj->bi", Ri, mid - pos[bond_nodes[:, 0]])
-            attach[:, 1] = np.einsum("bji,bj->bi", Rj, mid - pos[bond_nodes[:, 1]])
-        rot0 = quat_mul(quat_conj(quat[bond_nodes[:, 0]]), quat[bond_nodes[:, 1]]) if nb else np.zeros((0, 4))
-        nf = len(self._facets)
-        facets = np.array([f[:3] for f in self._facets], dtype=np.int64).reshape(nf, 3)
-        offsets = np.zeros(len(self._particles) + 1, dtype=np.int64)
-        for p, d in enumerate(self._particles):
-            offsets[p + 1] = offsets[p] + len(d["nodes"])
-        master = np.array([d["master"] for d in N], dtype=np.int64)
-        offset = np.zeros((len(N), 3))
-        qrel = np.zeros((len(N), 4))
-        qrel[:, 0] = 1.0
-        slaves = np.flatnonzero(master >= 0)
-        if len(slaves):
-            Rm = quat_to_matrix(quat[master[slaves]])
-            offset[slaves] = np.einsum("sji,sj->si", Rm, pos[slaves] - pos[master[slaves]])
-            qrel[slaves] = quat_mul(quat_conj(quat[master[slaves]]), quat[slaves])
+        return k, plastic
+
+    def _load_arrays(self, quat) -> dict:
+        """The Model's load fields (``load_*``) of the loads added; a following load's force is
+        stored in its frame node's body frame (``quat``: the nodes' orientations)."""
         nl = len(self._loads)
         load_force = np.array([d["force"] for d in self._loads], dtype=np.float64).reshape(nl, 3)
         for l, d in enumerate(self._loads):   # following loads are stored in their node's body frame
             if d["frame"] >= 0:
                 load_force[l] = quat_to_matrix(quat[d["frame"]]).T @ load_force[l]
-        model = Model(
-            node_mass=mass, node_inertia=inertia,
-            node_aspherical=np.array([d["aspherical"] for d in N], dtype=np.uint8),
-            node_radius=np.array([d["radius"] for d in N]),
-            node_material=np.array([d["material"] for d in N], dtype=np.int64),
-            node_particle=np.array([d["particle"] for d in N], dtype=np.int64),
-            node_fixed=np.array([d["fixed"] for d in N], dtype=np.uint8),
-            node_master=master, node_body_offset=offset, node_body_qrel=qrel,
-            bond_nodes=bond_nodes, bond_kn=np.ascontiguousarray(k[:, 0]),
-            bond_ks=np.ascontiguousarray(k[:, 1]), bond_kr=np.ascontiguousarray(k[:, 2]),
-            bond_ktw=np.ascontiguousarray(k[:, 3]), bond_length0=L0, bond_radius=radius,
-            bond_attach=attach, bond_rot0=np.ascontiguousarray(rot0),
-            bond_strength=np.array([b["strength"] for b in self._bonds], dtype=np.float64).reshape(nb, 3),
-            bond_yield_force=np.ascontiguousarray(plastic[:, 0]),
-            bond_hardening=np.ascontiguousarray(plastic[:, 1]),
-            bond_rupture_strain=np.ascontiguousarray(plastic[:, 2]),
-            connection_nodes=np.array([c[:2] for c in self._connections], dtype=np.int64).reshape(-1, 2),
-            connection_radius=np.array([c[2] for c in self._connections], dtype=np.float64),
-            facet_nodes=facets, facet_particle=np.array([f[3] for f in self._facets], dtype=np.int64),
-            particle_nodes=offsets,
-            particle_node_index=(np.concatenate([d["nodes"] for d in self._particles]).astype(np.int64)
-                                 if self._particles else np.zeros(0, dtype=np.int64)),
-            particle_centroid_node=np.array([d["centroid"] for d in self._particles], dtype=np.int64),
+        return dict(
             load_node=np.array([d["node"] for d in self._loads], dtype=np.int64),
             load_force=load_force,
             load_window=np.array([d["window"] for d in self._loads], dtype=np.float64).reshape(nl, 2),
-            load_frame_node=np.array([d["frame"] for d in self._loads], dtype=np.int64),
-            gravity=self.gravity.copy(), local_damping=self.local_damping,
-            materials=tuple(self.materials), node_names=dict(self._names),
-        )
-        model.validate()
-        # angular momentum of each node from its angular velocity: L = R I Rᵀ ω
-        R = quat_to_matrix(quat)
-        omega = np.array([d["omega"] for d in N])
-        wb = np.einsum("nji,nj->ni", R, omega)
-        angmom = np.einsum("nij,nj->ni", R, inertia * wb)
-        state = State(pos=pos, vel=np.array([d["vel"] for d in N]), quat=np.ascontiguousarray(quat),
-                      angmom=np.ascontiguousarray(angmom), bond_broken=np.zeros(nb, dtype=np.uint8))
-        return model, state
+            load_frame_node=np.array([d["frame"] for d in self._loads], dtype=np.int64))
+
+
+def _rigid_frames(pos, quat, master):
+    """(offset, qrel): each rigid particle's surface node's position and orientation in its master's
+    body frame (zeros and the identity for the other nodes), from the nodes' positions ``pos``,
+    orientations ``quat`` and masters ``master`` (-1: none)."""
+    offset = np.zeros((len(master), 3))
+    qrel = np.zeros((len(master), 4))
+    qrel[:, 0] = 1.0
+    slaves = np.flatnonzero(master >= 0)
+    if len(slaves):
+        Rm = quat_to_matrix(quat[master[slaves]])
+        offset[slaves] = np.einsum("sji,sj->si", Rm, pos[slaves] - pos[master[slaves]])
+        qrel[slaves] = quat_mul(quat_conj(quat[master[slaves]]), quat[slaves])
+    return offset, qrel
