@@ -247,44 +247,9 @@ class ContactEngine:
         self.margin = 0.5 * r_min if margin is None else float(margin)
         if not self.margin > 0:
             raise ValueError(f"contact margin must be positive, got {self.margin!r}")
-        mats = model.materials
-        self.mat_young = np.array([m.young for m in mats], dtype=np.float64)
-        self.mat_shear_ratio = np.array([m.shear_ratio for m in mats], dtype=np.float64)
-        self.mat_friction = np.array([m.friction_angle for m in mats], dtype=np.float64)
-        self.mat_restitution = np.array([m.restitution for m in mats], dtype=np.float64)
-        self.mat_zeta = np.array([_material_damping_ratio(m) for m in mats], dtype=np.float64)
-        self.friction = bool(np.any(self.mat_friction > 0))
-        self.node_radius = model.node_radius
-        self.node_material = model.node_material
-        held = (model.node_fixed & FIX_TRANSLATION) != 0
-        mass = np.where(model.node_master >= 0, model.node_mass[np.maximum(model.node_master, 0)],
-                        model.node_mass)     # a rigid particle's surface node moves with its body
-        self.inv_mass = np.where(held | ~(mass > 0), 0.0, 1.0 / np.where(held | ~(mass > 0), 1.0, mass))
+        self._material_arrays(model)
         nb = t.n_bodies
-        self.group = np.zeros(nb, dtype=np.int64) if groups is None else np.asarray(groups, np.int64)
-        self.group_mask = (np.full(int(self.group.max()) + 1 if nb else 1, -1, dtype=np.int64)
-                           if group_mask is None else np.asarray(group_mask, np.int64))
-        self.order = np.arange(nb, dtype=np.int64)
-        self.vbox = np.zeros((t.n_vertices, 6))
-        self.ebox = np.zeros((t.n_edges, 6))
-        self.fbox = np.zeros((t.n_faces, 6))
-        self.edge_inward = np.zeros((t.n_edges, 2, 3))      # per-step surface frames (narrowphase)
-        self.face_normal = np.zeros((t.n_faces, 4))
-        self.bbox = np.zeros((nb, 6))
-        self.pairs = np.zeros((max(16, 4 * nb), 2), dtype=np.int64)
-        per_body = max(np.diff(t.body_vert_ptr).max(initial=0), np.diff(t.body_edge_ptr).max(initial=0),
-                       np.diff(t.body_face_ptr).max(initial=0), 1)
-        self.scratch = np.zeros(6 * per_body, dtype=np.int64)
-        self.n_features = max(t.n_vertices, t.n_edges, t.n_faces) + 1
-        # bodies with many features (a wire net, a large ground) are searched through a grid of their
-        # feature boxes rebuilt at every refresh (broadphase.build_feature_grid)
-        n_feat = np.diff(t.body_vert_ptr) + np.diff(t.body_edge_ptr) + np.diff(t.body_face_ptr)
-        self.grid_bodies = np.flatnonzero(n_feat >= GRID_MIN_FEATURES).astype(np.int64)
-        self.body_grid = np.full(nb, -1, dtype=np.int64)
-        self.body_grid[self.grid_bodies] = np.arange(len(self.grid_bodies))
-        self.stamp = np.zeros((3, self.n_features if len(self.grid_bodies) else 1), dtype=np.int64)
-        self.query = np.zeros(1, dtype=np.int64)
-        self.ubox = np.zeros((2, 6))
+        self._search_arrays(groups, group_mask)
         self._chunk_work = None             # the work arrays of a refresh in parallel ranges
         self._alloc(256)
         self.n_cand = 0
@@ -314,6 +279,62 @@ class ContactEngine:
         self.stale_refreshes = 0            # of which set off by stale skip bounds (see the kernel)
         self._stale_budget = STALE_BUDGET_PER_CANDIDATE
         self.stale = np.array([-1.0, 0.0, np.inf, 0.0])
+        self._parallel_settings(len(pos))
+        self.refresh(pos, quat)
+
+    def _material_arrays(self, model: Model) -> None:
+        """The contact law's per-material arrays (Young's modulus, shear ratio, friction angle,
+        restitution, damping ratio ζ), whether any friction acts, and the nodes' radius, material
+        and inverse mass (0: held or massless; a rigid particle's surface node has its master's)."""
+        mats = model.materials
+        self.mat_young = np.array([m.young for m in mats], dtype=np.float64)
+        self.mat_shear_ratio = np.array([m.shear_ratio for m in mats], dtype=np.float64)
+        self.mat_friction = np.array([m.friction_angle for m in mats], dtype=np.float64)
+        self.mat_restitution = np.array([m.restitution for m in mats], dtype=np.float64)
+        self.mat_zeta = np.array([_material_damping_ratio(m) for m in mats], dtype=np.float64)
+        self.friction = bool(np.any(self.mat_friction > 0))
+        self.node_radius = model.node_radius
+        self.node_material = model.node_material
+        held = (model.node_fixed & FIX_TRANSLATION) != 0
+        mass = np.where(model.node_master >= 0, model.node_mass[np.maximum(model.node_master, 0)],
+                        model.node_mass)     # a rigid particle's surface node moves with its body
+        self.inv_mass = np.where(held | ~(mass > 0), 0.0, 1.0 / np.where(held | ~(mass > 0), 1.0, mass))
+
+    def _search_arrays(self, groups, group_mask) -> None:
+        """The candidate search's arrays: the bodies' collision groups and mask (see
+        :func:`prism.contact.broadphase.sweep_and_prune`), sweep order and pair list, the
+        features' and bodies' boxes, the per-step surface frames, and the feature grids of the
+        bodies with many features."""
+        t = self.topology
+        nb = t.n_bodies
+        self.group = np.zeros(nb, dtype=np.int64) if groups is None else np.asarray(groups, np.int64)
+        self.group_mask = (np.full(int(self.group.max()) + 1 if nb else 1, -1, dtype=np.int64)
+                           if group_mask is None else np.asarray(group_mask, np.int64))
+        self.order = np.arange(nb, dtype=np.int64)
+        self.vbox = np.zeros((t.n_vertices, 6))
+        self.ebox = np.zeros((t.n_edges, 6))
+        self.fbox = np.zeros((t.n_faces, 6))
+        self.edge_inward = np.zeros((t.n_edges, 2, 3))      # per-step surface frames (narrowphase)
+        self.face_normal = np.zeros((t.n_faces, 4))
+        self.bbox = np.zeros((nb, 6))
+        self.pairs = np.zeros((max(16, 4 * nb), 2), dtype=np.int64)
+        per_body = max(np.diff(t.body_vert_ptr).max(initial=0), np.diff(t.body_edge_ptr).max(initial=0),
+                       np.diff(t.body_face_ptr).max(initial=0), 1)
+        self.scratch = np.zeros(6 * per_body, dtype=np.int64)
+        self.n_features = max(t.n_vertices, t.n_edges, t.n_faces) + 1
+        # bodies with many features (a wire net, a large ground) are searched through a grid of their
+        # feature boxes rebuilt at every refresh (broadphase.build_feature_grid)
+        n_feat = np.diff(t.body_vert_ptr) + np.diff(t.body_edge_ptr) + np.diff(t.body_face_ptr)
+        self.grid_bodies = np.flatnonzero(n_feat >= GRID_MIN_FEATURES).astype(np.int64)
+        self.body_grid = np.full(nb, -1, dtype=np.int64)
+        self.body_grid[self.grid_bodies] = np.arange(len(self.grid_bodies))
+        self.stamp = np.zeros((3, self.n_features if len(self.grid_bodies) else 1), dtype=np.int64)
+        self.query = np.zeros(1, dtype=np.int64)
+        self.ubox = np.zeros((2, 6))
+
+    def _parallel_settings(self, n_nodes: int) -> None:
+        """The contact kernel's and the refresh's parallel chunks at their defaults, and the chunks'
+        work arrays of one chunk for ``n_nodes`` nodes (:meth:`kernel_args` resizes them)."""
         # the kernel's block loop in `chunks` parallel chunks from parallel_min_candidates candidates
         # on, else one (serial); chunk_acc holds each chunk's (elastic energy, dissipation, rows
         # evaluated, rows touching), chunk_force/chunk_torque the force buffers of chunks 1 …
@@ -323,9 +344,8 @@ class ContactEngine:
         self.chunks = PARALLEL_CHUNKS
         self.chunk_acc = np.zeros((1, 4))
         self.chunk_blocks = np.zeros(2, dtype=np.int64)
-        self.chunk_force = np.zeros((0, len(pos), 3))
-        self.chunk_torque = np.zeros((0, len(pos), 3))
-        self.refresh(pos, quat)
+        self.chunk_force = np.zeros((0, n_nodes, 3))
+        self.chunk_torque = np.zeros((0, n_nodes, 3))
 
     def _alloc(self, cap):
         self.cand = np.zeros((cap, 5), dtype=np.int64)
