@@ -66,7 +66,72 @@ _EMPTY_CONTACT_ARGS = empty_contact_arrays()
 
 
 def _whole(v, name: str, least: int) -> int:
+    """run()'s argument ``name`` as a whole number of at least ``least``, or a ValueError."""
     return whole_number(v, name, least, "run")
+
+
+def _rigid_contact_counts(model: Model, rigid_contacts_per_vertex, rigid_contacts):
+    """Simulation's ``rigid_contacts_per_vertex`` checked, and its ``rigid_contacts`` as one number
+    per particle (NaN: the per-vertex rule), or None."""
+    if not (np.isfinite(rigid_contacts_per_vertex) and rigid_contacts_per_vertex > 0):
+        raise ValueError(f"rigid_contacts_per_vertex must be positive, got {rigid_contacts_per_vertex!r}")
+    if rigid_contacts is None:
+        return None
+    per_particle = np.broadcast_to(np.asarray(rigid_contacts, dtype=np.float64), (model.n_particles,)).copy()
+    given = per_particle[~np.isnan(per_particle)]
+    if np.any(~(np.isfinite(given) & (given > 0))):
+        raise ValueError("rigid_contacts must be positive numbers (or NaN: per-vertex rule)")
+    return per_particle
+
+
+def _contact_engine(model: Model, state: State, contacts, margin, groups, group_mask):
+    """Simulation's contact engine for its ``contacts`` setting ("auto": with two or more bodies
+    with surface features; True; False), or None."""
+    if not contacts:
+        return None
+    from .contact.engine import ContactEngine
+    engine = ContactEngine(model, state.pos, margin=margin, groups=groups, group_mask=group_mask,
+                           vel=state.vel, quat=state.quat)
+    return engine if contacts is True or engine.topology.n_bodies >= 2 else None
+
+
+def _rigid_body_rows(model: Model, k, slaves, masters, per_particle):
+    """(which surface nodes ``slaves`` of rigid particles are counted per particle, the masters'
+    rows of the critical estimate): ``per_particle`` contacts of the body's stiffest kind (``k``:
+    per node, CONTACTS_PER_NODE contacts), each at the worst point and direction of its surface,
+    translation and rotation coupled (:func:`rigid_contact_compliance`); NaN particles keep the
+    per-vertex rule."""
+    c_body = per_particle[model.node_particle[masters]]
+    counted = ~np.isnan(c_body)
+    k_body = np.zeros(model.n_nodes)
+    g_body = np.zeros(model.n_nodes)
+    s_c, m_c = slaves[counted], masters[counted]
+    g = rigid_contact_compliance(model.node_body_offset[s_c], model.node_radius[s_c],
+                                 model.node_inertia[m_c], model.node_mass[m_c])
+    np.maximum.at(k_body, m_c, k[s_c] / CONTACTS_PER_NODE)
+    np.maximum.at(g_body, m_c, g)
+    mm = np.unique(m_c)
+    cb = per_particle[model.node_particle[mm]]
+    body_rows = np.zeros(model.n_nodes)
+    body_rows[mm] = 2.0 * cb * k_body[mm] * g_body[mm]
+    held = (model.node_fixed & FIX_TRANSLATION != 0) & (model.node_fixed & FIX_ROTATION != 0)
+    body_rows[held] = 0.0           # a held body does not vibrate
+    return counted, body_rows
+
+
+def _centre_limits(a, b, kn, centres):
+    """The largest approach speeds [m/s] of body ``a`` against each of the bodies ``b`` (pair
+    contact stiffness ``kn``) at which a deformable particle's bonds keep its centre node inside
+    its faces (inf without one; ``centres``: :meth:`Simulation._centre_holds`)."""
+    held_in = np.full(len(b), np.inf)
+    for k, body in enumerate(np.append(a, b)):
+        if body in centres:
+            dist, k_f, m_c = centres[body]
+            rows = slice(None) if k == 0 else slice(k - 1, k)
+            kn_r = kn[rows][None, :]
+            v = (dist[:, None] * np.sqrt(k_f[:, None] * (1.0 + k_f[:, None] / kn_r) / m_c)).min(axis=0)
+            held_in[rows] = np.minimum(held_in[rows], v)
+    return held_in
 
 
 class TimeStepTooLarge(ValueError):
@@ -140,69 +205,78 @@ class Simulation:
 
         ``dt="auto"`` keeps the time step and re-estimate step saved with a state a run advanced
         (``state.dt``, ``state.dt_check``): a run resumed from a trajectory takes the same steps."""
-        if not (np.isfinite(rigid_contacts_per_vertex) and rigid_contacts_per_vertex > 0):
-            raise ValueError(f"rigid_contacts_per_vertex must be positive, got {rigid_contacts_per_vertex!r}")
-        per_particle = None
-        if rigid_contacts is not None:
-            per_particle = np.broadcast_to(np.asarray(rigid_contacts, dtype=np.float64),
-                                           (model.n_particles,)).copy()
-            given = per_particle[~np.isnan(per_particle)]
-            if np.any(~(np.isfinite(given) & (given > 0))):
-                raise ValueError("rigid_contacts must be positive numbers (or NaN: per-vertex rule)")
+        per_particle = _rigid_contact_counts(model, rigid_contacts_per_vertex, rigid_contacts)
         model.validate()
         ensure_threads_configured()        # the threading layer and thread count, before any kernel runs
         if state.pos.shape != (model.n_nodes, 3) or state.bond_broken.shape != (model.n_bonds,):
             raise ValueError("state does not match the model (node or bond counts differ)")
         self.model, self.state = model, state
-        self.contacts = None
-        if contacts:
-            from .contact.engine import ContactEngine
-            engine = ContactEngine(model, state.pos, margin=contact_margin, groups=collision_groups,
-                                   group_mask=group_mask, vel=state.vel, quat=state.quat)
-            if contacts is True or engine.topology.n_bodies >= 2:
-                self.contacts = engine
-        extra_t = extra_r = body_rows = None
-        if self.contacts is not None:
-            # contact stiffness estimate: up to CONTACTS_PER_NODE contacts of the stiffest kind on a node;
-            # friction acts at the node radius, so it also loads the node's rotation
-            k = CONTACTS_PER_NODE * self.contacts.max_stiffness_per_node(model.n_nodes)
-            extra_t = 2.0 * k
-            extra_r = 2.0 * k * model.node_radius ** 2
-            # rigid particles: their surface nodes' contacts load the master, at the lever arm; the
-            # edges and faces of a rigid body carry contacts too, all on the one master, so each
-            # vertex counts for RIGID_CONTACTS_PER_VERTEX contacts (8: the settling benchmark's
-            # rigid cubes went unstable at 2)
-            slaves = np.flatnonzero(model.node_master >= 0)
-            if len(slaves):
-                arm = np.linalg.norm(model.node_body_offset[slaves], axis=1) + model.node_radius[slaves]
-                masters = model.node_master[slaves]
-                counted = np.zeros(len(slaves), bool)
-                if per_particle is not None:
-                    c_body = per_particle[model.node_particle[masters]]
-                    counted = ~np.isnan(c_body)
-                    # the master's row: c contacts of the body's stiffest kind, each at the worst
-                    # point and direction of its surface, translation and rotation coupled
-                    k_body = np.zeros(model.n_nodes)
-                    g_body = np.zeros(model.n_nodes)
-                    s_c, m_c = slaves[counted], masters[counted]
-                    g = rigid_contact_compliance(model.node_body_offset[s_c], model.node_radius[s_c],
-                                                 model.node_inertia[m_c], model.node_mass[m_c])
-                    np.maximum.at(k_body, m_c, k[s_c] / CONTACTS_PER_NODE)
-                    np.maximum.at(g_body, m_c, g)
-                    mm = np.unique(m_c)
-                    cb = per_particle[model.node_particle[mm]]
-                    body_rows = np.zeros(model.n_nodes)
-                    body_rows[mm] = 2.0 * cb * k_body[mm] * g_body[mm]
-                    held = (model.node_fixed & FIX_TRANSLATION != 0) & (model.node_fixed & FIX_ROTATION != 0)
-                    body_rows[held] = 0.0           # a held body does not vibrate
-                rule = ~counted
-                kr = k[slaves[rule]] * (rigid_contacts_per_vertex / CONTACTS_PER_NODE)
-                np.add.at(extra_t, masters[rule], 2.0 * kr)
-                np.add.at(extra_r, masters[rule], 2.0 * kr * arm[rule] ** 2)
-                extra_t[slaves] = 0.0
-                extra_r[slaves] = 0.0
-        self.critical = critical_time_step(model, extra_t, extra_r, body_rows)
+        self.contacts = _contact_engine(model, state, contacts, contact_margin, collision_groups, group_mask)
+        self.critical = critical_time_step(model, *self._contact_rows(rigid_contacts_per_vertex, per_particle))
         self.allow_core_crossing = bool(allow_core_crossing)
+        resumed_dt = self._choose_dt(dt, safety, force_dt)
+        self.check_every = int(check_every)
+        self._work_arrays()
+        self._parallel_settings()
+        self.update_forces()
+        self._dt_check = None          # the step of the next dt="auto" re-estimate (None: never)
+        if self._auto_dt is not None and self.contacts is not None:
+            self._dt_check = state.dt_check if resumed_dt else self._next_dt_check()
+        # the balance's reference E(0): that of the run a resumed state continues (saved with it, like
+        # the work and dissipation integrals), else the energy now
+        self._set_energy_reference(state.energy_reference)
+        # the fixed closed bodies (ground, walls): at every refresh no node may be inside their cores
+        self._fixed_cores = self._fixed_closed_bodies()
+        if not accept_initial_overlap:
+            self._check_start()
+        if not self.allow_core_crossing:
+            self._check_approach()
+        self.wall_time = 0.0
+        self.steps_run = 0
+        # time origin: t = t_origin + step·dt (0 for a fresh run and for one resumed from a file)
+        self._t_origin = state.time - state.step * self.dt
+        self._fixed_core_cache = None
+        self._seen = self._state_seen()
+
+    # ------------------------------------------------------------------ set-up
+    def _contact_rows(self, rigid_contacts_per_vertex: float, per_particle):
+        """The contacts' rows of the critical time step estimate (:func:`critical_time_step`'s
+        ``extra_t``, ``extra_r``, ``body_rows``; all None without contacts): up to CONTACTS_PER_NODE
+        contacts of the stiffest kind on each node, a rigid particle's counted on its master
+        (``rigid_contacts_per_vertex`` per vertex, or ``per_particle``: contacts per particle, NaN
+        for the per-vertex rule; see __init__)."""
+        model = self.model
+        extra_t = extra_r = body_rows = None
+        if self.contacts is None:
+            return extra_t, extra_r, body_rows
+        # contact stiffness estimate: up to CONTACTS_PER_NODE contacts of the stiffest kind on a node;
+        # friction acts at the node radius, so it also loads the node's rotation
+        k = CONTACTS_PER_NODE * self.contacts.max_stiffness_per_node(model.n_nodes)
+        extra_t = 2.0 * k
+        extra_r = 2.0 * k * model.node_radius ** 2
+        # rigid particles: their surface nodes' contacts load the master, at the lever arm; the
+        # edges and faces of a rigid body carry contacts too, all on the one master, so each
+        # vertex counts for RIGID_CONTACTS_PER_VERTEX contacts (8: the settling benchmark's
+        # rigid cubes went unstable at 2)
+        slaves = np.flatnonzero(model.node_master >= 0)
+        if len(slaves):
+            arm = np.linalg.norm(model.node_body_offset[slaves], axis=1) + model.node_radius[slaves]
+            masters = model.node_master[slaves]
+            counted = np.zeros(len(slaves), bool)
+            if per_particle is not None:
+                counted, body_rows = _rigid_body_rows(model, k, slaves, masters, per_particle)
+            rule = ~counted
+            kr = k[slaves[rule]] * (rigid_contacts_per_vertex / CONTACTS_PER_NODE)
+            np.add.at(extra_t, masters[rule], 2.0 * kr)
+            np.add.at(extra_r, masters[rule], 2.0 * kr * arm[rule] ** 2)
+            extra_t[slaves] = 0.0
+            extra_r[slaves] = 0.0
+        return extra_t, extra_r, body_rows
+
+    def _choose_dt(self, dt, safety, force_dt) -> bool:
+        """Set ``self.dt`` (and ``_auto_dt``, ``dt_limit``) from __init__'s ``dt``, ``safety`` and
+        ``force_dt``, checked against the critical estimate; True if dt="auto" resumes the time step
+        saved with the state (:meth:`_resumes_dt`)."""
         self._auto_dt = None
         self.dt_limit = "given"
         resumed_dt = False
@@ -217,9 +291,9 @@ class Simulation:
                                  f"dt='auto' takes; above 1 only with force_dt=True), got {safety!r}")
             self._auto_dt = safety * self.critical.dt_crit
             dt, self.dt_limit = self._speed_limited(self._auto_dt)
-            resumed_dt = self._resumes_dt(state, dt)
+            resumed_dt = self._resumes_dt(self.state, dt)
             if resumed_dt:
-                dt = state.dt
+                dt = self.state.dt
                 self.dt_limit = "speed" if dt < self._auto_dt else "critical"
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
@@ -230,7 +304,12 @@ class Simulation:
                 f"{self.critical.dt_crit:.4g} s ({self.critical}); use dt <= {self.critical.dt_crit:.4g} s "
                 f"or force it (force_dt=True / --force-dt)")
         self.dt = dt
-        self.check_every = int(check_every)
+        return resumed_dt
+
+    def _work_arrays(self) -> None:
+        """The time loop's force, torque, half-step orientation, energy, status and ``acc`` arrays,
+        after checking the state's bond arrays against the model."""
+        model, state = self.model, self.state
         n, nb = model.n_nodes, model.n_bonds
         self.force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
@@ -245,6 +324,9 @@ class Simulation:
                              f"{np.shape(state.bond_break_log)}, the model needs {(nb, 2)})")
         state.bond_break_log = np.ascontiguousarray(state.bond_break_log, dtype=np.float64)
         self._acc = np.array([state.work_external, state.dissipated, state.plastic_work])
+
+    def _parallel_settings(self) -> None:
+        """The parallel ranges' settings at their defaults (prism.parallel), and their cache."""
         # the bonds in `bond_chunks` ranges on Numba's threads from `parallel_min_bonds` bonds on
         # (prism.bonds.bond_forces_in_chunks), the node loops of a step in `node_chunks` ranges from
         # `parallel_min_nodes` nodes on (prism.integrate.leapfrog); the ranges are cut by prism.parallel;
@@ -254,32 +336,17 @@ class Simulation:
         self.node_chunks = PARALLEL_NODE_CHUNKS
         self.parallel_min_nodes = PARALLEL_MIN_NODES
         self._splits = {}
-        self.update_forces()
-        self._dt_check = None          # the step of the next dt="auto" re-estimate (None: never)
-        if self._auto_dt is not None and self.contacts is not None:
-            self._dt_check = state.dt_check if resumed_dt else self._next_dt_check()
-        # the balance's reference E(0): that of the run a resumed state continues (saved with it, like
-        # the work and dissipation integrals), else the energy now
-        self._set_energy_reference(state.energy_reference)
-        # the fixed closed bodies (ground, walls): at every refresh no node may be inside their cores
-        self._fixed_cores = []
-        if self.contacts is not None:
-            t = self.contacts.topology
-            on = t.node_body >= 0
-            n_b = len(t.body_face_ptr) - 1
-            nodes = np.bincount(t.node_body[on], minlength=n_b)
-            held = np.bincount(t.node_body[on], weights=(model.node_fixed[on] & FIX_TRANSLATION) != 0, minlength=n_b)
-            self._fixed_cores = np.flatnonzero((np.diff(t.body_face_ptr) >= 4) & (nodes > 0) & (held == nodes)).tolist()
-        if not accept_initial_overlap:
-            self._check_start()
-        if not self.allow_core_crossing:
-            self._check_approach()
-        self.wall_time = 0.0
-        self.steps_run = 0
-        # time origin: t = t_origin + step·dt (0 for a fresh run and for one resumed from a file)
-        self._t_origin = state.time - state.step * dt
-        self._fixed_core_cache = None
-        self._seen = self._state_seen()
+
+    def _fixed_closed_bodies(self) -> list:
+        """The contact bodies with a core (four or more faces) whose nodes are all held (FIX_TRANSLATION)."""
+        if self.contacts is None:
+            return []
+        model, t = self.model, self.contacts.topology
+        on = t.node_body >= 0
+        n_b = len(t.body_face_ptr) - 1
+        nodes = np.bincount(t.node_body[on], minlength=n_b)
+        held = np.bincount(t.node_body[on], weights=(model.node_fixed[on] & FIX_TRANSLATION) != 0, minlength=n_b)
+        return np.flatnonzero((np.diff(t.body_face_ptr) >= 4) & (nodes > 0) & (held == nodes)).tolist()
 
     # ------------------------------------------------------------------ guards
     def gravity_range(self) -> float:
@@ -512,8 +579,24 @@ class Simulation:
         if ``½ m_c v² ≥ ½ k_f h_f² (1 + k_f / kn)`` (:meth:`_centre_holds`; one contact of stiffness kn
         in series softens the stop). A flat rock's centre, bonded to vertices nearly in its plane,
         is held against its wide faces by the bonds' shear stiffness only."""
-        c, m, s = self.contacts, self.model, self.state
         owner, mass, held = self._body_nodes()
+        surf, bodies = self._bodies_in_motion(owner, mass, held)
+        moving = np.flatnonzero(np.isfinite(bodies["share"]) & np.any(bodies["vel"] != 0.0, axis=1))
+        centres = self._centre_holds(owner, surf) if len(moving) else {}
+        out = [], [], [], [], []
+        for a in moving:
+            for lst, v in zip(out, self._approaches_of(a, moving, bodies, centres)):
+                lst.append(v)
+        if not moving.size:
+            return tuple(np.zeros(0, dtype=t) for t in (np.int64, np.int64, float, float, float))
+        return tuple(np.concatenate(v) for v in out)
+
+    def _bodies_in_motion(self, owner, mass, held):
+        """(the surface nodes, per body of :meth:`approach_limits`: ``centre`` of its surface nodes,
+        ``vel`` of its centre of mass, ``reach`` (bounding sphere radius), ``r_max`` (largest
+        rounding radius), ``er`` (largest Young's modulus × radius), ``share`` (its mass per surface
+        node, inf when held)) from :meth:`_body_nodes`' ``owner``, ``mass``, ``held``."""
+        c, m, s = self.contacts, self.model, self.state
         t = c.topology
         n_b = len(mass)
         # the surface nodes: those of a vertex, edge or face (a rigid master, a deformable centre: none)
@@ -540,40 +623,32 @@ class Simulation:
         particle[b_s] = m.node_particle[surf] >= 0
         share = np.where(particle & ~held, mass / np.maximum(n_surf, 1), lightest)
         share[held & particle] = np.inf
-        moving = np.flatnonzero(np.isfinite(share) & np.any(vel != 0.0, axis=1))
-        centres = self._centre_holds(owner, surf) if len(moving) else {}
-        out = [], [], [], [], []
-        for a in moving:
-            b = np.arange(n_b)
-            b = b[(b != a) & ~(np.isin(b, moving) & (b < a))]          # each moving pair once
-            d = centre[b] - centre[a]
-            w = vel[b] - vel[a]
-            w2 = (w * w).sum(axis=1)
-            dw = (d * w).sum(axis=1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                miss2 = np.maximum((d * d).sum(axis=1) - dw ** 2 / w2, 0.0)
-            touch = reach[a] + reach[b]
-            on_course = (dw < 0) & (miss2 < touch ** 2)
-            b, w2, miss2, touch = b[on_course], w2[on_course], miss2[on_course], touch[on_course]
-            speed = np.sqrt(w2 * (1.0 - miss2 / touch ** 2))
-            sa, sb = share[a], share[b]
-            mu = np.where(np.isinf(sb), sa, sa * sb / np.where(np.isinf(sb), 1.0, sa + sb))
-            kn = 2.0 * er[a] * er[b] / (er[a] + er[b])
-            with np.errstate(divide="ignore"):
-                limit = CORE_CROSSING_FRACTION * (r_max[a] + r_max[b]) * np.sqrt(kn / mu)
-            held_in = np.full(len(b), np.inf)
-            for k, body in enumerate(np.append(a, b)):
-                if body in centres:
-                    dist, k_f, m_c = centres[body]
-                    rows = slice(None) if k == 0 else slice(k - 1, k)
-                    kn_r = kn[rows][None, :]
-                    v = (dist[:, None] * np.sqrt(k_f[:, None] * (1.0 + k_f[:, None] / kn_r) / m_c)).min(axis=0)
-                    held_in[rows] = np.minimum(held_in[rows], v)
-            for lst, v in zip(out, (np.full(len(b), a), b, speed, limit, held_in)):
-                lst.append(v)
-        if not moving.size:
-            return tuple(np.zeros(0, dtype=t) for t in (np.int64, np.int64, float, float, float))
-        return tuple(np.concatenate(v) for v in out)
+        return surf, {"n": n_b, "centre": centre, "vel": vel, "reach": reach, "r_max": r_max, "er": er,
+                      "share": share}
+
+    def _approaches_of(self, a, moving, bodies, centres):
+        """:meth:`approach_limits`' rows of moving body ``a`` (each pair of ``moving`` bodies once):
+        (a, b, approach speed, contact limit, centre limit) of the bodies b on a collision course
+        with it (``bodies``: :meth:`_bodies_in_motion`; ``centres``: :meth:`_centre_holds`)."""
+        centre, vel, reach, share, er, r_max = (bodies[k] for k in ("centre", "vel", "reach", "share", "er", "r_max"))
+        b = np.arange(bodies["n"])
+        b = b[(b != a) & ~(np.isin(b, moving) & (b < a))]          # each moving pair once
+        d = centre[b] - centre[a]
+        w = vel[b] - vel[a]
+        w2 = (w * w).sum(axis=1)
+        dw = (d * w).sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            miss2 = np.maximum((d * d).sum(axis=1) - dw ** 2 / w2, 0.0)
+        touch = reach[a] + reach[b]
+        on_course = (dw < 0) & (miss2 < touch ** 2)
+        b, w2, miss2, touch = b[on_course], w2[on_course], miss2[on_course], touch[on_course]
+        speed = np.sqrt(w2 * (1.0 - miss2 / touch ** 2))
+        sa, sb = share[a], share[b]
+        mu = np.where(np.isinf(sb), sa, sa * sb / np.where(np.isinf(sb), 1.0, sa + sb))
+        kn = 2.0 * er[a] * er[b] / (er[a] + er[b])
+        with np.errstate(divide="ignore"):
+            limit = CORE_CROSSING_FRACTION * (r_max[a] + r_max[b]) * np.sqrt(kn / mu)
+        return np.full(len(b), a), b, speed, limit, _centre_limits(a, b, kn, centres)
 
     def _centre_holds(self, owner, surf) -> dict:
         """Per deformable particle's body: (distance [m] of its centre node to each of its faces'
