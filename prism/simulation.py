@@ -119,6 +119,11 @@ def _rigid_body_rows(model: Model, k, slaves, masters, per_particle):
     return counted, body_rows
 
 
+def _says_stop(answer) -> bool:
+    """Whether a run's callback returned True (a bool or NumPy bool): stop the run."""
+    return isinstance(answer, (bool, np.bool_)) and bool(answer)
+
+
 def _centre_limits(a, b, kn, centres):
     """The largest approach speeds [m/s] of body ``a`` against each of the bodies ``b`` (pair
     contact stiffness ``kn``) at which a deformable particle's bonds keep its centre node inside
@@ -988,21 +993,32 @@ class Simulation:
 
     def run(self, duration: float | None = None, n_steps: int | None = None, chunk: int = 2000,
             writer=None, frame_every: int | None = None, progress=False, callback=None,
-            final_frame: bool = True) -> int:
-        """Advance by ``duration`` seconds (rounded to whole steps) or ``n_steps`` steps.
+            final_frame: bool = True, callback_every: int | None = None) -> int:
+        """Advance by ``duration`` seconds (rounded to whole steps) or ``n_steps`` steps; returns the
+        number of steps advanced.
 
         ``writer`` (a :class:`prism.io.TrajectoryWriter`) gets a frame at every step that is a multiple
         of its ``frame_every`` (the initial frame too if the file is empty) and, with ``final_frame``,
         the state at the end of the run if that step is not one of them (so the last partial frame
         interval is saved; a caller that runs in many short calls passes ``final_frame=False`` and
         saves the end with a last ``run(n_steps=0, writer=w)``). ``frame_every``, if given, must be
-        the writer's (the file records one cadence). ``callback(sim)`` is called between chunks.
+        the writer's (the file records one cadence).
+
+        ``callback(sim)`` is called after each piece of the run (a piece ends after ``chunk`` steps,
+        at a contact refresh, a frame or a ``dt="auto"`` re-estimate); with ``callback_every=N``
+        (steps) it is called after steps N, 2N, … of this run and at no other step (not at the end
+        of the run unless the end is one of them): the pieces also end there, which changes no
+        result (the trajectory is the one of the same run without a callback, to the bit). A
+        callback that returns True stops the run after that step; the run ends as at its last step
+        (the final frame with ``final_frame``).
+
         ``progress``: True for this run's own display on stderr (:class:`prism.progress.Progress`:
         percent, steps/s, ETA, energy balance; in place on a terminal, a line every 10 s in a log), or
         a :class:`~prism.progress.Progress` that a caller running many pieces shares and closes.
         Raises :class:`SimulationUnstable` on a blow-up, after restoring the last good state.
         """
-        total, frame_every = self._run_plan(duration, n_steps, chunk, writer, frame_every, callback)
+        total, chunk, frame_every, callback_every = self._run_plan(duration, n_steps, chunk, writer, frame_every,
+                                                                   callback, callback_every)
         if self._state_changed() and self._update_auto_dt() and duration is not None:
             total = int(round(duration / self.dt))
         t_end = None if duration is None else self.state.time + duration
@@ -1022,38 +1038,23 @@ class Simulation:
                 k = min(k, frame_every - self.state.step % frame_every)
             if self._dt_check is not None:
                 k = min(k, self._dt_check - self.state.step)
-            backup = self.state.copy()
-            acc_backup = self._acc.copy()
-            ran = self._advance(k)
-            refreshed = self._status[0] == STATUS_REFRESH
-            if refreshed:
-                self.contacts.refresh(self.state.pos, self.state.quat)
-                inside = None if self.allow_core_crossing or not self._fixed_cores else \
-                    self._node_inside_a_fixed_core()
-                if inside is not None:
-                    node, b_node, b_core, depth = inside
-                    self._status[:] = (STATUS_CROSSING, self.state.step + ran, node, 5)
-                    self._unstable(backup, acc_backup, f"the cores of {self._describe_pair((b_core, b_node))} "
-                                   f"cross: node {node} is {depth:.4g} m inside the fixed body's core (it went "
-                                   f"through; allow_core_crossing=True to go on)")
-            elif self._status[0] != STATUS_OK:
-                self._unstable(backup, acc_backup)
+            if callback_every is not None:
+                k = min(k, callback_every - done % callback_every)
+            ran = self._run_piece(k)
             s = self.state
-            s.step += ran
-            s.time = self._t_origin + s.step * self.dt
             if s.step == self._dt_check and self._update_auto_dt() and t_end is not None:
                 total = done + ran + max(0, int(round((t_end - s.time) / self.dt)))
-            s.dt, s.dt_check = self.dt, self._dt_check
-            s.work_external = float(self._acc[ACC_WORK_EXTERNAL])
-            s.dissipated = float(self._acc[ACC_DISSIPATED])
-            s.plastic_work = float(self._acc[ACC_PLASTIC_WORK])
+            self._book_totals()
             done += ran
             if writer is not None and s.step % frame_every == 0 and writer.last_step != s.step:
                 writer.write_frame(s, self.energies())
-            if callback is not None:
-                callback(self)
+            stop = False
+            if callback is not None and (callback_every is None or done % callback_every == 0):
+                stop = _says_stop(callback(self))
             if display is not None:
                 display.update(self)
+            if stop:
+                break
         if writer is not None and final_frame and writer.last_step != self.state.step:
             writer.write_frame(self.state, self.energies())
         if own:
@@ -1063,8 +1064,43 @@ class Simulation:
         self.steps_run += done
         return done
 
-    def _run_plan(self, duration, n_steps, chunk, writer, frame_every, callback):
-        """:meth:`run`'s arguments checked: (number of steps, frame cadence or None)."""
+    def _run_piece(self, k: int) -> int:
+        """One call of the compiled loop for at most ``k`` steps (it returns early at a step that needs
+        Python): a contact refresh is done here, with the fixed cores' check; a blow-up restores the
+        state from before the piece and raises :class:`SimulationUnstable`. Moves the state's step
+        and time on; returns the number of steps run."""
+        backup = self.state.copy()
+        acc_backup = self._acc.copy()
+        ran = self._advance(k)
+        refreshed = self._status[0] == STATUS_REFRESH
+        if refreshed:
+            self.contacts.refresh(self.state.pos, self.state.quat)
+            inside = None if self.allow_core_crossing or not self._fixed_cores else \
+                self._node_inside_a_fixed_core()
+            if inside is not None:
+                node, b_node, b_core, depth = inside
+                self._status[:] = (STATUS_CROSSING, self.state.step + ran, node, 5)
+                self._unstable(backup, acc_backup, f"the cores of {self._describe_pair((b_core, b_node))} "
+                               f"cross: node {node} is {depth:.4g} m inside the fixed body's core (it went "
+                               f"through; allow_core_crossing=True to go on)")
+        elif self._status[0] != STATUS_OK:
+            self._unstable(backup, acc_backup)
+        s = self.state
+        s.step += ran
+        s.time = self._t_origin + s.step * self.dt
+        return ran
+
+    def _book_totals(self) -> None:
+        """The state's saved time step, next re-estimate step and energy integrals, from the run's."""
+        s = self.state
+        s.dt, s.dt_check = self.dt, self._dt_check
+        s.work_external = float(self._acc[ACC_WORK_EXTERNAL])
+        s.dissipated = float(self._acc[ACC_DISSIPATED])
+        s.plastic_work = float(self._acc[ACC_PLASTIC_WORK])
+
+    def _run_plan(self, duration, n_steps, chunk, writer, frame_every, callback, callback_every):
+        """:meth:`run`'s arguments checked: (number of steps, chunk, frame cadence or None, callback
+        interval or None)."""
         if (duration is None) == (n_steps is None):
             raise ValueError("run: give exactly one of duration or n_steps")
         if n_steps is None:
@@ -1077,13 +1113,17 @@ class Simulation:
         chunk = _whole(chunk, "chunk", 1)
         if callback is not None and not callable(callback):
             raise ValueError(f"run: callback must be callable, got {type(callback).__name__}")
+        if callback_every is not None:
+            callback_every = _whole(callback_every, "callback_every", 1)
+            if callback is None:
+                raise ValueError("run: callback_every needs a callback")
         if frame_every is not None:
             frame_every = _whole(frame_every, "frame_every", 1)
         if writer is None:
-            return total, None
+            return total, chunk, None, callback_every
         every = int(writer.frame_every)
         if frame_every is not None and frame_every != every:
             raise ValueError(f"run: frame_every = {frame_every!r} differs from the writer's frame_every = "
                              f"{every} ({writer.path}); the file records one cadence: give the writer "
                              f"the one you want")
-        return total, every
+        return total, chunk, every, callback_every

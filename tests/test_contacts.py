@@ -404,6 +404,39 @@ def test_random_rocks_conserve_momentum(friction):
         assert sim.energies()["dissipated"] > 0
 
 
+def test_callback_every_samples_at_a_fixed_interval_across_refreshes():
+    """``callback_every=N`` calls the callback after steps N, 2N, … of the run and at no other step
+    (not at the run's end, 2000, which is none of them), although contact refreshes and dt="auto"
+    re-estimates end the compiled loop's pieces in between; the trajectory is the one of the run
+    split into n_steps=N calls, to the bit. A callback returning True stops the run after that step."""
+    N, total = 70, 2000
+    split = Simulation(*random_rock_scene(n=24, seed=1), dt="auto")
+    for _ in range(total // N):
+        split.run(n_steps=N)
+    split.run(n_steps=total % N)
+    pieces = Simulation(*random_rock_scene(n=24, seed=1), dt="auto")
+    ends = []
+    pieces.run(n_steps=total, callback=lambda sim: ends.append(sim.state.step))       # after every piece
+    sampled = Simulation(*random_rock_scene(n=24, seed=1), dt="auto")
+    seen = []
+    assert sampled.run(n_steps=total, callback=lambda sim: seen.append(sim.state.step), callback_every=N) == total
+    assert seen == list(range(N, total + 1, N))
+    assert sampled.contacts.refreshes > 3 and any(k % N for k in ends)       # pieces end between samples
+    for sim in (pieces, sampled):
+        for name in ("pos", "vel", "quat", "angmom", "bond_broken"):
+            assert np.array_equal(getattr(sim.state, name), getattr(split.state, name)), name
+        assert sim.dt == split.dt and sim.energies() == split.energies()
+        assert sim.contacts.refreshes == split.contacts.refreshes
+    stopped = Simulation(*random_rock_scene(n=24, seed=1), dt="auto")
+    calls = []
+
+    def third_sample_stops(sim):
+        calls.append(sim.state.step)
+        return len(calls) == 3
+    assert stopped.run(n_steps=total, callback=third_sample_stops, callback_every=N) == 3 * N
+    assert stopped.state.step == 3 * N and calls == [N, 2 * N, 3 * N]
+
+
 def test_friction_slip_work_closes_the_energy_balance():
     """24 colliding rocks with friction 30°, no damping, gravity or loads: the energy the bodies lose
     is the slip work counted as dissipated, to 1e-3 of it over 1e4 steps (measured 8.6e-5; the usual

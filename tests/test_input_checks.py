@@ -100,7 +100,12 @@ def test_one_frame_cadence_the_writers(tmp_path):
     ({"n_steps": "10"}, "n_steps"), ({"duration": float("nan")}, "duration"),
     ({"duration": -1e-3}, "duration"), ({"duration": float("inf")}, "duration"),
     ({"n_steps": 10, "chunk": 0}, "chunk"), ({"n_steps": 10, "chunk": 2.5}, "chunk"),
-    ({"n_steps": 10, "callback": 3}, "callback")])
+    ({"n_steps": 10, "callback": 3}, "callback"),
+    ({"n_steps": 10, "callback": print, "callback_every": 0}, "callback_every"),
+    ({"n_steps": 10, "callback": print, "callback_every": 2.5}, "callback_every"),
+    ({"n_steps": 10, "callback": print, "callback_every": True}, "callback_every"),
+    ({"n_steps": 10, "callback": print, "callback_every": "5"}, "callback_every"),
+    ({"n_steps": 10, "callback_every": 5}, "callback_every needs a callback")])
 def test_run_refuses_bad_arguments_before_any_step(kwargs, name):
     model, state = falling_node()
     sim = Simulation(model, state, dt=DT)
@@ -113,6 +118,30 @@ def test_run_accepts_a_whole_float_step_count():
     model, state = falling_node()
     sim = Simulation(model, state, dt=DT)
     assert sim.run(n_steps=3.0) == 3 and sim.state.step == 3
+
+
+def test_a_callback_that_stops_the_run_ends_it_with_its_final_frame(tmp_path):
+    """A callback returning True (with callback_every or without) stops the run after that step;
+    the trajectory ends with that step's frame as at a run's normal end."""
+    model, state = falling_node()
+    sim = Simulation(model, state, dt=DT)
+    path = tmp_path / "stop.h5"
+    with TrajectoryWriter(path, model, dt=DT, frame_every=5, xdmf=False) as w:
+        assert sim.run(n_steps=100, writer=w, callback=lambda s: s.state.step >= 21, callback_every=7) == 21
+        assert sim.run(n_steps=100, writer=w, chunk=4, callback=lambda s: s.state.step >= 30) == 9
+    assert saved_steps(path) == [0, 5, 10, 15, 20, 21, 25, 30]
+    assert sim.state.step == 30
+
+
+def test_a_callback_every_n_steps_counts_the_steps_of_its_run():
+    """callback_every counts from the run's start (not from step 0), and a value that is not True
+    does not stop the run."""
+    model, state = falling_node()
+    sim = Simulation(model, state, dt=DT)
+    sim.run(n_steps=3)
+    seen = []
+    assert sim.run(n_steps=12, callback=lambda s: seen.append(s.state.step) or 1, callback_every=4) == 12
+    assert seen == [7, 11, 15]
 
 
 def test_the_last_partial_frame_interval_is_written(tmp_path):
