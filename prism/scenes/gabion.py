@@ -586,6 +586,7 @@ class _ImpactProbe:
         self.series = Series(("time", "deformation", "boulder_x", "boulder_vx", "contact_force",
                               "boulder_kinetic", "wire_elastic", "plastic_work", "balance"))
         self.t_contact = self.t_end = None
+        self.finished = False           # impact_time has passed since the first contact
         self.peak_carried = np.zeros(info["n_stones"], dtype=np.int64)   # most contacts each stone carried
         self.peak_candidates = 0
 
@@ -608,6 +609,7 @@ class _ImpactProbe:
                         boulder_kinetic=group_kinetic_energy(self.model, st, self.boulder_nodes),
                         wire_elastic=e["bond_elastic"], plastic_work=e["plastic_work"], balance=e["balance"])
         if self.t_end is not None and st.time >= self.t_end - 0.5 * sim.dt:
+            self.finished = True
             return True
         if self.t_contact is None and st.time > 10 * (s.boulder_gap + 0.1) / s.boulder_speed:
             raise RuntimeError("gabion: the boulder never touched the basket")
@@ -628,6 +630,13 @@ class _ImpactProbe:
             "gravity_potential_change": e["gravity_potential"] - e0["gravity_potential"],
             "balance_error": e["balance"], "balance_error_relative": abs(e["balance"]) / self.ke0["boulder"],
         }
+
+
+def _impact_time_bound(s: GabionSetup) -> float:
+    """A duration [s] the impact stage never reaches: the probe stops it ``impact_time`` after the
+    first contact, which comes within ten flight times (else it raises), each end a sample late at
+    most; twice that."""
+    return 2.0 * (10 * (s.boulder_gap + 0.1) / s.boulder_speed + s.impact_time + 2 * s.sample_time)
 
 
 def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output: str | None = None,
@@ -665,17 +674,13 @@ def run_gabion(s: GabionSetup = GabionSetup(), fill: dict | None = None, output:
         display.reserve = 0.0
         display.stage(sim, "impact", steps=_later_stage_steps(s, sim.dt, ("impact",)))
     t_imp = time.perf_counter()
-    chunk = max(1, int(round(s.sample_time / sim.dt)))
+    every = max(1, int(round(s.sample_time / sim.dt)))         # steps between samples
     try:
-        # one run per sample: each ends exactly ``chunk`` steps on (a run's own pieces also end at
-        # contact refreshes, so a callback between them would not sample at a fixed interval)
-        done = False
-        while not done:
-            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, progress=display or False,
-                    final_frame=False)
-            done = probe.sample(sim)
-        if writer is not None:
-            sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
+        # the probe samples every `every` steps and stops the run impact_time after the first contact
+        sim.run(duration=_impact_time_bound(s), writer=writer, frame_every=frame_every,
+                progress=display or False, callback=probe.sample, callback_every=every)
+        if not probe.finished:
+            raise RuntimeError(f"gabion: the impact stage did not end within {_impact_time_bound(s):.3g} s")
     finally:
         if writer is not None:
             writer.close()
