@@ -30,6 +30,7 @@ from ..geometry.particle import DEFAULT_VERTEX_MASS_FRACTION
 from ..model import Material
 from ..progress import Progress
 from ..builder import SceneBuilder
+from ..contact.slots import TOUCHING_CONTACTS
 from ..simulation import Simulation
 from ._cli import add_plot_option, announce_compile, emit, fail, number, plot_unavailable, run_errors, scene_parser
 
@@ -55,6 +56,7 @@ def build_collision_scene(mass=1000.0, side=1.0, young=1e12, radius=0.08, speed=
 
 
 def _rigid_kinetic(sim, nodes):
+    """(rigid-body kinetic energy [J], centre-of-mass velocity, angular velocity) of the node set ``nodes``."""
     m = sim.model.node_mass[nodes]
     M = m.sum()
     u = (m[:, None] * sim.state.vel[nodes]).sum(axis=0) / M
@@ -74,44 +76,18 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
     sim = Simulation(model, state, dt=dt, force_dt=force_dt)
     if progress is True:
         progress = Progress(t_end=max_time, label="collision")
-    a = model.particle_node_indices(0)
-    b = model.particle_node_indices(1)
-    P0 = sim.linear_momentum()
-    O = info["origin"]
-    L0 = sim.angular_momentum(O)
-    ke0 = sim.energies()["kinetic_translational"] + sim.energies()["kinetic_rotational"]
+    start = {"P": sim.linear_momentum(), "L": sim.angular_momentum(info["origin"]),
+             "ke": sim.energies()["kinetic_translational"] + sim.energies()["kinetic_rotational"]}
     writer = None
     if output:
         from ..io import TrajectoryWriter
         writer = TrajectoryWriter(output, model, dt=sim.dt, frame_every=frame_every, scene="collision",
                                   parameters={"dt": sim.dt, **scene})
-    started = separated = False
-    quiet_chunks = 0
-    t_contact = [None, None]
-    max_contacts = 0
     chunk = max(1, int(round(sample_time / sim.dt)))    # contacts sampled every ~20 µs
     frames = [("start", sim.state.pos.copy())] if snapshot else None
     t0 = time.perf_counter()
     try:
-        while sim.state.time < max_time:
-            sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, progress=progress, final_frame=False)
-            touching = int(sim.bond_energy[5])
-            max_contacts = max(max_contacts, touching)
-            if touching:
-                if not started:
-                    t_contact[0] = sim.state.time
-                    if snapshot:
-                        frames.append((f"first contact, t = {1e3 * sim.state.time:.3g} ms", sim.state.pos.copy()))
-                started = True
-                quiet_chunks = 0
-                t_contact[1] = sim.state.time
-            elif started:
-                quiet_chunks += 1
-                # separated: no contact for 1 ms and for as long as the contact lasted
-                quiet = sim.state.time - t_contact[1]
-                if quiet >= max(1e-3, t_contact[1] - t_contact[0]):
-                    separated = True
-                    break
+        contact = _run_until_separated(sim, chunk, max_time, writer, frame_every, progress, frames)
         if writer is not None:
             sim.run(n_steps=0, writer=writer)          # the end state, if not on the frame cadence
         if progress:
@@ -119,19 +95,65 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
     finally:
         if writer is not None:
             writer.close()
-    wall = time.perf_counter() - t0
+    res = _collision_result(sim, info, start, contact, time.perf_counter() - t0, scene, output)
+    if snapshot:
+        frames.append((f"end, t = {1e3 * sim.state.time:.3g} ms", sim.state.pos.copy()))
+        res["snapshot"] = {"model": model, "frames": frames}
+    return res
+
+
+def _run_until_separated(sim, chunk, max_time, writer, frame_every, progress, frames) -> dict:
+    """Run ``sim`` in runs of ``chunk`` steps, each followed by a look at the touching contacts,
+    until the cubes have separated (no contact for 1 ms and for as long as the contact lasted) or
+    ``max_time`` [s]; ``writer``, ``frame_every``, ``progress`` as :meth:`Simulation.run`'s;
+    ``frames`` (a list, or None) gets the first contact's node positions. Returns ``start``, ``end``
+    (the first and last sampled times with a contact [s], None without one), ``max_contacts``
+    and ``separated``."""
+    started = separated = False
+    t_contact = [None, None]
+    max_contacts = 0
+    while sim.state.time < max_time:
+        sim.run(n_steps=chunk, writer=writer, frame_every=frame_every, progress=progress, final_frame=False)
+        touching = int(sim.bond_energy[TOUCHING_CONTACTS])
+        max_contacts = max(max_contacts, touching)
+        if touching:
+            if not started:
+                t_contact[0] = sim.state.time
+                if frames is not None:
+                    frames.append((f"first contact, t = {1e3 * sim.state.time:.3g} ms", sim.state.pos.copy()))
+            started = True
+            t_contact[1] = sim.state.time
+        elif started:
+            # separated: no contact for 1 ms and for as long as the contact lasted
+            quiet = sim.state.time - t_contact[1]
+            if quiet >= max(1e-3, t_contact[1] - t_contact[0]):
+                separated = True
+                break
+    return {"start": t_contact[0], "end": t_contact[1], "max_contacts": max_contacts, "separated": separated}
+
+
+def _collision_result(sim, info, start, contact, wall, scene, output) -> dict:
+    """The results of :func:`run_collision` from ``sim``'s end state: ``info`` of the scene,
+    ``start`` (its momenta ``P``, ``L`` about the origin and kinetic energy ``ke`` at the start),
+    ``contact`` (:func:`_run_until_separated`), the wall time [s], the ``scene`` parameters and the
+    ``output`` path."""
+    model = sim.model
+    a = model.particle_node_indices(0)
+    b = model.particle_node_indices(1)
     e = sim.energies()
     ke_a, ua, wa = _rigid_kinetic(sim, a)
     ke_b, ub, wb = _rigid_kinetic(sim, b)
     ke_total = e["kinetic_translational"] + e["kinetic_rotational"]
     P = sim.linear_momentum()
-    L = sim.angular_momentum(O)
+    L = sim.angular_momentum(info["origin"])
+    P0, L0 = start["P"], start["L"]
     I = info["inertia"]
-    res = {
+    return {
         "scene": "collision", "dt": sim.dt, "dt_critical_estimate": sim.critical.dt_crit,
         "steps": sim.state.step, "time": sim.state.time, "wall_time_s": wall,
-        "steps_per_second": sim.state.step / wall, "separated": separated,
-        "contact_start_s": t_contact[0], "contact_end_s": t_contact[1], "max_contacts": max_contacts,
+        "steps_per_second": sim.state.step / wall, "separated": contact["separated"],
+        "contact_start_s": contact["start"], "contact_end_s": contact["end"],
+        "max_contacts": contact["max_contacts"],
         "u_a": float(ua[0]), "u_b": float(ub[0]), "omega_a": float(wa[2]), "omega_b": float(wb[2]),
         "I_omega_b": float(I * wb[2]),
         "linear_momentum_error_relative": float(np.linalg.norm(P - P0) / np.linalg.norm(P0)),
@@ -139,7 +161,7 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
         "angular_momentum_about_O": float(L[2]),
         "angular_momentum_residual": float(abs(L[2] - L0[2])),
         "angular_momentum_residual_over_I_omega_b": float(abs(L[2] - L0[2]) / max(abs(I * wb[2]), 1e-300)),
-        "kinetic_energy_before": ke0, "kinetic_energy_after": ke_total,
+        "kinetic_energy_before": start["ke"], "kinetic_energy_after": ke_total,
         "rigid_body_kinetic_energy_after": ke_a + ke_b,
         "internal_vibration_kinetic_energy": ke_total - ke_a - ke_b,
         "elastic_energy_stored": e["bond_elastic"] + e["contact_elastic"],
@@ -147,10 +169,6 @@ def run_collision(dt="auto", force_dt=False, output=None, frame_every=100, progr
         "refreshes": sim.contacts.refreshes if sim.contacts else 0, "rigid": bool(scene.get("rigid")),
         "paper": PAPER, "output": output,
     }
-    if snapshot:
-        frames.append((f"end, t = {1e3 * sim.state.time:.3g} ms", sim.state.pos.copy()))
-        res["snapshot"] = {"model": model, "frames": frames}
-    return res
 
 
 def plot(res: dict, path: str) -> None:

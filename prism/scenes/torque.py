@@ -69,10 +69,24 @@ def build_torque_scene(mass=1000.0, side=1.0, young=1e12, radius=0.08, force=1e6
 
 
 def _omega_of(sim, node):
+    """The angular velocity (3,) [1/s] of node ``node`` of ``sim``'s state (its R I⁻¹ Rᵀ L)."""
     from ..geometry.rotation import quat_to_matrix
     R = quat_to_matrix(sim.state.quat[node])
     wb = R.T @ sim.state.angmom[node] / sim.model.node_inertia[node]
     return R @ wb
+
+
+def _period_average(samples):
+    """(period in steps, mean over the last period) of the centroid node's ω_z ``samples`` (one per
+    step): the period of its oscillation about its mean is the strongest FFT peak of the samples."""
+    n_sample = len(samples)
+    dev = samples - samples.mean()
+    spec = np.abs(np.fft.rfft(dev))
+    spec[0] = 0.0
+    k_peak = int(np.argmax(spec)) if spec.size > 1 else 0
+    period_steps = int(round(n_sample / k_peak)) if k_peak > 0 else n_sample
+    period_steps = max(1, min(period_steps, n_sample))
+    return period_steps, float(samples[-period_steps:].mean())
 
 
 def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_every=100, progress=False,
@@ -120,14 +134,7 @@ def run_torque(dt="auto", duration=1e-2, force_dt=False, output=None, frame_ever
     omega_th = theory_omega(scene.get("mass", 1000.0), scene.get("side", 1.0), scene.get("force", 1e6),
                             scene.get("load_time", 1e-4))
     omega_body = sim.body_angular_velocity()
-    # period of the centroid node's oscillation about its mean: strongest FFT peak of the samples
-    dev = samples - samples.mean()
-    spec = np.abs(np.fft.rfft(dev))
-    spec[0] = 0.0
-    k_peak = int(np.argmax(spec)) if spec.size > 1 else 0
-    period_steps = int(round(n_sample / k_peak)) if k_peak > 0 else n_sample
-    period_steps = max(1, min(period_steps, n_sample))
-    omega_c_avg = float(samples[-period_steps:].mean())
+    period_steps, omega_c_avg = _period_average(samples)
     omega_c = float(samples[-1])
     P = sim.linear_momentum()
     L = sim.angular_momentum(sim.centre_of_mass())
