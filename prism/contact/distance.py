@@ -7,7 +7,8 @@ closest points of the cores give the overlap, the normal and the contact point
 (:func:`swept_sphere_contact`).
 
 All public kernels are ``@njit(cache=True)`` scalar code in float64. Point arguments are 1-D float64
-arrays of length 3 (only read, never written); nothing is allocated; results are flat tuples of floats
+arrays of length 3 (only read, never written; the private kernels take scalar coordinates or (x, y, z)
+tuples of floats); nothing is allocated; results are flat tuples of floats
 (and one int). ``d2`` is always the *squared* distance ``|q − p|²`` recomputed from the returned
 points, so the points reproduce it exactly.
 
@@ -273,14 +274,37 @@ def _clip(lo, hi, f0, f1):
     return lo, hi
 
 
+@njit(inline="always", **NJ_PYTHON_ERROR_MODEL)
+def _bary_numerators(p, a, b, c, n):
+    """The unnormalised barycentrics (va, vb, vc) of point p's projection on the plane of triangle
+    abc (normal ``n`` = ab × ac; (x, y, z) tuples): the triple products n·(bc × bp), n·(ap × ac),
+    n·(ab × ap)."""
+    px, py, pz = p
+    ax, ay, az = a
+    bx, by, bz = b
+    cx, cy, cz = c
+    nx, ny, nz = n
+    kx, ky, kz = _cross(bx - ax, by - ay, bz - az, px - ax, py - ay, pz - az)
+    vc = _dot(nx, ny, nz, kx, ky, kz)
+    kx, ky, kz = _cross(px - ax, py - ay, pz - az, cx - ax, cy - ay, cz - az)
+    vb = _dot(nx, ny, nz, kx, ky, kz)
+    kx, ky, kz = _cross(cx - bx, cy - by, cz - bz, px - bx, py - by, pz - bz)
+    va = _dot(nx, ny, nz, kx, ky, kz)
+    return va, vb, vc
+
+
 @njit(**NJ_PYTHON_ERROR_MODEL)
-def _seg_plane_cross(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz,
-                     nx, ny, nz, nn):
-    """Proper crossing of segment a0a1 through non-degenerate triangle abc (normal n, nn = |n|²).
+def _seg_plane_cross(a0, a1, a, b, c, n, nn):
+    """Proper crossing of segment a0a1 through non-degenerate triangle abc (points as (x, y, z)
+    tuples; normal ``n`` = ab × ac, ``nn`` = |n|²).
 
     Returns (hit, s, u, v, w, x, y, z); segments parallel to the plane (sin ≤ 1e-13, including
     segments lying in it) never hit here.
     """
+    a0x, a0y, a0z = a0
+    a1x, a1y, a1z = a1
+    ax, ay, az = a
+    nx, ny, nz = n
     h0 = _dot(nx, ny, nz, a0x - ax, a0y - ay, a0z - az)
     h1 = _dot(nx, ny, nz, a1x - ax, a1y - ay, a1z - az)
     if (h0 > 0.0 and h1 > 0.0) or (h0 < 0.0 and h1 < 0.0):
@@ -292,12 +316,7 @@ def _seg_plane_cross(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, c
     s = _clamp01(h0 / (h0 - h1))
     s1 = 1.0 - s
     x, y, z = s1 * a0x + s * a1x, s1 * a0y + s * a1y, s1 * a0z + s * a1z
-    kx, ky, kz = _cross(bx - ax, by - ay, bz - az, x - ax, y - ay, z - az)
-    vc = _dot(nx, ny, nz, kx, ky, kz)
-    kx, ky, kz = _cross(x - ax, y - ay, z - az, cx - ax, cy - ay, cz - az)
-    vb = _dot(nx, ny, nz, kx, ky, kz)
-    kx, ky, kz = _cross(cx - bx, cy - by, cz - bz, x - bx, y - by, z - bz)
-    va = _dot(nx, ny, nz, kx, ky, kz)
+    va, vb, vc = _bary_numerators((x, y, z), a, b, c, n)
     if va >= 0.0 and vb >= 0.0 and vc >= 0.0:
         sm = va + vb + vc
         if sm > 0.0:
@@ -305,9 +324,44 @@ def _seg_plane_cross(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, c
     return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
+@njit(inline="always", **NJ_PYTHON_ERROR_MODEL)
+def _seg_over_parallel_tri(a0, a1, a, b, c, n):
+    """A segment a0a1 parallel to the plane of triangle abc (normal ``n`` = ab × ac; points as
+    (x, y, z) tuples): the part of the segment over the triangle, by clipping the (affine in s)
+    barycentric numerators of the projected point to ≥ 0. Returns (found, s, u, v, w, p…, q…, d2)
+    with the midpoint of that part and its projection."""
+    va0, vb0, vc0 = _bary_numerators(a0, a, b, c, n)
+    va1, vb1, vc1 = _bary_numerators(a1, a, b, c, n)
+    lo, hi = _clip(0.0, 1.0, va0, va1)
+    lo, hi = _clip(lo, hi, vb0, vb1)
+    lo, hi = _clip(lo, hi, vc0, vc1)
+    if lo <= hi:
+        s = 0.5 * (lo + hi)
+        s1 = 1.0 - s
+        fa = max(s1 * va0 + s * va1, 0.0)
+        fb = max(s1 * vb0 + s * vb1, 0.0)
+        fc = max(s1 * vc0 + s * vc1, 0.0)
+        sm = fa + fb + fc
+        if sm > 0.0:
+            px, py, pz = s1 * a0[0] + s * a1[0], s1 * a0[1] + s * a1[1], s1 * a0[2] + s * a1[2]
+            u, v, w = fa / sm, fb / sm, fc / sm
+            qx = u * a[0] + v * b[0] + w * c[0]
+            qy = u * a[1] + v * b[1] + w * c[1]
+            qz = u * a[2] + v * b[2] + w * c[2]
+            ex, ey, ez = qx - px, qy - py, qz - pz
+            return True, s, u, v, w, px, py, pz, qx, qy, qz, _dot(ex, ey, ez, ex, ey, ez)
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
 @njit(**NJ_PYTHON_ERROR_MODEL)
-def _seg_tri(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz):
-    """Closest points of segment a0a1 and triangle abc → (s, u, v, w, p…, q…, d2)."""
+def _seg_tri(a0, a1, a, b, c):
+    """Closest points of segment a0a1 and triangle abc (points as (x, y, z) tuples) →
+    (s, u, v, w, p…, q…, d2)."""
+    a0x, a0y, a0z = a0
+    a1x, a1y, a1z = a1
+    ax, ay, az = a
+    bx, by, bz = b
+    cx, cy, cz = c
     abx, aby, abz = bx - ax, by - ay, bz - az
     acx, acy, acz = cx - ax, cy - ay, cz - az
     bcx, bcy, bcz = cx - bx, cy - by, cz - bz
@@ -321,41 +375,12 @@ def _seg_tri(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz):
         h1 = _dot(nx, ny, nz, a1x - ax, a1y - ay, a1z - az)
         dh = h1 - h0
         if dh * dh <= _PAR_SIN2 * nn * dd:
-            # parallel to the plane: the part of the segment over the triangle, by clipping the
-            # (affine in s) barycentric numerators of the projected point to ≥ 0
-            kx, ky, kz = _cross(abx, aby, abz, a0x - ax, a0y - ay, a0z - az)
-            vc0 = _dot(nx, ny, nz, kx, ky, kz)
-            kx, ky, kz = _cross(a0x - ax, a0y - ay, a0z - az, acx, acy, acz)
-            vb0 = _dot(nx, ny, nz, kx, ky, kz)
-            kx, ky, kz = _cross(bcx, bcy, bcz, a0x - bx, a0y - by, a0z - bz)
-            va0 = _dot(nx, ny, nz, kx, ky, kz)
-            kx, ky, kz = _cross(abx, aby, abz, a1x - ax, a1y - ay, a1z - az)
-            vc1 = _dot(nx, ny, nz, kx, ky, kz)
-            kx, ky, kz = _cross(a1x - ax, a1y - ay, a1z - az, acx, acy, acz)
-            vb1 = _dot(nx, ny, nz, kx, ky, kz)
-            kx, ky, kz = _cross(bcx, bcy, bcz, a1x - bx, a1y - by, a1z - bz)
-            va1 = _dot(nx, ny, nz, kx, ky, kz)
-            lo, hi = _clip(0.0, 1.0, va0, va1)
-            lo, hi = _clip(lo, hi, vb0, vb1)
-            lo, hi = _clip(lo, hi, vc0, vc1)
-            if lo <= hi:
-                s = 0.5 * (lo + hi)
-                s1 = 1.0 - s
-                fa = max(s1 * va0 + s * va1, 0.0)
-                fb = max(s1 * vb0 + s * vb1, 0.0)
-                fc = max(s1 * vc0 + s * vc1, 0.0)
-                sm = fa + fb + fc
-                if sm > 0.0:
-                    px, py, pz = s1 * a0x + s * a1x, s1 * a0y + s * a1y, s1 * a0z + s * a1z
-                    u, v, w = fa / sm, fb / sm, fc / sm
-                    qx = u * ax + v * bx + w * cx
-                    qy = u * ay + v * by + w * cy
-                    qz = u * az + v * bz + w * cz
-                    ex, ey, ez = qx - px, qy - py, qz - pz
-                    return s, u, v, w, px, py, pz, qx, qy, qz, _dot(ex, ey, ez, ex, ey, ez)
+            # parallel to the plane: the part of the segment over the triangle
+            found, s, u, v, w, px, py, pz, qx, qy, qz, d2 = _seg_over_parallel_tri(a0, a1, a, b, c, (nx, ny, nz))
+            if found:
+                return s, u, v, w, px, py, pz, qx, qy, qz, d2
         else:
-            hit, s, u, v, w, x, y, z = _seg_plane_cross(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az,
-                                                        bx, by, bz, cx, cy, cz, nx, ny, nz, nn)
+            hit, s, u, v, w, x, y, z = _seg_plane_cross(a0, a1, a, b, c, (nx, ny, nz), nn)
             if hit:
                 return s, u, v, w, x, y, z, x, y, z, 0.0
     scale2 = dd + l2 + _dot(a0x, a0y, a0z, a0x, a0y, a0z) + _dot(ax, ay, az, ax, ay, az)
@@ -383,58 +408,48 @@ def _seg_tri(a0x, a0y, a0z, a1x, a1y, a1z, ax, ay, az, bx, by, bz, cx, cy, cz):
     return s, u, v, w, px, py, pz, qx, qy, qz, best
 
 
-@njit(**NJ_PYTHON_ERROR_MODEL)
-def _tri_tri(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz, ex, ey, ez, fx, fy, fz):
-    """Closest points of triangles abc and def → (u1, v1, w1, u2, v2, w2, p…, q…, d2)."""
-    n1x, n1y, n1z = _cross(bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az)
-    nn1 = _dot(n1x, n1y, n1z, n1x, n1y, n1z)
-    l21 = _max_edge2(bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az, cx - bx, cy - by, cz - bz)
-    n2x, n2y, n2z = _cross(ex - dx, ey - dy, ez - dz, fx - dx, fy - dy, fz - dz)
-    nn2 = _dot(n2x, n2y, n2z, n2x, n2y, n2z)
-    l22 = _max_edge2(ex - dx, ey - dy, ez - dz, fx - dx, fy - dy, fz - dz, fx - ex, fy - ey, fz - ez)
-    ok1 = nn1 > _AREA_TOL * l21 * l21
-    ok2 = nn2 > _AREA_TOL * l22 * l22
-    X1 = (ax, bx, cx)
-    Y1 = (ay, by, cy)
-    Z1 = (az, bz, cz)
-    X2 = (dx, ex, fx)
-    Y2 = (dy, ey, fy)
-    Z2 = (dz, ez, fz)
+@njit(inline="always", **NJ_PYTHON_ERROR_MODEL)
+def _tri_plane(a, b, c):
+    """Normal n = ab × ac of triangle abc ((x, y, z) tuples), |n|², the largest squared edge length
+    and whether the triangle is non-degenerate: (n, nn, l2, ok)."""
+    ax, ay, az = a
+    bx, by, bz = b
+    cx, cy, cz = c
+    nx, ny, nz = _cross(bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az)
+    nn = _dot(nx, ny, nz, nx, ny, nz)
+    l2 = _max_edge2(bx - ax, by - ay, bz - az, cx - ax, cy - ay, cz - az, cx - bx, cy - by, cz - bz)
+    return (nx, ny, nz), nn, l2, nn > _AREA_TOL * l2 * l2
 
-    # 1. intersection: an edge of one triangle crossing the other (skipped when one triangle lies
-    #    strictly on one side of the other's plane)
-    sep = False
-    if ok1:
-        h0 = _dot(n1x, n1y, n1z, dx - ax, dy - ay, dz - az)
-        h1 = _dot(n1x, n1y, n1z, ex - ax, ey - ay, ez - az)
-        h2 = _dot(n1x, n1y, n1z, fx - ax, fy - ay, fz - az)
-        sep = (h0 > 0.0 and h1 > 0.0 and h2 > 0.0) or (h0 < 0.0 and h1 < 0.0 and h2 < 0.0)
-    if ok2 and not sep:
-        h0 = _dot(n2x, n2y, n2z, ax - dx, ay - dy, az - dz)
-        h1 = _dot(n2x, n2y, n2z, bx - dx, by - dy, bz - dz)
-        h2 = _dot(n2x, n2y, n2z, cx - dx, cy - dy, cz - dz)
-        sep = (h0 > 0.0 and h1 > 0.0 and h2 > 0.0) or (h0 < 0.0 and h1 < 0.0 and h2 < 0.0)
-    if not sep:
-        if ok2:
-            for k in range(3):
-                k2 = (k + 1) % 3
-                hit, s, u, v, w, x, y, z = _seg_plane_cross(
-                    X1[k], Y1[k], Z1[k], X1[k2], Y1[k2], Z1[k2],
-                    dx, dy, dz, ex, ey, ez, fx, fy, fz, n2x, n2y, n2z, nn2)
-                if hit:
-                    u1, v1, w1 = _edge_bary(k, s)
-                    return u1, v1, w1, u, v, w, x, y, z, x, y, z, 0.0
-        if ok1:
-            for k in range(3):
-                k2 = (k + 1) % 3
-                hit, s, u, v, w, x, y, z = _seg_plane_cross(
-                    X2[k], Y2[k], Z2[k], X2[k2], Y2[k2], Z2[k2],
-                    ax, ay, az, bx, by, bz, cx, cy, cz, n1x, n1y, n1z, nn1)
-                if hit:
-                    u2, v2, w2 = _edge_bary(k, s)
-                    return u, v, w, u2, v2, w2, x, y, z, x, y, z, 0.0
 
-    scale2 = l21 + l22 + _dot(ax, ay, az, ax, ay, az) + _dot(dx, dy, dz, dx, dy, dz)
+@njit(inline="always", **NJ_PYTHON_ERROR_MODEL)
+def _strictly_one_side(n, o, p, q, r):
+    """All of p, q, r strictly on one side of the plane through o with normal n ((x, y, z) tuples)."""
+    nx, ny, nz = n
+    h0 = _dot(nx, ny, nz, p[0] - o[0], p[1] - o[1], p[2] - o[2])
+    h1 = _dot(nx, ny, nz, q[0] - o[0], q[1] - o[1], q[2] - o[2])
+    h2 = _dot(nx, ny, nz, r[0] - o[0], r[1] - o[1], r[2] - o[2])
+    return (h0 > 0.0 and h1 > 0.0 and h2 > 0.0) or (h0 < 0.0 and h1 < 0.0 and h2 < 0.0)
+
+
+@njit(inline="always", **NJ_PYTHON_ERROR_MODEL)
+def _edge_crossing(t1, t2, n2, nn2):
+    """The first edge (ab, bc, ca) of triangle ``t1`` = (a, b, c) crossing triangle ``t2`` (normal
+    ``n2``, |n2|² ``nn2``): (hit, the edge's barycentrics on t1 (3), t2's barycentrics (3), the
+    crossing point (3))."""
+    for k in range(3):
+        k2 = (k + 1) % 3
+        hit, s, u, v, w, x, y, z = _seg_plane_cross(t1[k], t1[k2], t2[0], t2[1], t2[2], n2, nn2)
+        if hit:
+            u1, v1, w1 = _edge_bary(k, s)
+            return True, u1, v1, w1, u, v, w, x, y, z
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(inline="always", **NJ_PYTHON_ERROR_MODEL)
+def _tri_tri_nearest(t1, t2, scale2):
+    """Steps 2 and 3 of :func:`_tri_tri` for triangles ``t1`` = (a, b, c), ``t2`` = (d, e, f) of
+    squared scale ``scale2``: the nine edge pairs, then the vertices against the other triangle.
+    Returns (u1, v1, w1, u2, v2, w2, p…, q…, d2)."""
     best = math.inf
     best_par = False
     u1 = v1 = w1 = u2 = v2 = w2 = 0.0
@@ -445,28 +460,58 @@ def _tri_tri(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz, ex, ey, ez, fx, fy,
         for j in range(3):
             j2 = (j + 1) % 3
             s, t, rx, ry, rz, gx, gy, gz, e2, par = _seg_seg(
-                X1[i], Y1[i], Z1[i], X1[i2], Y1[i2], Z1[i2],
-                X2[j], Y2[j], Z2[j], X2[j2], Y2[j2], Z2[j2])
+                t1[i][0], t1[i][1], t1[i][2], t1[i2][0], t1[i2][1], t1[i2][2],
+                t2[j][0], t2[j][1], t2[j][2], t2[j2][0], t2[j2][1], t2[j2][2])
             if (i == 0 and j == 0) or _better(e2, par, best, best_par, scale2):
                 best, best_par, px, py, pz, qx, qy, qz = e2, par, rx, ry, rz, gx, gy, gz
                 u1, v1, w1 = _edge_bary(i, s)
                 u2, v2, w2 = _edge_bary(j, t)
     # 3. the vertices a, b, c against def, then d, e, f against abc
+    d, e, f = t2
     for k in range(3):
-        u, v, w, gx, gy, gz, e2, _ = _pt_tri(X1[k], Y1[k], Z1[k],
-                                             dx, dy, dz, ex, ey, ez, fx, fy, fz)
+        u, v, w, gx, gy, gz, e2, _ = _pt_tri(t1[k][0], t1[k][1], t1[k][2],
+                                             d[0], d[1], d[2], e[0], e[1], e[2], f[0], f[1], f[2])
         if _better(e2, False, best, best_par, scale2):
-            best, px, py, pz, qx, qy, qz = e2, X1[k], Y1[k], Z1[k], gx, gy, gz
+            best, px, py, pz, qx, qy, qz = e2, t1[k][0], t1[k][1], t1[k][2], gx, gy, gz
             u1, v1, w1 = _edge_bary(k, 0.0)
             u2, v2, w2 = u, v, w
+    a, b, c = t1
     for k in range(3):
-        u, v, w, gx, gy, gz, e2, _ = _pt_tri(X2[k], Y2[k], Z2[k],
-                                             ax, ay, az, bx, by, bz, cx, cy, cz)
+        u, v, w, gx, gy, gz, e2, _ = _pt_tri(t2[k][0], t2[k][1], t2[k][2],
+                                             a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
         if _better(e2, False, best, best_par, scale2):
-            best, px, py, pz, qx, qy, qz = e2, gx, gy, gz, X2[k], Y2[k], Z2[k]
+            best, px, py, pz, qx, qy, qz = e2, gx, gy, gz, t2[k][0], t2[k][1], t2[k][2]
             u1, v1, w1 = u, v, w
             u2, v2, w2 = _edge_bary(k, 0.0)
     return u1, v1, w1, u2, v2, w2, px, py, pz, qx, qy, qz, best
+
+
+@njit(**NJ_PYTHON_ERROR_MODEL)
+def _tri_tri(a, b, c, d, e, f):
+    """Closest points of triangles abc and def (points as (x, y, z) tuples) →
+    (u1, v1, w1, u2, v2, w2, p…, q…, d2)."""
+    n1, nn1, l21, ok1 = _tri_plane(a, b, c)
+    n2, nn2, l22, ok2 = _tri_plane(d, e, f)
+    t1 = (a, b, c)
+    t2 = (d, e, f)
+    # 1. intersection: an edge of one triangle crossing the other (skipped when one triangle lies
+    #    strictly on one side of the other's plane)
+    sep = False
+    if ok1:
+        sep = _strictly_one_side(n1, a, d, e, f)
+    if ok2 and not sep:
+        sep = _strictly_one_side(n2, d, a, b, c)
+    if not sep:
+        if ok2:
+            hit, u1, v1, w1, u, v, w, x, y, z = _edge_crossing(t1, t2, n2, nn2)
+            if hit:
+                return u1, v1, w1, u, v, w, x, y, z, x, y, z, 0.0
+        if ok1:
+            hit, u2, v2, w2, u, v, w, x, y, z = _edge_crossing(t2, t1, n1, nn1)
+            if hit:
+                return u, v, w, u2, v2, w2, x, y, z, x, y, z, 0.0
+    scale2 = l21 + l22 + _dot(a[0], a[1], a[2], a[0], a[1], a[2]) + _dot(d[0], d[1], d[2], d[0], d[1], d[2])
+    return _tri_tri_nearest(t1, t2, scale2)
 
 
 # ----------------------------------------------------------------------------- public kernels
@@ -542,8 +587,8 @@ def closest_segment_triangle(a0, a1, a, b, c):
 
     Degenerate triangles use only 2–3 (their edges); a zero-length segment is the point a0 (``s = 0``).
     """
-    return _seg_tri(a0[0], a0[1], a0[2], a1[0], a1[1], a1[2],
-                    a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
+    return _seg_tri((a0[0], a0[1], a0[2]), (a1[0], a1[1], a1[2]), (a[0], a[1], a[2]), (b[0], b[1], b[2]),
+                    (c[0], c[1], c[2]))
 
 
 @njit(**NJ_PYTHON_ERROR_MODEL)
@@ -568,8 +613,8 @@ def closest_triangle_triangle(a, b, c, d, e, f):
     closest pairs) the pair is chosen by this order, not by a midpoint rule. Degenerate triangles
     take part through their edges and vertices only.
     """
-    return _tri_tri(a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2],
-                    d[0], d[1], d[2], e[0], e[1], e[2], f[0], f[1], f[2])
+    return _tri_tri((a[0], a[1], a[2]), (b[0], b[1], b[2]), (c[0], c[1], c[2]),
+                    (d[0], d[1], d[2]), (e[0], e[1], e[2]), (f[0], f[1], f[2]))
 
 
 @njit(**NJ_PYTHON_ERROR_MODEL)
