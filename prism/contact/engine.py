@@ -18,7 +18,7 @@ from ..numba_options import NJ, NJ_NO_NRT
 from .broadphase import (GRID_MIN_FEATURES, body_boxes, build_feature_grid, feature_boxes, feature_candidates,
                          feature_candidates_in_chunks, sweep_and_prune)
 from .kernel_arrays import ContactArrays
-from .law import contact_physics, damping_ratio
+from .law import ContactMaterials, contact_physics, damping_ratio
 from .narrowphase import EE, EV, VE, rigid_surface_frames, surface_frames
 from .region_slack import prune_by_region
 from .slots import STALE_BUDGET, STALE_EXCESS
@@ -66,13 +66,13 @@ def _material_damping_ratio(material) -> float:
 
 
 @njit(**NJ_NO_NRT)
-def _physics_all(n, cand, vert_node, edge_nodes, edge_radius, face_nodes, node_radius, node_material,
-                 young, shear_ratio, friction, zeta, body_mass, phys):
+def _physics_all(n, cand, vert_node, edge_nodes, edge_radius, face_nodes, node_radius, materials, phys):
+    """The ``phys`` rows (kn, ks, tan φ, ζ) of the first n candidates ``cand``
+    (:func:`prism.contact.law.contact_physics`; ``materials`` a :class:`ContactMaterials`)."""
     for c in range(n):
         phys[c, 0], phys[c, 1], phys[c, 2], phys[c, 3] = contact_physics(
             cand[c, 0], cand[c, 1], cand[c, 2], vert_node, edge_nodes, edge_radius, face_nodes,
-            node_radius, node_material, young, shear_ratio, friction, zeta, body_mass,
-            cand[c, 3], cand[c, 4])
+            node_radius, materials)
 
 
 @njit(**NJ)
@@ -456,8 +456,8 @@ class ContactEngine:
         self._block_table(n, max(t.n_bodies, 1))
         self.n_cand = n
         _physics_all(n, new_cand, t.vert_node, t.edge_nodes, t.edge_radius, t.face_nodes, self.node_radius,
-                     self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
-                     self.mat_zeta, t.body_mass, self.phys)
+                     ContactMaterials(self.node_material, self.mat_young, self.mat_shear_ratio, self.mat_friction,
+                                      self.mat_zeta), self.phys)
         self.ref_pos[:] = pos
         self.refreshes += 1
         if self.stale[STALE_EXCESS] > self.stale[STALE_BUDGET]:

@@ -30,7 +30,7 @@ gradient of ``½ kn δ²`` — except at an edge–edge contact whose closest po
 corner of a face–face or edge–face interface, :func:`prism.contact.narrowphase.ee_clip_terms`): the
 point slides along its edge as the bodies move, and the gradient has a part ``kn δ·e`` along the
 clipping planes' normals; the kernel adds it at the core points with the couples ``kn δ·c_A``,
-``kn δ·c_B`` that put each part where it acts (recomputed from the clip slots in ``c_geo[:, 7:9]``).
+``kn δ·c_B`` that put each part where it acts (recomputed from the clip slots ``c_geo[:, GEO_CLIP_B]``, ``c_geo[:, GEO_CLIP_A]``).
 Momentum is exact either way; for rigid bodies the force is then the exact gradient (energy
 conserved); on a deformable side the couples go to the nodes' spins, exact in force and moment but
 not in how the face's nodes share them. The shear force acts at the contact point ``c`` on both
@@ -43,29 +43,109 @@ When a contact passes from one feature pair to a neighbouring one (face → edge
 the new pair takes over the shear force of the pair that stopped touching in the same step, nearest
 contact point first: the friction history is carried over.
 
-A contact's weight (``c_geo[:, 6]``, from the narrowphase) is 1, except a wire junction's
+A contact's weight (``c_geo[:, GEO_WEIGHT]``, from the narrowphase) is 1, except a wire junction's
 inclusion–exclusion term (weight ``1 − n`` ≤ −1, see :mod:`prism.contact.narrowphase`): that one is a
 normal spring ``w·kn·δ`` with energy ``w·½kn δ²`` only — no damper, no shear spring, and it neither
 takes nor gives friction history (with a negative weight a damper or a Coulomb slider would be an
 active element and make energy).
+
+The kernel
+----------
+:func:`contact_forces` runs every step on the candidates of the ``ContactEngine``: a prologue (the
+nodes' and bodies' displacements since the refresh, the rigid masters' angular velocities, each
+block's body bound and the surface frames of the bodies the visited blocks read), then the block
+passes (:func:`_block_range`: skip, geometry, order, history hand-over, forces), serially or in
+chunks of blocks on the threads, and the staleness count of the skip bounds. Its data come by name:
+``nodes`` (:class:`prism.node_arrays.NodeArrays`) and ``ca``
+(:class:`prism.contact.kernel_arrays.ContactArrays`); the slots of its small records are the
+constants of :mod:`prism.contact.slots`.
+
+A candidate whose core gap at the last refresh (``c_gap0``, positions ``ref_pos``) exceeds the
+largest displacement since of any node of its two features is skipped without its geometry:
+every point of a connection or pfacet core is a convex combination of its nodes, so it has
+moved at most as far as the farthest of them, and the gap cannot have closed. ``node_disp`` is
+a work array (one entry per node), ``body_disp`` one per body (``node_body``: each node's body,
+-1 for none): the largest displacement of a body's nodes bounds that of any of its features,
+so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
+its features' nodes (the same decisions as the feature test, which runs when this one fails).
+That body test compares each row's skip distance, ``ContactEngine.skip0`` = max(gap, region
+slack) (:mod:`prism.contact.region_slack`): while the two bodies' displacements sum to less
+than the slack, one of the pair's region tests still fails. It reads the skip distances block by
+block in increasing order (``skip_sorted``, rows ``blk_order``, sorted at the refresh), so the
+rows it skips are never touched: a row costs only if it is evaluated, and a contact that held at
+the last step (``blk_active``) among the skipped rows is looked for only if the rows read hold
+fewer contacts than that. ``c_list`` is a work array (one entry per row: each visited block's
+rows for passes 2 and 3), ``blk_eval`` (per block: rows evaluated at the last step) the cost
+estimate of the parallel chunks.
+
+A second body test bounds the approach by the relative motion instead: ``body_disp[b]`` =
+(largest displacement ``DISP_MAX``, common shift T ``DISP_SHIFT`` (3), work ``DISP_SHIFT_HI``
+(3), largest deviation r from T ``DISP_SPREAD``, smallest displacement ``DISP_MIN``), and the
+nodes of A and B approach by at most |T_A − T_B| + r_A + r_B (gap and slacks are translation
+invariant, so the same skip holds); bodies moving together (a settling stack) skip far more
+pairs. The feature test after it is run only in blocks where it can skip something: its reach
+is at least the sum of the two bodies' smallest node displacements, and where that (with the
+test's rounding allowance) reaches the body bound, no gap that failed the body test can exceed
+it (a settled pile of rigid cubes: the feature test skipped none of the 13,400 candidates it saw
+per step). Both bounds are per body pair, so the candidates are visited by body-pair blocks
+(``blk_ptr``, see ContactEngine._block_table; ``blk_bodies``: each block's body pair): a block
+whose smallest skip distance ``blk_min`` exceeds the bound (``blk_lim``, a work array: computed
+once per block and step, by the loop that estimates the chunks' cost) is skipped whole (two
+cubes 0.5 mm apart side by side), and pass 3 visits such a block only if it held contacts at the
+last step (``blk_active``), to end them.
+
+The surface frames (``edge_inward``, ``face_normal``) that the region tests and the clip terms
+read are computed only for the bodies of the blocks that are visited (``body_frames``: a work
+flag per body; ``body_framed_edge``/``body_face`` list each body's edges with a pfacet, flat
+diagonals included, and its pfacets): every test of a pair reads frames of its two features' own
+bodies only, and a skipped block reads none. Where most bodies are apart, most frames are stale
+and never read; the ones read are those computed at this step. A rigid body's frames
+(``body_master[b]`` ≥ 0) are its body-frame ones turned by its master's orientation.
+
+``node_omega`` is a work array: the angular velocity of each rigid particle's master node
+(``rigid_masters``), computed once per step and read by every contact of that particle's surface
+nodes (rather than turning the master's angular momentum once per node a contact touches).
+
+``stale`` = (rows evaluated at the first step after the last refresh, or -1 before it; rows
+evaluated beyond that, summed over the steps since; their budget; rows evaluated at this step:
+slots ``STALE_*``): the skip bounds grow with every node's displacement since the last refresh,
+also where the bodies have long stopped (a pile that settled after falling), and the time loop
+refreshes when the excess reaches the budget
+(:data:`prism.contact.engine.STALE_BUDGET_PER_CANDIDATE`).
+
+With ``chunk_acc.shape[0]`` = C > 1 (``ContactEngine.chunks``, from
+:data:`prism.contact.engine.PARALLEL_MIN_CANDIDATES` candidates on) the block passes run in C
+chunks of blocks on Numba's threads (:func:`_chunked_blocks`): every block writes only its own
+rows, and chunk ch > 0 adds its forces into its own buffers ``chunk_force[ch − 1]``,
+``chunk_torque[ch − 1]`` (zero on entry and on return), which are added to ``force``/``torque``
+in chunk order afterwards, as are the chunks' energies and dissipations (``chunk_acc``: per chunk
+the slots ``CONTACT_CHUNK_*``). The result depends on C (the sums' order), not on the number of
+threads. With C = 1 no buffer is read (they may have no rows). With more than one body range
+(``body_split``) the prologue runs in those ranges on the threads (:func:`_displacements_in_chunks`,
+the same values); with more than one node range (``node_split``) the chunks' buffers are left for
+the caller to add (``compute_forces`` adds them with the rigid reduction, in the node ranges:
+:func:`add_chunk_buffers`).
 """
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz
 from ..numba_options import NJ, NJ_NO_NRT
-from .slots import (ACC_DISSIPATED, CONTACT_CHUNK_DISSIPATED, CONTACT_CHUNK_ENERGY, CONTACT_CHUNK_EVALUATED,
-                    CONTACT_CHUNK_TOUCHING, DISP_MAX, DISP_MIN, DISP_SHIFT, DISP_SHIFT_HI, DISP_SPREAD, GEO_CLIP_A,
-                    GEO_CLIP_B, GEO_NORMAL, GEO_POINT, GEO_WEIGHT, STALE_EXCESS, STALE_FIRST, STALE_NOW)
+from .slots import (ACC_DISSIPATED, CAND_FEATURE_A, CAND_FEATURE_B, CAND_KIND, CONTACT_CHUNK_DISSIPATED,
+                    CONTACT_CHUNK_ENERGY, CONTACT_CHUNK_EVALUATED, CONTACT_CHUNK_TOUCHING, DAMP_ON, DAMP_POWER,
+                    DAMP_POWER_RATE, DISP_MAX, DISP_MIN, DISP_SHIFT, DISP_SHIFT_HI, DISP_SPREAD, GEO_CLIP_A,
+                    GEO_CLIP_B, GEO_NORMAL, GEO_POINT, GEO_WEIGHT, NODES_A, NODES_B, PHYS_FRICTION, PHYS_KN,
+                    PHYS_KS, PHYS_ZETA, STALE_EXCESS, STALE_FIRST, STALE_NOW)
 from .narrowphase import EE, ee_clip_terms, pair_geometry, rigid_surface_frames_of_body, surface_frames_of_body
 from .prefetch import prefetch
 
-__all__ = ["contact_forces", "contact_physics", "damping_dissipation", "damping_pending", "damping_ratio",
-           "restitution_of_damping"]
+__all__ = ["ContactMaterials", "contact_forces", "contact_physics", "damping_dissipation", "damping_pending",
+           "damping_ratio", "restitution_of_damping"]
 
 #: the cost of a row that a visited block evaluates (its narrowphase, and the force if it touches),
 #: against 1 for a block, in the split of the blocks into the kernel's parallel chunks
@@ -101,10 +181,12 @@ def _feature_node_radius(ftype, f, vert_node, edge_nodes, edge_radius, face_node
 
 
 @njit(inline="always", **NJ)
-def _feature_disp(ftype, f, node_disp, vert_node, edge_nodes, face_nodes):
-    """Largest displacement since the last refresh of the nodes of a feature."""
+def _feature_disp(ftype, f, ca):
+    """Largest displacement since the last refresh (``ca.node_disp``) of the nodes of feature f of
+    type ``ftype`` (0 vertex, 1 edge, 2 pfacet)."""
+    node_disp, edge_nodes, face_nodes = ca.node_disp, ca.edge_nodes, ca.face_nodes
     if ftype == 0:
-        return node_disp[vert_node[f]]
+        return node_disp[ca.vert_node[f]]
     if ftype == 1:
         return max(node_disp[edge_nodes[f, 0]], node_disp[edge_nodes[f, 1]])
     return max(node_disp[face_nodes[f, 0]], node_disp[face_nodes[f, 1]], node_disp[face_nodes[f, 2]])
@@ -151,23 +233,32 @@ def damping_ratio(restitution):
     return 0.5 * (lo + hi)
 
 
+#: the materials' arrays :func:`contact_physics` reads, by name (``ContactEngine`` builds it at a refresh)
+ContactMaterials = namedtuple("ContactMaterials", ["node_material", "young", "shear_ratio", "friction", "zeta"])
+ContactMaterials.__doc__ = ("The materials of the contact law: ``node_material`` (n,) each node's material, and per "
+                            "material ``young`` [Pa], ``shear_ratio`` (ks/kn), ``friction`` (angle φ [rad]) and "
+                            "``zeta`` (damping ratio ζ, :func:`damping_ratio`).")
+
+
 @njit(**NJ)
-def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes, node_radius,
-                    node_material, mat_young, mat_shear_ratio, mat_friction, mat_zeta,
-                    body_mass, A, B):
-    """(kn, ks, tan φ, ζ) of a candidate from its two features' materials and radii.
+def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes, node_radius, materials):
+    """(kn, ks, tan φ, ζ) of candidate ``(kind, fa, fb)`` (the ``c_phys`` row, slots ``PHYS_*``) from
+    its two features' materials and radii: ``vert_node``, ``edge_nodes``, ``edge_radius``,
+    ``face_nodes``, ``node_radius`` the contact topology's arrays (:class:`ContactArrays` fields),
+    ``materials`` a :class:`ContactMaterials`.
 
     kn = 2·E₁R₁·E₂R₂/(E₁R₁ + E₂R₂) (Yade's rule), ks the same with E·R·(shear ratio),
     φ = min(φ₁, φ₂); the damping ratio ζ = max(ζ₁, ζ₂), that of the smaller restitution e =
-    min(e₁, e₂) (``mat_zeta``: each material's :func:`damping_ratio`). The law turns ζ into
+    min(e₁, e₂) (``materials.zeta``: each material's :func:`damping_ratio`). The law turns ζ into
     cn = 2ζ√(kn·m) with m the effective mass of the two core points.
     """
     na, ra = _feature_node_radius(_SIDE_A[kind], fa, vert_node, edge_nodes, edge_radius, face_nodes,
                                   node_radius)
     nb, rb = _feature_node_radius(_SIDE_B[kind], fb, vert_node, edge_nodes, edge_radius, face_nodes,
                                   node_radius)
-    ma = node_material[na]
-    mb = node_material[nb]
+    mat_young, mat_shear_ratio, mat_friction = materials.young, materials.shear_ratio, materials.friction
+    ma = materials.node_material[na]
+    mb = materials.node_material[nb]
     ea = mat_young[ma] * ra
     eb = mat_young[mb] * rb
     kn = 2.0 * ea * eb / (ea + eb)
@@ -175,18 +266,21 @@ def contact_physics(kind, fa, fb, vert_node, edge_nodes, edge_radius, face_nodes
     sb = eb * mat_shear_ratio[mb]
     ks = 2.0 * sa * sb / (sa + sb) if sa + sb > 0.0 else 0.0
     mu = math.tan(min(mat_friction[ma], mat_friction[mb]))
-    return kn, ks, mu, max(mat_zeta[ma], mat_zeta[mb])
+    return kn, ks, mu, max(materials.zeta[ma], materials.zeta[mb])
 
 
 @njit(inline="always", **NJ)
-def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical, node_master, node_omega):
-    """Velocity Σ w_k (v_k + ω_k × (c − x_k)) of the contact point c carried by ``nodes``; a rigid
+def _point_velocity(ids, w, cx, cy, cz, nodes, node_omega):
+    """Velocity Σ w_k (v_k + ω_k × (c − x_k)) of the contact point c = (cx, cy, cz) carried by the
+    nodes ``ids`` (three, -1 none) with the weights ``w``; ``nodes`` the :class:`NodeArrays`. A rigid
     particle's surface node reads its master's ω from ``node_omega`` (computed once per step)."""
+    pos, vel, quat, angmom = nodes.pos, nodes.vel, nodes.quat, nodes.angmom
+    inertia, aspherical, node_master = nodes.inertia, nodes.aspherical, nodes.node_master
     vx = 0.0
     vy = 0.0
     vz = 0.0
     for k in range(3):
-        i = nodes[k]
+        i = ids[k]
         if i < 0:
             continue
         j = node_master[i]
@@ -212,21 +306,23 @@ def _point_velocity(nodes, w, cx, cy, cz, pos, vel, quat, angmom, inertia, asphe
 
 
 @njit(inline="always", **NJ)
-def _core_normal_velocity(nodes, w, nx, ny, nz, pos, vel, quat, inertia, inv_mass, node_master):
-    """n·Σ w_k v_k, the normal velocity of one side's core point, and that point's inverse effective
-    mass along n: Σ w_k²/m_k over deformable nodes; on a rigid side (Σ w_k)²/M + (r × n)·I⁻¹·(r × n),
-    r = Σ w_k (x_k − X) from the master X, since the force w_k·f·n on its surface nodes reaches the
-    master as the force (Σ w_k)·f·n and the moment r × f·n. A held node or body counts as
-    infinitely heavy (``inv_mass`` 0)."""
+def _core_normal_velocity(ids, w, nx, ny, nz, nodes, inv_mass):
+    """n·Σ w_k v_k, the normal velocity of one side's core point (its nodes ``ids``, weights ``w``;
+    ``nodes`` the :class:`NodeArrays`), and that point's inverse effective mass along n: Σ w_k²/m_k
+    over deformable nodes; on a rigid side (Σ w_k)²/M + (r × n)·I⁻¹·(r × n), r = Σ w_k (x_k − X)
+    from the master X, since the force w_k·f·n on its surface nodes reaches the master as the force
+    (Σ w_k)·f·n and the moment r × f·n. A held node or body counts as infinitely heavy
+    (``inv_mass`` 0)."""
+    pos, vel, quat, inertia, node_master = nodes.pos, nodes.vel, nodes.quat, nodes.inertia, nodes.node_master
     v = 0.0
     im = 0.0
-    j = node_master[nodes[0]]
+    j = node_master[ids[0]]
     sw = 0.0
     rx = 0.0
     ry = 0.0
     rz = 0.0
     for k in range(3):
-        i = nodes[k]
+        i = ids[k]
         if i < 0:
             continue
         v += w[k] * (vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz)
@@ -237,29 +333,27 @@ def _core_normal_velocity(nodes, w, nx, ny, nz, pos, vel, quat, inertia, inv_mas
             rx += w[k] * (pos[i, 0] - pos[j, 0])
             ry += w[k] * (pos[i, 1] - pos[j, 1])
             rz += w[k] * (pos[i, 2] - pos[j, 2])
-    if j >= 0 and inv_mass[nodes[0]] > 0.0:
+    if j >= 0 and inv_mass[ids[0]] > 0.0:
         q = quat[j]
         bx, by, bz = rotate_inv_xyz(q[0], q[1], q[2], q[3], ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
-        im += sw * sw * inv_mass[nodes[0]] + bx * bx / inertia[j, 0] + by * by / inertia[j, 1] + bz * bz / inertia[j, 2]
+        im += sw * sw * inv_mass[ids[0]] + bx * bx / inertia[j, 0] + by * by / inertia[j, 1] + bz * bz / inertia[j, 2]
     return v, im
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_wire,
-                        edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-                        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c_overlap, ee_ptr, ee_pos, ee_ok, at,
-                        visited_end):
-    """The narrowphase of candidate c into its rows of ``c_overlap`` and ``c_geo`` (1 if touching).
+def _candidate_geometry(c, pos, ca, at, visited_end):
+    """The narrowphase of candidate c (positions ``pos``, contact arrays ``ca``) into its rows of
+    ``c_overlap`` and ``c_geo`` (1 if touching); ``at``, ``visited_end``: the row's position in its
+    block's visiting order and the end of the rows visited (:func:`prism.contact.narrowphase.pair_geometry`).
     Inlined into the candidate loop: an out-of-line call measured slower there (5.9 against 9.7 ms
     for pass 1 of the 512 rigid settling cubes, alternating rounds)."""
+    cand, c_geo = ca.cand, ca.c_geo
     ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
-        cand[c, 0], cand[c, 1], cand[c, 2], pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_wire,
-        edge_nodes, edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign,
-        face_edge_slot, face_normal, c_nodes, c_w, c_geo, c, ee_ptr, ee_pos, ee_ok, at, visited_end)
+        cand[c, CAND_KIND], cand[c, CAND_FEATURE_A], cand[c, CAND_FEATURE_B], pos, ca, c, at, visited_end)
     if not ok:
-        c_overlap[c] = 0.0
+        ca.c_overlap[c] = 0.0
         return 0
-    c_overlap[c] = ov
+    ca.c_overlap[c] = ov
     c_geo[c, GEO_NORMAL] = nx
     c_geo[c, GEO_NORMAL + 1] = ny
     c_geo[c, GEO_NORMAL + 2] = nz
@@ -271,118 +365,127 @@ def _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes, edge_radius,
-                   edge_inward, cand, c_phys, c_shear, c_active, c_point, c_fn, c_damp, c_nodes, c_w,
-                   c_geo, inv_mass, node_master, dt, friction, force, torque, acc, node_omega):
-    """Force and moments of touching candidate c (overlap ``ov``) onto its nodes; returns ``energy``
-    plus its elastic energy. Inlined into the block loop (its one call site): out of line, the call
-    passed its 29 arguments as ~200 words on the stack, 10 % of the time of a step of 64 settled
-    rigid cubes (perf); inlined, 64 / 512 rigid cubes ran 1.14× / 1.16× and 512 deformable 1.08×
-    faster (``benchmarks/ab_trees.py``, medians of the rounds). Keep it at 30 arguments or fewer:
-    Python compiles a call with more as ``f(*args)``, which Numba cannot inline."""
-    nx, ny, nz = c_geo[c, GEO_NORMAL], c_geo[c, GEO_NORMAL + 1], c_geo[c, GEO_NORMAL + 2]
-    cx, cy, cz = c_geo[c, GEO_POINT], c_geo[c, GEO_POINT + 1], c_geo[c, GEO_POINT + 2]
-    na = c_nodes[c, 0:3]
-    nb = c_nodes[c, 3:6]
-    wa = c_w[c, 0:3]
-    wb = c_w[c, 3:6]
-    kn = c_phys[c, 0]
-    fn_el = kn * ov
-    fn = fn_el
-    fsx = 0.0
-    fsy = 0.0
-    fsz = 0.0
-    wt = c_geo[c, GEO_WEIGHT]
-    if wt != 1.0:
-        # a wire junction's correction term (negative weight, see the module docstring): normal
-        # spring only, no damper and no friction (a negative-weight damper or slider is an
-        # active element that makes energy); a shear force it held as a plain contact (the
-        # point jumped from the node's region straight into the angle between two wires) is
-        # released, its energy counted as dissipated like that of a contact that ends
-        fn = wt * fn_el
-        energy += wt * 0.5 * kn * ov * ov
-        if c_phys[c, 1] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
-            acc[ACC_DISSIPATED] += (0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2)
-                                    / c_phys[c, 1])
-            c_shear[c, 0] = 0.0
-            c_shear[c, 1] = 0.0
-            c_shear[c, 2] = 0.0
-    elif friction or c_phys[c, 3] > 0.0:
-        rvx = rvy = rvz = vn = 0.0
-        if friction:
-            vax, vay, vaz = _point_velocity(na, wa, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
-                                            node_master, node_omega)
-            vbx, vby, vbz = _point_velocity(nb, wb, cx, cy, cz, pos, vel, quat, angmom, inertia, aspherical,
-                                            node_master, node_omega)
-            rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
-            vn = rvx * nx + rvy * ny + rvz * nz
-        if c_phys[c, 3] > 0.0:
-            # the damper's force acts at the core points without moments, so its velocity is theirs
-            # (work-conjugate: it only removes energy), cn = 2ζ√(kn·m) with m the effective mass of
-            # the two core points along n
-            va, ia = _core_normal_velocity(na, wa, nx, ny, nz, pos, vel, quat, inertia, inv_mass, node_master)
-            vb, ib = _core_normal_velocity(nb, wb, nx, ny, nz, pos, vel, quat, inertia, inv_mass, node_master)
-            vd = vb - va
-            im = ia + ib
-            cn = 0.0
-            if im > 0.0:
-                cn = 2.0 * c_phys[c, 3] * math.sqrt(kn / im)
-                if dt > 0.0:
-                    # it reads v(n−½), half a step late: −cn·v(t − τ) ≈ −cn(1 + y)·v − y·kn·δ with
-                    # y = cn·τ/m, τ = ½dt, which raises ζ by √(1 + y); the coefficient that keeps ζ
-                    # is cn·y/β with y²(1 + y) = β², β = cn·τ/m (two fixed-point steps)
-                    beta = 0.5 * cn * dt * im
-                    y = beta / math.sqrt(1.0 + beta / math.sqrt(1.0 + beta))
-                    cn *= y / beta
-                    # the contact's own damped mode, ½dt·cn/m + ¼dt²·kn/m, kept within its share of
-                    # the step's stability budget (DAMPER_STEP_SHARE)
-                    cap = (2.0 * DAMPER_STEP_SHARE - 0.5 * kn * im * dt * dt) / (im * dt)
-                    if cn > cap:
-                        cn = max(cap, 0.0)
-            fn = fn_el - cn * vd
-            if fn < 0.0:
-                fn = 0.0
-            # its power at the half-step velocity, for the booking after the kick (damping_dissipation)
-            c_damp[c] = (fn - fn_el) * vd
-        if friction and c_phys[c, 2] > 0.0:
-            ks = c_phys[c, 1]
-            sx, sy, sz = c_shear[c, 0], c_shear[c, 1], c_shear[c, 2]
-            s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
-            sn = sx * nx + sy * ny + sz * nz
-            sx, sy, sz = sx - sn * nx, sy - sn * ny, sz - sn * nz
-            s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if s1 > 0.0:
-                sx, sy, sz = sx * (s0 / s1), sy * (s0 / s1), sz * (s0 / s1)
-            vtx, vty, vtz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
-            px, py, pz = sx, sy, sz
-            sx -= ks * vtx * dt
-            sy -= ks * vty * dt
-            sz -= ks * vtz * dt
-            cap = c_phys[c, 2] * fn_el
-            s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if s2 > cap:
-                f = cap / s2
-                if ks > 0.0:
-                    # slip work consistent with the leapfrog's work of the shear force:
-                    # (F_trial − F)·(F_prev + F)/(2 ks)
-                    g = 1.0 - f
-                    acc[ACC_DISSIPATED] += (g * (sx * (px + f * sx) + sy * (py + f * sy) + sz * (pz + f * sz))
-                                            / (2.0 * ks))
-                sx, sy, sz = sx * f, sy * f, sz * f
-                s2 = cap
-            c_shear[c, 0], c_shear[c, 1], c_shear[c, 2] = sx, sy, sz
-            fsx, fsy, fsz = sx, sy, sz
-            if ks > 0.0:
-                energy += 0.5 * s2 * s2 / ks
-    # 1: a plain contact; 2: a wire junction's correction term (no shear history to hand on).
-    # The flag, not c_geo, tells pass 2 which ended contacts carry history: the flag moves with
-    # its candidate at a refresh, c_geo's rows do not (they are rewritten when a pair touches)
-    c_active[c] = 1 if wt == 1.0 else 2
-    c_point[c, 0], c_point[c, 1], c_point[c, 2] = cx, cy, cz
-    c_fn[c] = fn
-    if wt == 1.0:
-        energy += 0.5 * kn * ov * ov
-    # force on B = fn n + fs; on A the opposite. Normal part at the core points, shear at c.
+def _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc):
+    """A wire junction's correction term (weight ``wt`` ≤ −1, see the module docstring) of candidate
+    c, stiffness ``kn``, overlap ``ov``, spring force ``fn_el``: a normal spring only, no damper and
+    no friction (a negative-weight damper or slider is an active element that makes energy). A shear
+    force it held as a plain contact (the point jumped from the node's region straight into the
+    angle between two wires) is released, its energy counted as dissipated in ``acc`` like that of
+    a contact that ends. Returns (normal force, ``energy`` plus the term's elastic energy)."""
+    c_phys, c_shear = ca.c_phys, ca.c_shear
+    fn = wt * fn_el
+    energy += wt * 0.5 * kn * ov * ov
+    if c_phys[c, PHYS_KS] > 0.0 and (c_shear[c, 0] != 0.0 or c_shear[c, 1] != 0.0 or c_shear[c, 2] != 0.0):
+        acc[ACC_DISSIPATED] += (0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2)
+                                / c_phys[c, PHYS_KS])
+        c_shear[c, 0] = 0.0
+        c_shear[c, 1] = 0.0
+        c_shear[c, 2] = 0.0
+    return fn, energy
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _relative_velocity(c, n, cp, nodes, ca):
+    """The relative velocity (B minus A) of candidate c's two contact points at c_p = ``cp`` and its
+    part along the normal ``n`` (both (x, y, z) tuples): (vx, vy, vz, v·n)."""
+    nx, ny, nz = n
+    cx, cy, cz = cp
+    vax, vay, vaz = _point_velocity(ca.c_nodes[c, NODES_A:NODES_A + 3], ca.c_w[c, NODES_A:NODES_A + 3], cx, cy, cz,
+                                    nodes, ca.node_omega)
+    vbx, vby, vbz = _point_velocity(ca.c_nodes[c, NODES_B:NODES_B + 3], ca.c_w[c, NODES_B:NODES_B + 3], cx, cy, cz,
+                                    nodes, ca.node_omega)
+    rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
+    return rvx, rvy, rvz, rvx * nx + rvy * ny + rvz * nz
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _damped_normal_force(c, kn, fn_el, n, nodes, ca, dt):
+    """The normal force of candidate c with its damper (stiffness ``kn``, spring force ``fn_el``,
+    normal ``n``, time step ``dt``), clamped at 0; the damper's power at the half-step velocity goes
+    to ``ca.c_damp[c]`` for the booking after the kick (:func:`damping_dissipation`).
+
+    The damper's force acts at the core points without moments, so its velocity is theirs
+    (work-conjugate: it only removes energy), cn = 2ζ√(kn·m) with m the effective mass of the two
+    core points along n."""
+    nx, ny, nz = n
+    va, ia = _core_normal_velocity(ca.c_nodes[c, NODES_A:NODES_A + 3], ca.c_w[c, NODES_A:NODES_A + 3], nx, ny, nz,
+                                   nodes, ca.inv_mass)
+    vb, ib = _core_normal_velocity(ca.c_nodes[c, NODES_B:NODES_B + 3], ca.c_w[c, NODES_B:NODES_B + 3], nx, ny, nz,
+                                   nodes, ca.inv_mass)
+    vd = vb - va
+    im = ia + ib
+    cn = 0.0
+    if im > 0.0:
+        cn = 2.0 * ca.c_phys[c, PHYS_ZETA] * math.sqrt(kn / im)
+        if dt > 0.0:
+            # it reads v(n−½), half a step late: −cn·v(t − τ) ≈ −cn(1 + y)·v − y·kn·δ with
+            # y = cn·τ/m, τ = ½dt, which raises ζ by √(1 + y); the coefficient that keeps ζ
+            # is cn·y/β with y²(1 + y) = β², β = cn·τ/m (two fixed-point steps)
+            beta = 0.5 * cn * dt * im
+            y = beta / math.sqrt(1.0 + beta / math.sqrt(1.0 + beta))
+            cn *= y / beta
+            # the contact's own damped mode, ½dt·cn/m + ¼dt²·kn/m, kept within its share of
+            # the step's stability budget (DAMPER_STEP_SHARE)
+            cap = (2.0 * DAMPER_STEP_SHARE - 0.5 * kn * im * dt * dt) / (im * dt)
+            if cn > cap:
+                cn = max(cap, 0.0)
+    fn = fn_el - cn * vd
+    if fn < 0.0:
+        fn = 0.0
+    ca.c_damp[c] = (fn - fn_el) * vd
+    return fn
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _shear_force(c, fn_el, n, rv, energy, ca, dt, acc):
+    """Candidate c's shear force (spring force ``fn_el`` for the Coulomb cap, normal ``n``, relative
+    velocity and its normal part ``rv`` = (vx, vy, vz, v·n), time step ``dt``): the stored force
+    turned into the new tangent plane, the spring's increment, the cap (slip work into ``acc``),
+    stored in ``ca.c_shear[c]``. Returns (fx, fy, fz, ``energy`` plus the spring's energy)."""
+    c_shear = ca.c_shear
+    nx, ny, nz = n
+    rvx, rvy, rvz, vn = rv
+    ks = ca.c_phys[c, PHYS_KS]
+    sx, sy, sz = c_shear[c, 0], c_shear[c, 1], c_shear[c, 2]
+    s0 = math.sqrt(sx * sx + sy * sy + sz * sz)
+    sn = sx * nx + sy * ny + sz * nz
+    sx, sy, sz = sx - sn * nx, sy - sn * ny, sz - sn * nz
+    s1 = math.sqrt(sx * sx + sy * sy + sz * sz)
+    if s1 > 0.0:
+        sx, sy, sz = sx * (s0 / s1), sy * (s0 / s1), sz * (s0 / s1)
+    vtx, vty, vtz = rvx - vn * nx, rvy - vn * ny, rvz - vn * nz
+    px, py, pz = sx, sy, sz
+    sx -= ks * vtx * dt
+    sy -= ks * vty * dt
+    sz -= ks * vtz * dt
+    cap = ca.c_phys[c, PHYS_FRICTION] * fn_el
+    s2 = math.sqrt(sx * sx + sy * sy + sz * sz)
+    if s2 > cap:
+        f = cap / s2
+        if ks > 0.0:
+            # slip work consistent with the leapfrog's work of the shear force:
+            # (F_trial − F)·(F_prev + F)/(2 ks)
+            g = 1.0 - f
+            acc[ACC_DISSIPATED] += (g * (sx * (px + f * sx) + sy * (py + f * sy) + sz * (pz + f * sz))
+                                    / (2.0 * ks))
+        sx, sy, sz = sx * f, sy * f, sz * f
+        s2 = cap
+    c_shear[c, 0], c_shear[c, 1], c_shear[c, 2] = sx, sy, sz
+    if ks > 0.0:
+        energy += 0.5 * s2 * s2 / ks
+    return sx, sy, sz, energy
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _apply_contact_force(c, ov, fn, fn_el, fs, n, cp, pos, ca, force, torque):
+    """Add candidate c's force (normal force ``fn``, spring force ``fn_el``, shear force ``fs``,
+    normal ``n``, contact point ``cp``: (x, y, z) tuples; overlap ``ov``) to ``force``/``torque``
+    through its nodes' weights: on B fn·n + fs, on A the opposite; the normal part at the core
+    points, the shear part at the contact point (its moments about each node)."""
+    nx, ny, nz = n
+    cx, cy, cz = cp
+    fsx, fsy, fsz = fs
+    c_geo = ca.c_geo
     fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
     # an edge–edge contact at a clip point: kδ·e more at the core points, and the couples kδ·c_A,
     # kδ·c_B that put each side's force where it acts (exact gradient, see the narrowphase)
@@ -393,20 +496,20 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
     tby = 0.0
     tbz = 0.0
     if c_geo[c, GEO_CLIP_B] >= 0.0 or c_geo[c, GEO_CLIP_A] >= 0.0:
-        fa = cand[c, 1]
-        fb = cand[c, 2]
+        fa = ca.cand[c, CAND_FEATURE_A]
+        fb = ca.cand[c, CAND_FEATURE_B]
         ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
-            pos, edge_nodes, edge_inward, fa, fb, int(c_geo[c, GEO_CLIP_B]), int(c_geo[c, GEO_CLIP_A]), nx, ny, nz,
-            edge_radius[fa] + edge_radius[fb] - ov)
+            pos, ca.edge_nodes, ca.edge_inward, fa, fb, int(c_geo[c, GEO_CLIP_B]), int(c_geo[c, GEO_CLIP_A]),
+            nx, ny, nz, ca.edge_radius[fa] + ca.edge_radius[fb] - ov)
         fx += fn_el * ex
         fy += fn_el * ey
         fz += fn_el * ez
         tax, tay, taz = fn_el * tax, fn_el * tay, fn_el * taz
         tbx, tby, tbz = fn_el * tbx, fn_el * tby, fn_el * tbz
     for k in range(3):
-        i = nb[k]
+        i = ca.c_nodes[c, NODES_B + k]
         if i >= 0:
-            w = wb[k]
+            w = ca.c_w[c, NODES_B + k]
             force[i, 0] += w * fx
             force[i, 1] += w * fy
             force[i, 2] += w * fz
@@ -414,9 +517,9 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
             torque[i, 0] += w * (ry * fsz - rz * fsy + tbx)
             torque[i, 1] += w * (rz * fsx - rx * fsz + tby)
             torque[i, 2] += w * (rx * fsy - ry * fsx + tbz)
-        i = na[k]
+        i = ca.c_nodes[c, NODES_A + k]
         if i >= 0:
-            w = wa[k]
+            w = ca.c_w[c, NODES_A + k]
             force[i, 0] -= w * fx
             force[i, 1] -= w * fy
             force[i, 2] -= w * fz
@@ -424,23 +527,68 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
             torque[i, 0] -= w * (ry * fsz - rz * fsy - tax)
             torque[i, 1] -= w * (rz * fsx - rx * fsz - tay)
             torque[i, 2] -= w * (rx * fsy - ry * fsx - taz)
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
+    """Force and moments of touching candidate c (overlap ``ov``) onto its nodes, added into
+    ``force``/``torque`` (the caller's buffers: ``nodes.force`` or a chunk's); ``nodes`` the
+    :class:`NodeArrays` (positions, velocities, spins), ``ca`` the :class:`ContactArrays`
+    (the row's geometry, physics and history, updated), ``dt`` the time step, ``friction`` whether
+    shear forces are on, ``acc`` the running totals (dissipation into ``acc[ACC_DISSIPATED]``).
+    Returns ``energy`` plus the contact's elastic energy.
+
+    Inlined into the block loop (its one call site), and its passes into it: out of line, the call
+    passed its 29 arguments as ~200 words on the stack, 10 % of the time of a step of 64 settled
+    rigid cubes (perf); inlined, 64 / 512 rigid cubes ran 1.14× / 1.16× and 512 deformable 1.08×
+    faster (``benchmarks/ab_trees.py``, medians of the rounds)."""
+    c_geo, c_phys = ca.c_geo, ca.c_phys
+    n = (c_geo[c, GEO_NORMAL], c_geo[c, GEO_NORMAL + 1], c_geo[c, GEO_NORMAL + 2])
+    cp = (c_geo[c, GEO_POINT], c_geo[c, GEO_POINT + 1], c_geo[c, GEO_POINT + 2])
+    kn = c_phys[c, PHYS_KN]
+    fn_el = kn * ov
+    fn = fn_el
+    fsx = 0.0
+    fsy = 0.0
+    fsz = 0.0
+    wt = c_geo[c, GEO_WEIGHT]
+    if wt != 1.0:
+        fn, energy = _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc)
+    elif friction or c_phys[c, PHYS_ZETA] > 0.0:
+        rv = (0.0, 0.0, 0.0, 0.0)
+        if friction:
+            rv = _relative_velocity(c, n, cp, nodes, ca)
+        if c_phys[c, PHYS_ZETA] > 0.0:
+            fn = _damped_normal_force(c, kn, fn_el, n, nodes, ca, dt)
+        if friction and c_phys[c, PHYS_FRICTION] > 0.0:
+            fsx, fsy, fsz, energy = _shear_force(c, fn_el, n, rv, energy, ca, dt, acc)
+    # 1: a plain contact; 2: a wire junction's correction term (no shear history to hand on).
+    # The flag, not c_geo, tells pass 2 which ended contacts carry history: the flag moves with
+    # its candidate at a refresh, c_geo's rows do not (they are rewritten when a pair touches)
+    ca.c_active[c] = 1 if wt == 1.0 else 2
+    ca.c_point[c, 0], ca.c_point[c, 1], ca.c_point[c, 2] = cp
+    ca.c_fn[c] = fn
+    if wt == 1.0:
+        energy += 0.5 * kn * ov * ov
+    _apply_contact_force(c, ov, fn, fn_el, (fsx, fsy, fsz), n, cp, nodes.pos, ca, force, torque)
     return energy
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _release(c, c_active, c_fn, c_shear, c_phys, friction, acc):
+def _release(c, ca, friction, acc):
     """End candidate c's contact if it held one: adds the released shear energy to the dissipated
-    ``acc[1]`` and clears the row. Rows that were not touching hold zeros already (the invariant
-    that spares the stores: inactive ⇒ no shear, no force), and add nothing: adding their 0 to
-    ``acc[1]`` row by row chained the force pass through memory."""
-    if not c_active[c]:
+    ``acc[ACC_DISSIPATED]`` and clears the row. Rows that were not touching hold zeros already (the
+    invariant that spares the stores: inactive ⇒ no shear, no force), and add nothing: adding their
+    0 to ``acc`` row by row chained the force pass through memory."""
+    c_shear, c_phys = ca.c_shear, ca.c_phys
+    if not ca.c_active[c]:
         return
     e = 0.0
-    if friction and c_phys[c, 1] > 0.0:
-        e = 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_phys[c, 1]
+    if friction and c_phys[c, PHYS_KS] > 0.0:
+        e = 0.5 * (c_shear[c, 0] ** 2 + c_shear[c, 1] ** 2 + c_shear[c, 2] ** 2) / c_phys[c, PHYS_KS]
     acc[ACC_DISSIPATED] += e
-    c_active[c] = 0
-    c_fn[c] = 0.0
+    ca.c_active[c] = 0
+    ca.c_fn[c] = 0.0
     c_shear[c, 0] = 0.0
     c_shear[c, 1] = 0.0
     c_shear[c, 2] = 0.0
@@ -449,7 +597,7 @@ def _release(c, c_active, c_fn, c_shear, c_phys, friction, acc):
 @njit(inline="always", **NJ_NO_NRT)
 def _block_bound(body_disp, A, B):
     """The skip limit of body pair (A, B): the smaller of d_A + d_B and |T_A − T_B| + r_A + r_B (the
-    bodies' approach bound, see :func:`contact_forces`) with a rounding allowance."""
+    bodies' approach bound, see the module docstring) with a rounding allowance."""
     reach_ab = min(body_disp[A, DISP_MAX] + body_disp[B, DISP_MAX],
                    math.sqrt((body_disp[A, DISP_SHIFT] - body_disp[B, DISP_SHIFT]) ** 2
                              + (body_disp[A, DISP_SHIFT + 1] - body_disp[B, DISP_SHIFT + 1]) ** 2
@@ -458,174 +606,210 @@ def _block_bound(body_disp, A, B):
     return reach_ab * (1.0 + 1e-9) + 1e-15
 
 
+@njit(inline="always", **NJ_NO_NRT)
+def _prefetch_next_block(k, k1, ca):
+    """Prefetch: the rows of block k + 1 (if below ``k1``) that held a contact at the last step most
+    likely hold one now: their physics and history lines are fetched while block k is worked on."""
+    if k + 1 < k1 and ca.blk_active[k + 1]:
+        for c in range(ca.blk_ptr[k + 1], ca.blk_ptr[k + 2]):
+            if ca.c_active[c]:
+                prefetch(ca.c_phys, c, False)
+                prefetch(ca.c_shear, c, True)
+                prefetch(ca.c_point, c, True)
+                prefetch(ca.c_fn, c, True)
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _skip_block(k, ca, friction, acc):
+    """Skip: block k, no pair of whose body pair can touch, skipped whole. Its rows' overlaps are
+    cleared once, when it stops being live; only contacts that held until the last step end
+    (:func:`_release`, into ``acc``)."""
+    c0 = ca.blk_ptr[k]
+    c1 = ca.blk_ptr[k + 1]
+    if ca.blk_live[k]:
+        for c in range(c0, c1):
+            ca.c_overlap[c] = 0.0
+        ca.blk_live[k] = 0
+    if ca.blk_active[k]:
+        for c in range(c0, c1):
+            _release(c, ca, friction, acc)
+        ca.blk_active[k] = 0
+    ca.blk_eval[k] = 0
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _geometry_pass(k, lim, pos, ca):
+    """Geometry (pass 1) of block k at the body bound ``lim`` (positions ``pos``): the narrowphase of
+    every row that cannot be skipped. Lists the rows the next passes must see in ``ca.c_list[c0:c0 +
+    m]`` (c0 the block's first row) and returns (m, rows evaluated, rows touching).
+
+    The rows are read by increasing skip distance (blk_order, skip_sorted: the rows the body bound
+    skips, from position j_end on, are never read), the edge–edge rows first: each leaves its
+    decision in ee_ok at its position, where the vertex weights of the vertex–edge rows look it up
+    (ee_ptr, ee_pos, see narrowphase.crossing_weight; a row skipped here cannot touch: not ok). The
+    rows that passes 2 and 3 must see, those evaluated and those skipped that held a contact at the
+    last step (which end now), are listed; the other rows neither touch nor held a contact (their
+    overlap is 0 already: only a touching row, which is then active, has a non-zero one), and those
+    passes would do nothing with them."""
+    cand, c_active, c_overlap, c_list, blk_order = ca.cand, ca.c_active, ca.c_overlap, ca.c_list, ca.blk_order
+    c0 = ca.blk_ptr[k]
+    c1 = ca.blk_ptr[k + 1]
+    A = ca.blk_bodies[k, 0]
+    B = ca.blk_bodies[k, 1]
+    # the feature test can skip a row only if its reach, at least the two bodies' smallest
+    # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
+    feature_test = (ca.body_disp[A, DISP_MIN] + ca.body_disp[B, DISP_MIN]) * (1.0 + 1e-9) + 1e-15 < lim
+    m = 0
+    n_held = 0
+    n_eval = 0
+    n_touch = 0
+    j_end = c0
+    while j_end < c1 and not ca.skip_sorted[j_end] > lim:
+        j_end += 1
+    for edges_first in (True, False):
+        for j in range(c0, j_end):
+            c = blk_order[j]
+            kind = cand[c, CAND_KIND]
+            if (kind == EE) != edges_first:
+                continue
+            if c_active[c]:
+                n_held += 1
+            if feature_test:
+                reach = (_feature_disp(_SIDE_A[kind], cand[c, CAND_FEATURE_A], ca)
+                         + _feature_disp(_SIDE_B[kind], cand[c, CAND_FEATURE_B], ca))
+                if ca.c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
+                    ca.ee_ok[j] = 0
+                    if c_active[c]:
+                        c_overlap[c] = 0.0
+                        c_list[c0 + m] = c
+                        m += 1
+                    continue
+            n_eval += 1
+            n_touch += _candidate_geometry(c, pos, ca, j, j_end)
+            c_list[c0 + m] = c
+            m += 1
+    ca.blk_eval[k] = n_eval
+    if n_held < ca.blk_active[k]:
+        # a contact of the last step among the rows skipped by the body bound: it ends
+        for jj in range(j_end, c1):
+            c = blk_order[jj]
+            if c_active[c]:
+                c_overlap[c] = 0.0
+                c_list[c0 + m] = c
+                m += 1
+    return m, n_eval, n_touch
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _into_row_order(c_list, c0, m):
+    """Order: the listed rows ``c_list[c0:c0 + m]`` into row order (insertion sort: a block lists a
+    few rows), so that the order of evaluation changes no sum."""
+    for a in range(c0 + 1, c0 + m):
+        c = c_list[a]
+        b = a - 1
+        while b >= c0 and c_list[b] > c:
+            c_list[b + 1] = c_list[b]
+            b -= 1
+        c_list[b + 1] = c
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _hand_over(c0, m, ca):
+    """History hand-over (pass 2) among the listed rows ``ca.c_list[c0:c0 + m]``: each new contact
+    (touching, not active, a plain contact) takes the shear force of the nearest listed contact that
+    stopped touching, within twice its node radius; that one's row is cleared."""
+    c_list, c_active, c_overlap, c_point, c_geo, c_shear = (ca.c_list, ca.c_active, ca.c_overlap, ca.c_point,
+                                                             ca.c_geo, ca.c_shear)
+    for j in range(c0, c0 + m):
+        c = c_list[j]
+        if not (c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, GEO_WEIGHT] > 0.0):
+            continue
+        best = -1
+        best_d = (2.0 * ca.node_radius[ca.c_nodes[c, NODES_A]]) ** 2
+        for jd in range(c0, c0 + m):
+            d = c_list[jd]
+            if c_active[d] == 1 and c_overlap[d] <= 0.0:
+                dd = ((c_point[d, 0] - c_geo[c, GEO_POINT]) ** 2
+                      + (c_point[d, 1] - c_geo[c, GEO_POINT + 1]) ** 2
+                      + (c_point[d, 2] - c_geo[c, GEO_POINT + 2]) ** 2)
+                if dd < best_d:
+                    best_d = dd
+                    best = d
+        if best >= 0:
+            c_shear[c, 0] = c_shear[best, 0]
+            c_shear[c, 1] = c_shear[best, 1]
+            c_shear[c, 2] = c_shear[best, 2]
+            c_active[best] = 0          # its history is taken (and its row cleared)
+            ca.c_fn[best] = 0.0
+            c_shear[best, 0] = 0.0
+            c_shear[best, 1] = 0.0
+            c_shear[best, 2] = 0.0
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _force_pass(c0, m, energy, nodes, ca, dt, friction, force, torque, acc):
+    """Forces (pass 3) of the listed rows ``ca.c_list[c0:c0 + m]``: the touching rows' forces into
+    ``force``/``torque`` (:func:`_contact_force`), the end of the contacts that stopped touching
+    (:func:`_release`). Returns (``energy`` plus the rows' elastic energies, rows touching)."""
+    held = 0
+    for j in range(c0, c0 + m):
+        c = ca.c_list[j]
+        ov = ca.c_overlap[c]
+        if ov <= 0.0:
+            _release(c, ca, friction, acc)
+            continue
+        energy = _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc)
+        held += 1
+    return energy, held
+
+
 @njit(**NJ_NO_NRT)
-def _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                 ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges, face_flat_sign,
-                 face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_damp,
-                 c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active,
-                 inv_mass, node_master, dt, friction, force, torque, acc, node_omega, c_list, blk_order,
-                 skip_sorted, blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim):
-    """The three passes of :func:`contact_forces`, block by block, for the blocks k0 … k1 − 1 (one
-    body pair's rows stay in cache from their geometry to their forces): 1, the geometry of every
-    candidate that cannot be skipped; 2, the friction history of contacts
-    that moved to a neighbouring feature pair; 3, the forces, added into ``force``/``torque``, and
-    the dissipation into ``acc[1]``. Each block's passes read and write only that block's rows (and
-    pass 3 the nodes' forces, which passes 1 and 2 do not read). Returns (elastic energy, rows
-    evaluated, rows touching)."""
+def _block_range(k0, k1, nodes, ca, dt, friction, force, torque, acc):
+    """The passes of :func:`contact_forces`, block by block, for the blocks k0 … k1 − 1 (one body
+    pair's rows stay in cache from their geometry to their forces): skip (a block its body bound
+    rules out), geometry (pass 1: every candidate that cannot be skipped), order (the listed rows
+    into row order), history hand-over (pass 2: the friction history of contacts that moved to a
+    neighbouring feature pair) and forces (pass 3: added into ``force``/``torque``, the dissipation
+    into ``acc[ACC_DISSIPATED]``).
+
+    ``nodes``: the :class:`NodeArrays` (positions, velocities, spins; its own ``force``/``torque``
+    are not read here: the caller passes the buffers to add into), ``ca``: the
+    :class:`ContactArrays`, ``dt`` the time step, ``friction`` whether shear forces are on. Each
+    block's passes read and write only that block's rows (and pass 3 the nodes' forces, which
+    passes 1 and 2 do not read). Returns (elastic energy, rows evaluated, rows touching)."""
     n_eval = 0
     n_touch = 0
     energy = 0.0
     for k in range(k0, k1):
-        # the rows of the next block that held a contact at the last step most likely hold one now:
-        # their physics and history lines are fetched while this block is worked on
-        if k + 1 < k1 and blk_active[k + 1]:
-            for c in range(blk_ptr[k + 1], blk_ptr[k + 2]):
-                if c_active[c]:
-                    prefetch(c_phys, c, False)
-                    prefetch(c_shear, c, True)
-                    prefetch(c_point, c, True)
-                    prefetch(c_fn, c, True)
-        c0 = blk_ptr[k]
-        c1 = blk_ptr[k + 1]
-        lim = blk_lim[k]            # the block's body bound at this step (contact_forces' cost loop)
-        if blk_min[k] > lim:
-            # no pair of this body pair can touch: the block is skipped whole (its rows' overlaps
-            # are cleared once, when it stops being live); only contacts that held until the last
-            # step end
-            if blk_live[k]:
-                for c in range(c0, c1):
-                    c_overlap[c] = 0.0
-                blk_live[k] = 0
-            if blk_active[k]:
-                for c in range(c0, c1):
-                    _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
-                blk_active[k] = 0
-            blk_eval[k] = 0
+        _prefetch_next_block(k, k1, ca)
+        lim = ca.blk_lim[k]            # the block's body bound at this step (contact_forces' cost loop)
+        if ca.blk_min[k] > lim:
+            _skip_block(k, ca, friction, acc)
             continue
-        blk_live[k] = 1
-        A = blk_bodies[k, 0]
-        B = blk_bodies[k, 1]
-        # the feature test can skip a row only if its reach, at least the two bodies' smallest
-        # displacements, stays under the body bound that the row's gap (≤ skip0) did not exceed
-        feature_test = (body_disp[A, DISP_MIN] + body_disp[B, DISP_MIN]) * (1.0 + 1e-9) + 1e-15 < lim
-        # pass 1: the geometry of every row that cannot be skipped. The rows are read by increasing
-        # skip distance (blk_order, skip_sorted: the rows the body bound skips, from position j_end
-        # on, are never read), the edge–edge rows first: each leaves its decision in ee_ok at its
-        # position, where the vertex weights of the vertex–edge rows look it up (ee_ptr, ee_pos,
-        # see narrowphase.crossing_weight; a row skipped here cannot touch: not ok). The rows that
-        # passes 2 and 3 must see, those evaluated and those skipped that held a contact at the
-        # last step (which end now), are listed in c_list[c0:c0 + m], then sorted into row order
-        # (so the order of evaluation changes no sum); the other rows neither touch nor held a
-        # contact (their overlap is 0 already: only a touching row, which is then active, has a
-        # non-zero one), and those passes would do nothing with them
-        m = 0
-        n_held = 0
-        e0 = n_eval
-        j_end = c0
-        while j_end < c1 and not skip_sorted[j_end] > lim:
-            j_end += 1
-        for edges_first in (True, False):
-            for j in range(c0, j_end):
-                c = blk_order[j]
-                kind = cand[c, 0]
-                if (kind == EE) != edges_first:
-                    continue
-                if c_active[c]:
-                    n_held += 1
-                if feature_test:
-                    reach = (_feature_disp(_SIDE_A[kind], cand[c, 1], node_disp, vert_node, edge_nodes, face_nodes)
-                             + _feature_disp(_SIDE_B[kind], cand[c, 2], node_disp, vert_node, edge_nodes,
-                                             face_nodes))
-                    if c_gap0[c] > reach * (1.0 + 1e-9) + 1e-15:
-                        ee_ok[j] = 0
-                        if c_active[c]:
-                            c_overlap[c] = 0.0
-                            c_list[c0 + m] = c
-                            m += 1
-                        continue
-                n_eval += 1
-                n_touch += _candidate_geometry(c, cand, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                                               vert_wire, edge_nodes, edge_radius, edge_faces, edge_inward,
-                                               face_nodes, face_edges, face_flat_sign, face_edge_slot, face_normal,
-                                               c_nodes, c_w, c_geo, c_overlap, ee_ptr, ee_pos, ee_ok, j, j_end)
-                c_list[c0 + m] = c
-                m += 1
-        blk_eval[k] = n_eval - e0
-        if n_held < blk_active[k]:
-            # a contact of the last step among the rows skipped by the body bound: it ends
-            for jj in range(j_end, c1):
-                c = blk_order[jj]
-                if c_active[c]:
-                    c_overlap[c] = 0.0
-                    c_list[c0 + m] = c
-                    m += 1
-        # into row order (insertion sort: a block lists a few rows), the order of the sums
-        for a in range(c0 + 1, c0 + m):
-            c = c_list[a]
-            b = a - 1
-            while b >= c0 and c_list[b] > c:
-                c_list[b + 1] = c_list[b]
-                b -= 1
-            c_list[b + 1] = c
-        # pass 2: each new contact of the block (touching, not active, a plain contact) takes the
-        # shear force of the nearest contact of the block that stopped touching, within twice its
-        # node radius (both are listed rows)
+        ca.blk_live[k] = 1
+        m, ne, nt = _geometry_pass(k, lim, nodes.pos, ca)
+        n_eval += ne
+        n_touch += nt
+        c0 = ca.blk_ptr[k]
+        _into_row_order(ca.c_list, c0, m)
         if friction:
-            for j in range(c0, c0 + m):
-                c = c_list[j]
-                if not (c_overlap[c] > 0.0 and not c_active[c] and c_geo[c, GEO_WEIGHT] > 0.0):
-                    continue
-                best = -1
-                best_d = (2.0 * node_radius[c_nodes[c, 0]]) ** 2
-                for jd in range(c0, c0 + m):
-                    d = c_list[jd]
-                    if c_active[d] == 1 and c_overlap[d] <= 0.0:
-                        dd = ((c_point[d, 0] - c_geo[c, GEO_POINT]) ** 2
-                              + (c_point[d, 1] - c_geo[c, GEO_POINT + 1]) ** 2
-                              + (c_point[d, 2] - c_geo[c, GEO_POINT + 2]) ** 2)
-                        if dd < best_d:
-                            best_d = dd
-                            best = d
-                if best >= 0:
-                    c_shear[c, 0] = c_shear[best, 0]
-                    c_shear[c, 1] = c_shear[best, 1]
-                    c_shear[c, 2] = c_shear[best, 2]
-                    c_active[best] = 0          # its history is taken (and its row cleared)
-                    c_fn[best] = 0.0
-                    c_shear[best, 0] = 0.0
-                    c_shear[best, 1] = 0.0
-                    c_shear[best, 2] = 0.0
-        # pass 3: forces of the touching rows, and the end of the contacts that stopped touching
-        held = 0
-        for j in range(c0, c0 + m):
-            c = c_list[j]
-            ov = c_overlap[c]
-            if ov <= 0.0:
-                _release(c, c_active, c_fn, c_shear, c_phys, friction, acc)
-                continue
-            energy = _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, edge_nodes,
-                                    edge_radius, edge_inward, cand, c_phys, c_shear, c_active,
-                                    c_point, c_fn, c_damp, c_nodes, c_w, c_geo, inv_mass, node_master, dt,
-                                    friction, force, torque, acc, node_omega)
-            held += 1
-        blk_active[k] = held
+            _hand_over(c0, m, ca)
+        energy, held = _force_pass(c0, m, energy, nodes, ca, dt, friction, force, torque, acc)
+        ca.blk_active[k] = held
     return energy, n_eval, n_touch
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node, vert_nbr_ptr, vert_nbr,
-                    ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces, face_nodes, face_edges,
-                    face_flat_sign, face_edge_slot, edge_inward, face_normal, cand, c_phys, c_shear, c_active, c_point,
-                    c_overlap, c_fn, c_damp, c_nodes, c_w, c_geo, c_gap0, node_disp, body_disp, blk_ptr, blk_min,
-                    blk_live, blk_active, inv_mass, node_master, dt, friction, force, torque, node_omega, chunk_acc,
-                    chunk_force, chunk_torque, chunk_blocks, c_list, blk_order, skip_sorted,
-                    blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim):
-    """:func:`_block_range` in ``chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
-    the blocks ``chunk_blocks[ch]`` … ``chunk_blocks[ch + 1]`` − 1). Chunk 0 adds into ``force``/``torque``,
-    chunk ch > 0 into its own zeroed ``chunk_force[ch − 1]``/``chunk_torque[ch − 1]``; chunk ch
-    leaves (elastic energy, dissipation, rows evaluated, rows touching) in ``chunk_acc[ch]``. The
-    caller adds them up in chunk order, so the result depends on the number of chunks, never on the
-    number of threads or on which thread ran which chunk."""
+def _chunked_blocks(nodes, ca, dt, friction):
+    """:func:`_block_range` in ``ca.chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
+    the blocks ``ca.chunk_blocks[ch]`` … ``ca.chunk_blocks[ch + 1]`` − 1; ``nodes``, ``ca``, ``dt``,
+    ``friction`` as there). Chunk 0 adds into ``nodes.force``/``nodes.torque``, chunk ch > 0 into
+    its own zeroed ``ca.chunk_force[ch − 1]``/``ca.chunk_torque[ch − 1]``; chunk ch leaves (elastic
+    energy, dissipation, rows evaluated, rows touching) in ``ca.chunk_acc[ch]``. The caller adds
+    them up in chunk order, so the result depends on the number of chunks, never on the number of
+    threads or on which thread ran which chunk."""
+    chunk_acc, chunk_blocks, chunk_force, chunk_torque = ca.chunk_acc, ca.chunk_blocks, ca.chunk_force, ca.chunk_torque
+    force, torque = nodes.force, nodes.torque
     n_chunks = chunk_acc.shape[0]
     for ch in prange(n_chunks):
         k0 = chunk_blocks[ch]
@@ -633,57 +817,51 @@ def _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, node_radius, ve
         chunk_acc[ch, CONTACT_CHUNK_DISSIPATED] = 0.0
         f = force if ch == 0 else chunk_force[ch - 1]
         t = torque if ch == 0 else chunk_torque[ch - 1]
-        e, ne, nt = _block_range(k0, k1, pos, vel, quat, angmom, inertia, aspherical, node_radius, vert_node,
-                                 vert_nbr_ptr, vert_nbr, ee_ptr, vert_wire, edge_nodes, edge_radius, edge_faces,
-                                 face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_inward, face_normal, cand,
-                                 c_phys, c_shear, c_active, c_point, c_overlap, c_fn, c_damp, c_nodes, c_w, c_geo, c_gap0,
-                                 node_disp, body_disp, blk_ptr, blk_min, blk_live, blk_active, inv_mass, node_master,
-                                 dt, friction, f, t, chunk_acc[ch], node_omega, c_list, blk_order, skip_sorted,
-                                 blk_eval, ee_pos, ee_ok, blk_bodies, blk_lim)
+        e, ne, nt = _block_range(k0, k1, nodes, ca, dt, friction, f, t, chunk_acc[ch])
         chunk_acc[ch, CONTACT_CHUNK_ENERGY] = e
         chunk_acc[ch, CONTACT_CHUNK_EVALUATED] = ne
         chunk_acc[ch, CONTACT_CHUNK_TOUCHING] = nt
 
 
 @njit(**NJ_NO_NRT)
-def _frames_of_bodies(b0, b1, pos, quat, body_frames, body_master, edge_nodes, edge_faces, edge_third, face_nodes,
-                      body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, edge_inward_body,
-                      face_normal_body, edge_inward, face_normal):
-    """This step's surface frames of the bodies b0 … b1 − 1 flagged in ``body_frames`` (a rigid
-    body's turned from its body-frame ones, see :func:`contact_forces`); each body writes only the
-    rows of its own edges and pfacets."""
+def _frames_of_bodies(b0, b1, nodes, ca):
+    """This step's surface frames (``ca.edge_inward``, ``ca.face_normal``) of the bodies b0 … b1 − 1
+    flagged in ``ca.body_frames``, from the positions and orientations of ``nodes`` (a rigid body's
+    turned from its body-frame ones, see the module docstring); each body writes only the rows of
+    its own edges and pfacets."""
+    pos, quat = nodes.pos, nodes.quat
     for b in range(b0, b1):
-        if not body_frames[b]:
+        if not ca.body_frames[b]:
             continue
-        if body_master[b] >= 0:
-            rigid_surface_frames_of_body(b, quat[body_master[b]], body_framed_edge_ptr, body_framed_edge,
-                                         body_face_ptr, body_face, edge_inward_body, face_normal_body, edge_inward,
-                                         face_normal)
+        if ca.body_master[b] >= 0:
+            rigid_surface_frames_of_body(b, quat[ca.body_master[b]], ca.body_framed_edge_ptr, ca.body_framed_edge,
+                                         ca.body_face_ptr, ca.body_face, ca.edge_inward_body, ca.face_normal_body,
+                                         ca.edge_inward, ca.face_normal)
         else:
-            surface_frames_of_body(b, pos, edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr,
-                                   body_framed_edge, body_face_ptr, body_face, edge_inward, face_normal)
+            surface_frames_of_body(b, pos, ca.edge_nodes, ca.edge_faces, ca.edge_third, ca.face_nodes,
+                                   ca.body_framed_edge_ptr, ca.body_framed_edge, ca.body_face_ptr, ca.body_face,
+                                   ca.edge_inward, ca.face_normal)
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _frames_in_chunks(n_chunks, pos, quat, body_frames, body_master, edge_nodes, edge_faces, edge_third, face_nodes,
-                      body_framed_edge_ptr, body_framed_edge, body_face_ptr, body_face, edge_inward_body,
-                      face_normal_body, edge_inward, face_normal):
+def _frames_in_chunks(n_chunks, nodes, ca):
     """:func:`_frames_of_bodies` in ``n_chunks`` equal ranges of bodies on Numba's threads (the
     same frames to the bit: each body's are computed alone)."""
-    nb = body_frames.shape[0]
+    nb = ca.body_frames.shape[0]
     for ch in prange(n_chunks):
-        _frames_of_bodies(nb * ch // n_chunks, nb * (ch + 1) // n_chunks, pos, quat, body_frames, body_master,
-                          edge_nodes, edge_faces, edge_third, face_nodes, body_framed_edge_ptr, body_framed_edge,
-                          body_face_ptr, body_face, edge_inward_body, face_normal_body, edge_inward, face_normal)
+        _frames_of_bodies(nb * ch // n_chunks, nb * (ch + 1) // n_chunks, nodes, ca)
 
 
 @njit(**NJ_NO_NRT)
-def _displacements_range(i0, i1, b0, b1, pos, ref_pos, node_disp, node_body, body_disp, body_frames, rigid_masters,
-                         quat, angmom, inertia, node_omega):
+def _displacements_range(i0, i1, b0, b1, nodes, ca):
     """The prologue of :func:`contact_forces` for the nodes i0 … i1 − 1 and the bodies b0 … b1 − 1
-    (every node of those bodies among those nodes, and no other body's): each node's displacement
-    since the refresh (``node_disp``), each body's ``body_disp`` row, its ``body_frames`` flag
-    cleared, and the angular velocity of each rigid master among the nodes (``node_omega``)."""
+    (every node of those bodies among those nodes, and no other body's), from ``nodes`` (the
+    :class:`NodeArrays`) into ``ca`` (the :class:`ContactArrays`): each node's displacement since
+    the refresh (``node_disp``), each body's ``body_disp`` row, its ``body_frames`` flag cleared,
+    and the angular velocity of each rigid master among the nodes (``node_omega``)."""
+    pos, quat, angmom, inertia = nodes.pos, nodes.quat, nodes.angmom, nodes.inertia
+    ref_pos, node_disp, node_body, body_disp = ca.ref_pos, ca.node_disp, ca.node_body, ca.body_disp
+    rigid_masters, node_omega = ca.rigid_masters, ca.node_omega
     for b in range(b0, b1):
         body_disp[b, DISP_MAX] = 0.0
         for k in range(3):
@@ -731,7 +909,7 @@ def _displacements_range(i0, i1, b0, b1, pos, ref_pos, node_disp, node_body, bod
     # which blocks are visited this step, and so which bodies need this step's surface frames (set
     # by the block loop)
     for b in range(b0, b1):
-        body_frames[b] = 0
+        ca.body_frames[b] = 0
     # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
     for k in range(np.searchsorted(rigid_masters, i0), np.searchsorted(rigid_masters, i1)):
         j = rigid_masters[k]
@@ -742,20 +920,18 @@ def _displacements_range(i0, i1, b0, b1, pos, ref_pos, node_disp, node_body, bod
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _displacements_in_chunks(node_split, body_split, pos, ref_pos, node_disp, node_body, body_disp, body_frames,
-                             rigid_masters, quat, angmom, inertia, node_omega):
+def _displacements_in_chunks(node_split, body_split, nodes, ca):
     """:func:`_displacements_range` in the node ranges ``node_split`` and their bodies'
     ranges ``body_split`` (:func:`prism.parallel.body_ranges`) on Numba's threads: each
     body's values from its nodes in node order, the serial ones to the bit."""
     for ch in prange(node_split.shape[0] - 1):
-        _displacements_range(node_split[ch], node_split[ch + 1], body_split[ch], body_split[ch + 1], pos, ref_pos,
-                             node_disp, node_body, body_disp, body_frames, rigid_masters, quat, angmom, inertia,
-                             node_omega)
+        _displacements_range(node_split[ch], node_split[ch + 1], body_split[ch], body_split[ch + 1], nodes, ca)
 
 
 @njit(**NJ_NO_NRT)
 def damping_dissipation(ca, vel, dt, acc):
-    """Add to ``acc[1]`` the energy the contact dampers removed in the step just ended; called after
+    """Add to ``acc[ACC_DISSIPATED]`` the energy the contact dampers removed in the step just ended
+    (``ca`` the :class:`ContactArrays`, ``vel`` the nodes' velocities, ``dt`` the step); called after
     its second kick, with the whole-step velocities v(n).
 
     The damper force f_d = fn − kn·δ of the force evaluation at step n (``c_fn`` minus the spring)
@@ -766,9 +942,9 @@ def damping_dissipation(ca, vel, dt, acc):
     next kick, whose velocity change is that of this one (the same forces; loads and local damping
     aside), takes ¼dt'·(2q + (dt'/dt)(q − q_h)) at the next step's dt', booked after it from
     ``damp_pending`` = (Σq, Σ(q − q_h)/dt): every sample of the balance holds exactly the work done
-    by then. ``damp_pending[2]`` = 0 (no damped material) skips the loop."""
+    by then (slots ``DAMP_*``). ``damp_pending[DAMP_ON]`` = 0 (no damped material) skips the loop."""
     p = ca.damp_pending
-    if p[2] == 0.0:
+    if p[DAMP_ON] == 0.0:
         return
     q = 0.0
     qh = 0.0
@@ -776,9 +952,9 @@ def damping_dissipation(ca, vel, dt, acc):
         if not ca.blk_active[k]:
             continue
         for c in range(ca.blk_ptr[k], ca.blk_ptr[k + 1]):
-            if ca.c_active[c] != 1 or not ca.c_phys[c, 3] > 0.0:
+            if ca.c_active[c] != 1 or not ca.c_phys[c, PHYS_ZETA] > 0.0:
                 continue
-            fd = ca.c_fn[c] - ca.c_phys[c, 0] * ca.c_overlap[c]
+            fd = ca.c_fn[c] - ca.c_phys[c, PHYS_KN] * ca.c_overlap[c]
             if fd == 0.0:
                 continue
             nx, ny, nz = ca.c_geo[c, GEO_NORMAL], ca.c_geo[c, GEO_NORMAL + 1], ca.c_geo[c, GEO_NORMAL + 2]
@@ -786,31 +962,32 @@ def damping_dissipation(ca, vel, dt, acc):
             for m in range(6):
                 i = ca.c_nodes[c, m]
                 if i >= 0:
-                    w = ca.c_w[c, m] if m >= 3 else -ca.c_w[c, m]
+                    w = ca.c_w[c, m] if m >= NODES_B else -ca.c_w[c, m]
                     vd += w * (vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz)
             q += fd * vd
             qh += ca.c_damp[c]
-    acc[ACC_DISSIPATED] -= 0.25 * dt * (2.0 * p[0] + dt * p[1]) + 0.25 * dt * (qh + q)
-    p[0] = q
-    p[1] = (q - qh) / dt
+    acc[ACC_DISSIPATED] -= 0.25 * dt * (2.0 * p[DAMP_POWER] + dt * p[DAMP_POWER_RATE]) + 0.25 * dt * (qh + q)
+    p[DAMP_POWER] = q
+    p[DAMP_POWER_RATE] = (q - qh) / dt
 
 
 @njit(**NJ_NO_NRT)
 def damping_pending(ca):
-    """Set ``damp_pending`` for the forces of an evaluation outside the time loop, at whole-step
-    velocities (``c_damp`` then holds f_d·v_d(n)): the next kick takes ½dt·Σ c_damp."""
+    """Set ``ca.damp_pending`` (``ca`` the :class:`ContactArrays`) for the forces of an evaluation
+    outside the time loop, at whole-step velocities (``c_damp`` then holds f_d·v_d(n)): the next kick
+    takes ½dt·Σ c_damp."""
     p = ca.damp_pending
-    if p[2] == 0.0:
+    if p[DAMP_ON] == 0.0:
         return
     q = 0.0
     for k in range(ca.blk_ptr.shape[0] - 1):
         if not ca.blk_active[k]:
             continue
         for c in range(ca.blk_ptr[k], ca.blk_ptr[k + 1]):
-            if ca.c_active[c] == 1 and ca.c_phys[c, 3] > 0.0:
+            if ca.c_active[c] == 1 and ca.c_phys[c, PHYS_ZETA] > 0.0:
                 q += ca.c_damp[c]
-    p[0] = q
-    p[1] = 0.0
+    p[DAMP_POWER] = q
+    p[DAMP_POWER_RATE] = 0.0
 
 
 @njit(**NJ_NO_NRT)
@@ -827,100 +1004,12 @@ def add_chunk_buffers(i0, i1, chunk_force, chunk_torque, n_buffers, force, torqu
                 chunk_torque[ch, i, k] = 0.0
 
 
-@njit(**NJ_NO_NRT)
-def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
-    """Add all contact forces and moments of the candidates (the rows of the blocks ``ca.blk_ptr``)
-    to ``nodes.force`` and ``nodes.torque`` (``nodes``: :class:`prism.node_arrays.NodeArrays`).
-
-    ``ca`` holds the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`, from
-    ``ContactEngine.kernel_args()``); the names below are its fields. Returns (elastic energy [J],
-    number of touching contacts). Dissipation (viscous and friction
-    slip) is added to ``acc[1]``. ``c_phys`` holds each candidate's (kn, ks, tan φ, ζ)
-    (:func:`contact_physics`). ``c_active`` (1 a touching contact, 2 a wire junction's
-    correction term, 0 none), ``c_shear`` and ``c_point`` carry the history.
-
-    A candidate whose core gap at the last refresh (``c_gap0``, positions ``ref_pos``) exceeds the
-    largest displacement since of any node of its two features is skipped without its geometry:
-    every point of a connection or pfacet core is a convex combination of its nodes, so it has
-    moved at most as far as the farthest of them, and the gap cannot have closed. ``node_disp`` is
-    a work array (one entry per node), ``body_disp`` one per body (``node_body``: each node's body,
-    -1 for none): the largest displacement of a body's nodes bounds that of any of its features,
-    so a candidate whose gap exceeds its two bodies' displacements is skipped without looking up
-    its features' nodes (the same decisions as the feature test, which runs when this one fails).
-    That body test compares each row's skip distance, ``ContactEngine.skip0`` = max(gap, region
-    slack) (:mod:`prism.contact.region_slack`): while the two bodies' displacements sum to less
-    than the slack, one of the pair's region tests
-    still fails. It reads the skip distances block by block in increasing order (``skip_sorted``,
-    rows ``blk_order``, sorted at the refresh), so the rows it
-    skips are never touched: a row costs only if it is evaluated, and a contact that held at the
-    last step (``blk_active``) among the skipped rows is looked for only if the rows read hold
-    fewer contacts than that. ``c_list`` is a work array (one entry per row: each visited block's
-    rows for passes 2 and 3), ``blk_eval`` (per block: rows evaluated at the last step) the cost
-    estimate of the parallel chunks.
-    A second body test bounds the approach by the relative motion instead: ``body_disp[b]`` =
-    (largest displacement, common shift T (3), -, -, -, largest deviation r from T, smallest
-    displacement), and the nodes of A and B approach by at most |T_A − T_B| + r_A + r_B (gap and
-    slacks are translation invariant, so the same skip holds); bodies moving together (a settling
-    stack) skip far more pairs. The feature test after it is run only in blocks where it can skip
-    something: its reach is at least the sum of the two bodies' smallest node displacements, and
-    where that (with the test's rounding allowance) reaches the body bound, no gap that failed the
-    body test can exceed it (a settled pile of rigid cubes: the feature test skipped none of the
-    13,400 candidates it saw per step).
-    Both bounds are per body pair, so the candidates are visited by body-pair blocks (``blk_ptr``,
-    see ContactEngine._block_table; ``blk_bodies``: each block's body pair): a block whose
-    smallest skip distance ``blk_min`` exceeds the bound (``blk_lim``, a work array: computed once
-    per block and step, by the loop that estimates the chunks' cost) is skipped whole (two cubes
-    0.5 mm apart side by side), and pass 3 visits such a block only if it held contacts at the
-    last step (``blk_active``), to end them.
-
-    The surface frames (``edge_inward``, ``face_normal``) that the region tests and the clip terms
-    read are computed only for the bodies of the blocks that are visited (``body_frames``: a work
-    flag per body; ``body_framed_edge``/``body_face`` list each body's edges with a pfacet, flat
-    diagonals included, and its pfacets): every test of a pair reads frames of its two features'
-    own bodies only, and a skipped block reads none. Where most bodies are apart, most frames are
-    stale and never read; the ones read are those computed at this step, as before. A rigid body's
-    frames (``body_master[b]`` ≥ 0) are its body-frame ones turned by its master's orientation.
-
-    ``node_omega`` is a work array: the angular velocity of each rigid particle's master node
-    (``rigid_masters``), computed once here and read by every contact of that particle's surface
-    nodes (before, each contact rotated the master's angular momentum once per node it touched).
-
-    ``stale`` = (rows evaluated at the first step after the last refresh, or -1 before it; rows
-    evaluated beyond that, summed over the steps since; their budget; rows evaluated at this step):
-    the skip bounds grow with every node's displacement since the last refresh, also where the
-    bodies have long stopped (a pile that settled after falling), and the time loop refreshes when
-    the excess reaches the budget (:data:`prism.contact.engine.STALE_BUDGET_PER_CANDIDATE`).
-
-    The three passes (geometry, history hand-over, forces) run block by block
-    (:func:`_block_range`). With ``chunk_acc.shape[0]`` = C > 1 (``ContactEngine.chunks``, from
-    :data:`prism.contact.engine.PARALLEL_MIN_CANDIDATES` candidates on) they run in C chunks of
-    blocks on Numba's threads (:func:`_chunked_blocks`): every block writes only its own rows, and
-    chunk ch > 0 adds its forces into its own buffers ``chunk_force[ch − 1]``, ``chunk_torque[ch −
-    1]`` (zero on entry and on return), which are added to ``force``/``torque`` in chunk order
-    afterwards, as are the chunks' energies and dissipations (``chunk_acc``: per chunk (elastic
-    energy, dissipation, rows evaluated, rows touching)). The result depends on C (the sums' order),
-    not on the number of threads. With C = 1 no buffer is read (they may have no rows).
-
-    ``node_split`` (C' + 1,) and ``body_split``: the node ranges of the time loop's node loops
-    (:func:`prism.parallel.node_chunk_split`) and their bodies' ranges
-    (:func:`prism.parallel.body_ranges`). With more than one body range the prologue (the
-    nodes' and bodies' displacements, the rigid masters' angular velocities) runs in those ranges on
-    the threads (:func:`_displacements_in_chunks`, the same values); with more than one node range
-    the chunks' buffers are left for the caller to add (``compute_forces`` adds them with the rigid
-    reduction, in the node ranges: :func:`add_chunk_buffers`).
-    """
-    pos, vel, quat, angmom = nodes.pos, nodes.vel, nodes.quat, nodes.angmom
-    inertia, aspherical, node_master = nodes.inertia, nodes.aspherical, nodes.node_master
-    force, torque = nodes.force, nodes.torque
-    if body_split.shape[0] > 2:
-        _displacements_in_chunks(node_split, body_split, pos, ca.ref_pos, ca.node_disp, ca.node_body, ca.body_disp,
-                                 ca.body_frames, ca.rigid_masters, quat, angmom, inertia, ca.node_omega)
-    else:
-        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), ca.body_disp.shape[0], pos, ca.ref_pos,
-                             ca.node_disp, ca.node_body, ca.body_disp, ca.body_frames, ca.rigid_masters, quat, angmom,
-                             inertia, ca.node_omega)
-    # (and the running cost of the blocks, by which the parallel chunks split them: a visited
-    # block costs about in proportion to the rows it evaluated at the last step)
+@njit(inline="always", **NJ_NO_NRT)
+def _block_bounds(ca):
+    """Each block's body bound at this step (``ca.blk_lim``), the bodies whose frames the visited
+    blocks read flagged (``ca.body_frames``), and the running cost of the blocks (``ca.blk_cost``,
+    by which the parallel chunks split them: a visited block costs about in proportion to the rows
+    it evaluated at the last step). Returns the total cost."""
     cost = 0.0
     for k in range(ca.blk_ptr.shape[0] - 1):
         A = ca.blk_bodies[k, 0]
@@ -933,55 +1022,70 @@ def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
             ca.body_frames[B] = 1
             cost += CHUNK_COST_PER_ROW * ca.blk_eval[k]
         ca.blk_cost[k] = cost
+    return cost
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _chunked_sums(nodes, ca, dt, friction, acc, node_split, cost):
+    """The block passes in ``ca.chunk_acc.shape[0]`` chunks of about equal estimated cost (``cost``
+    the blocks' total, ``ca.blk_cost`` cumulative) on the threads (:func:`_chunked_blocks`), and the
+    chunks' sums in chunk order (the same result on any number of threads): dissipation into
+    ``acc``, the buffers into ``nodes.force``/``nodes.torque`` unless the node ranges
+    ``node_split`` add them. Returns (elastic energy, rows evaluated, rows touching)."""
+    n_chunks = ca.chunk_acc.shape[0]
+    nb = ca.blk_ptr.shape[0] - 1
+    ca.chunk_blocks[0] = 0
+    for ch in range(1, n_chunks):
+        ca.chunk_blocks[ch] = np.searchsorted(ca.blk_cost, cost * ch / n_chunks, side="right")
+    ca.chunk_blocks[n_chunks] = nb
+    _chunked_blocks(nodes, ca, dt, friction)
+    energy = 0.0
+    n_eval = 0
+    n_touch = 0
+    for ch in range(n_chunks):
+        energy += ca.chunk_acc[ch, CONTACT_CHUNK_ENERGY]
+        acc[ACC_DISSIPATED] += ca.chunk_acc[ch, CONTACT_CHUNK_DISSIPATED]
+        n_eval += int(ca.chunk_acc[ch, CONTACT_CHUNK_EVALUATED])
+        n_touch += int(ca.chunk_acc[ch, CONTACT_CHUNK_TOUCHING])
+    if node_split.shape[0] <= 2:
+        add_chunk_buffers(np.int64(0), nodes.force.shape[0], ca.chunk_force, ca.chunk_torque, n_chunks - 1,
+                          nodes.force, nodes.torque)
+    return energy, n_eval, n_touch
+
+
+@njit(**NJ_NO_NRT)
+def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
+    """Add all contact forces and moments of the candidates (the rows of the blocks ``ca.blk_ptr``)
+    to ``nodes.force`` and ``nodes.torque``; the module docstring ("The kernel") describes the skip
+    bounds, the frames and the chunks.
+
+    ``nodes``: the :class:`prism.node_arrays.NodeArrays` (positions, velocities, spins, masters;
+    the force buffers); ``ca``: the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`,
+    from ``ContactEngine.kernel_args()``: candidates, their physics ``c_phys`` (:func:`contact_physics`)
+    and history ``c_active``, ``c_shear``, ``c_point``, the blocks, the work arrays); ``dt`` the time
+    step; ``friction`` whether shear forces are on; ``acc`` the running totals (dissipation, viscous
+    and friction slip, into ``acc[ACC_DISSIPATED]``); ``node_split`` (C' + 1,) and ``body_split``:
+    the node ranges of the time loop's node loops (:func:`prism.parallel.node_chunk_split`) and
+    their bodies' ranges (:func:`prism.parallel.body_ranges`). Returns (elastic energy [J], number
+    of touching contacts); ``ca.stale`` gets this step's count of rows evaluated."""
+    if body_split.shape[0] > 2:
+        _displacements_in_chunks(node_split, body_split, nodes, ca)
+    else:
+        _displacements_range(np.int64(0), nodes.pos.shape[0], np.int64(0), ca.body_disp.shape[0], nodes, ca)
+    cost = _block_bounds(ca)
     n_chunks = ca.chunk_acc.shape[0]
     if n_chunks > 1:
-        _frames_in_chunks(n_chunks, pos, quat, ca.body_frames, ca.body_master, ca.edge_nodes, ca.edge_faces,
-                          ca.edge_third, ca.face_nodes, ca.body_framed_edge_ptr, ca.body_framed_edge, ca.body_face_ptr,
-                          ca.body_face, ca.edge_inward_body, ca.face_normal_body, ca.edge_inward, ca.face_normal)
+        _frames_in_chunks(n_chunks, nodes, ca)
     else:
-        _frames_of_bodies(np.int64(0), ca.body_frames.shape[0], pos, quat, ca.body_frames, ca.body_master,
-                          ca.edge_nodes, ca.edge_faces, ca.edge_third, ca.face_nodes, ca.body_framed_edge_ptr,
-                          ca.body_framed_edge, ca.body_face_ptr, ca.body_face, ca.edge_inward_body,
-                          ca.face_normal_body, ca.edge_inward, ca.face_normal)
+        _frames_of_bodies(np.int64(0), ca.body_frames.shape[0], nodes, ca)
     if n_chunks <= 1:
         # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for
         # its serial call (Literal[int](0) against the parallel callers' int64): _block_range took
         # ~55 s of a cold compile twice. The same at the other serial calls of range functions
-        energy, n_eval, n_touch = _block_range(
-            np.int64(0), ca.blk_ptr.shape[0] - 1, pos, vel, quat, angmom, inertia, aspherical, ca.node_radius,
-            ca.vert_node, ca.vert_nbr_ptr, ca.vert_nbr, ca.ee_ptr, ca.vert_wire, ca.edge_nodes, ca.edge_radius,
-            ca.edge_faces, ca.face_nodes, ca.face_edges, ca.face_flat_sign, ca.face_edge_slot, ca.edge_inward,
-            ca.face_normal, ca.cand, ca.c_phys, ca.c_shear, ca.c_active, ca.c_point, ca.c_overlap, ca.c_fn, ca.c_damp,
-            ca.c_nodes, ca.c_w, ca.c_geo, ca.c_gap0, ca.node_disp, ca.body_disp, ca.blk_ptr, ca.blk_min,
-            ca.blk_live, ca.blk_active, ca.inv_mass, node_master, dt, friction, force, torque, acc, ca.node_omega,
-            ca.c_list, ca.blk_order, ca.skip_sorted, ca.blk_eval, ca.ee_pos, ca.ee_ok, ca.blk_bodies, ca.blk_lim)
+        energy, n_eval, n_touch = _block_range(np.int64(0), ca.blk_ptr.shape[0] - 1, nodes, ca, dt, friction,
+                                               nodes.force, nodes.torque, acc)
     else:
-        # chunks of about equal estimated cost (blk_cost is cumulative)
-        nb = ca.blk_ptr.shape[0] - 1
-        ca.chunk_blocks[0] = 0
-        for ch in range(1, n_chunks):
-            ca.chunk_blocks[ch] = np.searchsorted(ca.blk_cost, cost * ch / n_chunks, side="right")
-        ca.chunk_blocks[n_chunks] = nb
-        _chunked_blocks(pos, vel, quat, angmom, inertia, aspherical, ca.node_radius, ca.vert_node, ca.vert_nbr_ptr,
-                        ca.vert_nbr, ca.ee_ptr, ca.vert_wire, ca.edge_nodes, ca.edge_radius, ca.edge_faces,
-                        ca.face_nodes, ca.face_edges, ca.face_flat_sign, ca.face_edge_slot, ca.edge_inward,
-                        ca.face_normal, ca.cand, ca.c_phys, ca.c_shear, ca.c_active, ca.c_point, ca.c_overlap,
-                        ca.c_fn, ca.c_damp, ca.c_nodes, ca.c_w, ca.c_geo, ca.c_gap0, ca.node_disp, ca.body_disp, ca.blk_ptr,
-                        ca.blk_min, ca.blk_live, ca.blk_active, ca.inv_mass, node_master, dt, friction, force,
-                        torque, ca.node_omega, ca.chunk_acc, ca.chunk_force, ca.chunk_torque, ca.chunk_blocks,
-                        ca.c_list, ca.blk_order, ca.skip_sorted, ca.blk_eval, ca.ee_pos, ca.ee_ok, ca.blk_bodies,
-                        ca.blk_lim)
-        # the chunks' sums, in chunk order (the same result on any number of threads)
-        energy = 0.0
-        n_eval = 0
-        n_touch = 0
-        for ch in range(n_chunks):
-            energy += ca.chunk_acc[ch, CONTACT_CHUNK_ENERGY]
-            acc[ACC_DISSIPATED] += ca.chunk_acc[ch, CONTACT_CHUNK_DISSIPATED]
-            n_eval += int(ca.chunk_acc[ch, CONTACT_CHUNK_EVALUATED])
-            n_touch += int(ca.chunk_acc[ch, CONTACT_CHUNK_TOUCHING])
-        if node_split.shape[0] <= 2:
-            add_chunk_buffers(np.int64(0), force.shape[0], ca.chunk_force, ca.chunk_torque, n_chunks - 1, force, torque)
+        energy, n_eval, n_touch = _chunked_sums(nodes, ca, dt, friction, acc, node_split, cost)
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
     if ca.stale[STALE_FIRST] < 0.0:
         ca.stale[STALE_FIRST] = n_eval

@@ -55,7 +55,7 @@ from numba import njit
 from ..geometry.rotation import matrix_xyz
 from ..numba_options import NJ, NJ_NO_NRT
 from .distance import _pt_seg, _pt_tri, _seg_seg
-from .slots import GEO_CLIP_A, GEO_CLIP_B
+from .slots import FACE_AREA2, GEO_CLIP_A, GEO_CLIP_B, NODES_A, NODES_B
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
            "surface_frames", "surface_frames_of_body", "rigid_surface_frames", "rigid_surface_frames_of_body",
@@ -270,7 +270,7 @@ def surface_frames(pos, edge_nodes, edge_faces, edge_third, face_nodes, edge_inw
 
     ``edge_inward[e, slot]`` the unit in-plane inward normal of edge e in its adjacent face
     ``edge_faces[e, slot]`` (towards that face's third node; zero without a face);
-    ``face_normal[f, 0:3]`` the unit outward normal of face f, ``face_normal[f, 3]`` = |ab × ac|
+    ``face_normal[f, 0:3]`` the unit outward normal of face f, ``face_normal[f, FACE_AREA2]`` = |ab × ac|
     (twice its area).
     Every region test of a boundary shared by two features reads the same stored vector, so the two
     sides' tests are exact complements.
@@ -317,7 +317,7 @@ def rigid_surface_frames_of_body(body, q, body_framed_edge_ptr, body_framed_edge
         face_normal[f, 0] = r00 * a0 + r01 * a1 + r02 * a2
         face_normal[f, 1] = r10 * a0 + r11 * a1 + r12 * a2
         face_normal[f, 2] = r20 * a0 + r21 * a1 + r22 * a2
-        face_normal[f, 3] = face_normal_body[f, 3]
+        face_normal[f, FACE_AREA2] = face_normal_body[f, FACE_AREA2]
 
 
 @njit(**NJ_NO_NRT)
@@ -363,7 +363,7 @@ def _face_frame(f, pos, face_nodes, face_normal):
     face_normal[f, 0] = nx / nn
     face_normal[f, 1] = ny / nn
     face_normal[f, 2] = nz / nn
-    face_normal[f, 3] = nn
+    face_normal[f, FACE_AREA2] = nn
 
 
 @njit(inline="always", **NJ)
@@ -416,18 +416,21 @@ def face_height(pos, face_nodes, face_normal, f, px, py, pz):
 
 
 @njit(inline="always", **NJ)
-def face_region(pos, face_nodes, face_edges, face_flat_sign, face_edge_slot, edge_nodes, edge_inward,
-                face_normal, f, px, py, pz, h):
+def face_region(pos, ca, f, px, py, pz, h):
     """P (at height ``h`` > 0 in front of face f, see :func:`face_height`) in face f's region: strictly
-    inside each real edge (flat edges: the owning face takes the boundary). Returns
-    (inside, u, v, w) with the barycentrics of P's projection."""
+    inside each real edge (flat edges: the owning face takes the boundary). ``pos`` the positions,
+    ``ca`` the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`: the faces' edges,
+    slots and flat signs, this step's ``edge_inward``/``face_normal``). Returns (inside, u, v, w)
+    with the barycentrics of P's projection."""
+    face_nodes, face_edges, edge_nodes, edge_inward, face_normal = (ca.face_nodes, ca.face_edges, ca.edge_nodes,
+                                                                    ca.edge_inward, ca.face_normal)
     for k in range(3):
         e = face_edges[f, k]
         lo = edge_nodes[e, 0]
-        slot = face_edge_slot[f, k]
+        slot = ca.face_edge_slot[f, k]
         side = ((px - pos[lo, 0]) * edge_inward[e, slot, 0] + (py - pos[lo, 1]) * edge_inward[e, slot, 1]
                 + (pz - pos[lo, 2]) * edge_inward[e, slot, 2])
-        sgn = face_flat_sign[f, k]
+        sgn = ca.face_flat_sign[f, k]
         if sgn == 0:
             if side <= 0.0:
                 return False, 0.0, 0.0, 0.0
@@ -440,7 +443,7 @@ def face_region(pos, face_nodes, face_edges, face_flat_sign, face_edge_slot, edg
     a = face_nodes[f, 0]
     b = face_nodes[f, 1]
     c = face_nodes[f, 2]
-    nx, ny, nz, a2 = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2], face_normal[f, 3]
+    nx, ny, nz, a2 = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2], face_normal[f, FACE_AREA2]
     sx, sy, sz = px - h * nx, py - h * ny, pz - h * nz
     bsx, bsy, bsz = sx - pos[b, 0], sy - pos[b, 1], sz - pos[b, 2]
     bcx, bcy, bcz = pos[c, 0] - pos[b, 0], pos[c, 1] - pos[b, 1], pos[c, 2] - pos[b, 2]
@@ -490,11 +493,6 @@ def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius,
 
 
 @njit(inline="always", **NJ)
-def _miss():
-    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-
-
-@njit(inline="always", **NJ)
 def _slide_term(pos, edge_nodes, edge_inward, plane_edge, slot, edge, nx, ny, nz):
     """−σ t of a closest point on ``edge`` clipped by the boundary plane (unit normal t =
     ``edge_inward[plane_edge, slot]``) of the other body: σ = (n·d)/(t·d), d the edge's direction;
@@ -528,7 +526,8 @@ def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, 
     and ``kδ·c_B`` on B, ``c_B = −d n × (−σ_A t_B)``: total force and moment are zero (momentum
     conserved), and for rigid bodies the force is the exact gradient (energy conserved). Both σ
     vanish where the unclipped closest points reach the plane (n ⊥ both edges there), so the
-    force is continuous. The narrowphase stores only the two slots (``c_geo[:, 7:9]``); the law
+    force is continuous. The narrowphase stores only the two slots (``c_geo[:, GEO_CLIP_B]``,
+    ``c_geo[:, GEO_CLIP_A]``); the law
     calls this for the touching contacts that have one."""
     e1x, e1y, e1z = _slide_term(pos, edge_nodes, edge_inward, fa, slot_b, fb, nx, ny, nz)
     e2x, e2y, e2z = _slide_term(pos, edge_nodes, edge_inward, fb, slot_a, fa, nx, ny, nz)
@@ -538,122 +537,162 @@ def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, 
 
 
 @njit(inline="always", **NJ)
-def pair_geometry(kind, fa, fb, pos, node_radius, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, edge_nodes,
-                  edge_radius, edge_faces, edge_inward, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                  face_normal, c_nodes, c_w, c_geo, row, ee_ptr, ee_pos, ee_ok, at, visited_end):
-    """Geometry of candidate pair ``(kind, fa, fb)``; ``edge_inward``/``face_normal`` from
-    :func:`surface_frames` at the current positions.
+def _miss():
+    """:func:`pair_geometry`'s result for a pair that does not touch."""
+    return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(inline="always", **NJ)
+def _no_points():
+    """The per-kind tuple of a pair that a pass rejected (``ok`` False): (ok, p_A, r_A, p_B, r_B, nodes
+    of A, weights of A, nodes of B, weights of B, weight, slot_B, slot_A), of the same types as a
+    hit's, so that the passes' results unify."""
+    return (False, (0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), 0.0, (-1, -1, -1), (0.0, 0.0, 0.0), (-1, -1, -1),
+            (0.0, 0.0, 0.0), 1.0, -1, -1)
+
+
+@njit(inline="always", **NJ)
+def _vv_points(fa, fb, pos, ca):
+    """Vertex–vertex pair (fa, fb): the closest points, radii, nodes and weights of each side
+    (:func:`pair_geometry`'s per-kind tuple): each vertex in the other's region (its weight,
+    :func:`vertex_weight`), within reach."""
+    ia = ca.vert_node[fa]
+    ib = ca.vert_node[fb]
+    pa = (pos[ia, 0], pos[ia, 1], pos[ia, 2])
+    pb = (pos[ib, 0], pos[ib, 1], pos[ib, 2])
+    ra = ca.node_radius[ia]
+    rb = ca.node_radius[ib]
+    if (pb[0] - pa[0]) ** 2 + (pb[1] - pa[1]) ** 2 + (pb[2] - pa[2]) ** 2 >= (ra + rb) ** 2:
+        return _no_points()
+    weight = 1.0
+    # the two weights, fb's at a then fa's at b (one call site: one inlined copy)
+    for k in range(2):
+        wv, wp = (fb, pa) if k == 0 else (fa, pb)
+        weight *= vertex_weight(pos, ca.vert_node, ca.vert_nbr_ptr, ca.vert_nbr, ca.vert_wire, wv, wp[0], wp[1],
+                                wp[2])
+        if weight == 0.0:
+            return _no_points()
+    return True, pa, ra, pb, rb, (ia, -1, -1), (1.0, 0.0, 0.0), (ib, -1, -1), (1.0, 0.0, 0.0), weight, -1, -1
+
+
+@njit(inline="always", **NJ)
+def _ve_points(kind, fa, fb, pos, ca, row, visited_end):
+    """Vertex–edge (VE) or edge–vertex (EV) pair (fa, fb), row ``row``: the per-kind tuple of
+    :func:`pair_geometry`. An edge crossing one of the vertex's edges near it is one contact, the
+    edge–edge one: decided first, without geometry (:func:`crossing_weight`); then the vertex in
+    the edge's region (:func:`edge_region`) and within reach."""
+    v, e = (fa, fb) if kind == VE else (fb, fa)
+    weight = crossing_weight(ca.vert_nbr_ptr, ca.vert_wire, v, ca.ee_ptr, ca.ee_pos, ca.ee_ok, row, visited_end)
+    if weight == 0.0:
+        return _no_points()
+    edge_nodes = ca.edge_nodes
+    iv = ca.vert_node[v]
+    px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
+    if not edge_region(pos, edge_nodes, ca.edge_faces, ca.edge_inward, e, px, py, pz):
+        return _no_points()
+    e0 = edge_nodes[e, 0]
+    e1 = edge_nodes[e, 1]
+    t, qx, qy, qz, d2 = _pt_seg(px, py, pz, pos[e0, 0], pos[e0, 1], pos[e0, 2],
+                                pos[e1, 0], pos[e1, 1], pos[e1, 2])
+    rv = ca.node_radius[iv]
+    re = ca.edge_radius[e]
+    if d2 > (rv + re) * (rv + re) * (1.0 + 1e-12):      # out of reach
+        return _no_points()
+    if kind == VE:
+        return (True, (px, py, pz), rv, (qx, qy, qz), re, (iv, -1, -1), (1.0, 0.0, 0.0), (e0, e1, -1),
+                (1.0 - t, t, 0.0), weight, -1, -1)
+    return (True, (qx, qy, qz), re, (px, py, pz), rv, (e0, e1, -1), (1.0 - t, t, 0.0), (iv, -1, -1),
+            (1.0, 0.0, 0.0), weight, -1, -1)
+
+
+@njit(inline="always", **NJ)
+def _vf_points(kind, fa, fb, pos, ca):
+    """Vertex–face (VF) or face–vertex (FV) pair (fa, fb): the per-kind tuple of
+    :func:`pair_geometry`: the vertex in front of the face within reach of its plane, in its region
+    (:func:`face_region`); the face's point is the barycentric combination of its nodes."""
+    v, f = (fa, fb) if kind == VF else (fb, fa)
+    iv = ca.vert_node[v]
+    px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
+    f0, f1, f2 = ca.face_nodes[f, 0], ca.face_nodes[f, 1], ca.face_nodes[f, 2]
+    rv = ca.node_radius[iv]
+    rf = ca.node_radius[f0]
+    h = face_height(pos, ca.face_nodes, ca.face_normal, f, px, py, pz)
+    if h <= 0.0 or h >= rv + rf:       # behind the face, or too far from its plane
+        return _no_points()
+    inside, u, w1, w2 = face_region(pos, ca, f, px, py, pz, h)
+    if not inside:
+        return _no_points()
+    qx = u * pos[f0, 0] + w1 * pos[f1, 0] + w2 * pos[f2, 0]
+    qy = u * pos[f0, 1] + w1 * pos[f1, 1] + w2 * pos[f2, 1]
+    qz = u * pos[f0, 2] + w1 * pos[f1, 2] + w2 * pos[f2, 2]
+    if kind == VF:
+        return (True, (px, py, pz), rv, (qx, qy, qz), rf, (iv, -1, -1), (1.0, 0.0, 0.0), (f0, f1, f2),
+                (u, w1, w2), 1.0, -1, -1)
+    return (True, (qx, qy, qz), rf, (px, py, pz), rv, (f0, f1, f2), (u, w1, w2), (iv, -1, -1),
+            (1.0, 0.0, 0.0), 1.0, -1, -1)
+
+
+@njit(inline="always", **NJ)
+def _ee_points(fa, fb, pos, ca, at):
+    """Edge–edge pair (fa, fb) at position ``at`` of its block's visiting order: the per-kind tuple
+    of :func:`pair_geometry` from :func:`_ee_closest`, whose ``ok`` is left in ``ca.ee_ok[at]`` for
+    the block's vertex–edge rows."""
+    edge_nodes = ca.edge_nodes
+    ok, s, t, pax, pay, paz, pbx, pby, pbz, slot_b, slot_a = _ee_closest(
+        pos, edge_nodes, ca.edge_radius, ca.edge_faces, ca.edge_inward, fa, fb)
+    ca.ee_ok[at] = ok
+    if not ok:
+        return _no_points()
+    return (True, (pax, pay, paz), ca.edge_radius[fa], (pbx, pby, pbz), ca.edge_radius[fb],
+            (edge_nodes[fa, 0], edge_nodes[fa, 1], -1), (1.0 - s, s, 0.0), (edge_nodes[fb, 0], edge_nodes[fb, 1], -1),
+            (1.0 - t, t, 0.0), 1.0, slot_b, slot_a)
+
+
+@njit(inline="always", **NJ)
+def pair_geometry(kind, fa, fb, pos, ca, row, at, visited_end):
+    """Geometry of candidate pair ``(kind, fa, fb)`` at the positions ``pos``; ``ca`` the contact
+    arrays (:class:`prism.contact.kernel_arrays.ContactArrays`: the topology, this step's
+    ``edge_inward``/``face_normal`` from :func:`surface_frames`, the rows written below).
 
     Returns ``(touching, overlap, nx, ny, nz, cx, cy, cz, weight)``; ``weight`` is 1 except for a
     wire junction's inclusion–exclusion term (≤ −1, :func:`vertex_weight`, :func:`crossing_weight`);
     ``touching`` is False when a closest point lies outside the other feature's region, the cores
     coincide, or the overlap is ≤ 0. The cheapest test that can reject a pair runs first (distance
-    or plane height, then region tests), so the many candidates that do not touch cost little. For
-    a touching pair row ``row`` of
-    ``c_nodes``/``c_w`` gets the nodes and weights (slots 0–2: side A, 3–5: side B; unused slots
-    node -1, weight 0), and ``c_geo[row, 7:9]`` the clip slots of an edge–edge contact at a patch
-    corner (``slot_B``, ``slot_A`` of :func:`_ee_closest`, -1 for none; see :func:`ee_clip_terms`).
+    or plane height, then region tests; one pass per kind: :func:`_vv_points`, :func:`_ve_points`,
+    :func:`_vf_points`, :func:`_ee_points`), so the many candidates that do not touch cost little.
+    For a touching pair row ``row`` of ``ca.c_nodes``/``ca.c_w`` gets the nodes and weights (slots
+    ``NODES_A`` …: side A, ``NODES_B`` …: side B; unused slots node -1, weight 0), and ``ca.c_geo[row,
+    GEO_CLIP_B]``, ``[row, GEO_CLIP_A]`` the clip slots of an edge–edge contact at a patch corner
+    (``slot_B``, ``slot_A`` of :func:`_ee_closest`, -1 for none; see :func:`ee_clip_terms`).
     An edge–edge row, at position ``at`` of its block's visiting order, leaves its ``ok`` in
-    ``ee_ok[at]`` for the weights of the block's vertex–edge rows evaluated after it (``ee_ptr``,
+    ``ca.ee_ok[at]`` for the weights of the block's vertex–edge rows evaluated after it (``ee_ptr``,
     ``ee_pos``, ``visited_end``: see :func:`crossing_weight`).
     """
-    slot_b = -1
-    slot_a = -1
-    weight = 1.0
     if kind == VV:
-        ia = vert_node[fa]
-        ib = vert_node[fb]
-        pax, pay, paz = pos[ia, 0], pos[ia, 1], pos[ia, 2]
-        pbx, pby, pbz = pos[ib, 0], pos[ib, 1], pos[ib, 2]
-        ra = node_radius[ia]
-        rb = node_radius[ib]
-        if (pbx - pax) ** 2 + (pby - pay) ** 2 + (pbz - paz) ** 2 >= (ra + rb) ** 2:
-            return _miss()
-        # the two weights, fb's at a then fa's at b (one call site: one inlined copy)
-        for k in range(2):
-            wv, wx, wy, wz = (fb, pax, pay, paz) if k == 0 else (fa, pbx, pby, pbz)
-            weight *= vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, wv, wx, wy, wz)
-            if weight == 0.0:
-                return _miss()
-        na0, na1, na2, wa0, wa1, wa2 = ia, -1, -1, 1.0, 0.0, 0.0
-        nb0, nb1, nb2, wb0, wb1, wb2 = ib, -1, -1, 1.0, 0.0, 0.0
+        g = _vv_points(fa, fb, pos, ca)
     elif kind == VE or kind == EV:
-        v, e = (fa, fb) if kind == VE else (fb, fa)
-        # an edge crossing one of v's edges near v is one contact, the edge–edge one: decided first,
-        # without geometry (crossing_weight)
-        weight = crossing_weight(vert_nbr_ptr, vert_wire, v, ee_ptr, ee_pos, ee_ok, row, visited_end)
-        if weight == 0.0:
-            return _miss()
-        iv = vert_node[v]
-        px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
-        if not edge_region(pos, edge_nodes, edge_faces, edge_inward, e, px, py, pz):
-            return _miss()
-        e0 = edge_nodes[e, 0]
-        e1 = edge_nodes[e, 1]
-        t, qx, qy, qz, d2 = _pt_seg(px, py, pz, pos[e0, 0], pos[e0, 1], pos[e0, 2],
-                                    pos[e1, 0], pos[e1, 1], pos[e1, 2])
-        rv = node_radius[iv]
-        re = edge_radius[e]
-        if d2 > (rv + re) * (rv + re) * (1.0 + 1e-12):      # out of reach
-            return _miss()
-        if kind == VE:
-            pax, pay, paz, ra, pbx, pby, pbz, rb = px, py, pz, node_radius[iv], qx, qy, qz, edge_radius[e]
-            na0, na1, na2, wa0, wa1, wa2 = iv, -1, -1, 1.0, 0.0, 0.0
-            nb0, nb1, nb2, wb0, wb1, wb2 = e0, e1, -1, 1.0 - t, t, 0.0
-        else:
-            pax, pay, paz, ra, pbx, pby, pbz, rb = qx, qy, qz, edge_radius[e], px, py, pz, node_radius[iv]
-            na0, na1, na2, wa0, wa1, wa2 = e0, e1, -1, 1.0 - t, t, 0.0
-            nb0, nb1, nb2, wb0, wb1, wb2 = iv, -1, -1, 1.0, 0.0, 0.0
+        g = _ve_points(kind, fa, fb, pos, ca, row, visited_end)
     elif kind == VF or kind == FV:
-        v, f = (fa, fb) if kind == VF else (fb, fa)
-        iv = vert_node[v]
-        px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
-        f0, f1, f2 = face_nodes[f, 0], face_nodes[f, 1], face_nodes[f, 2]
-        rv = node_radius[iv]
-        rf = node_radius[f0]
-        h = face_height(pos, face_nodes, face_normal, f, px, py, pz)
-        if h <= 0.0 or h >= rv + rf:       # behind the face, or too far from its plane
-            return _miss()
-        inside, u, w1, w2 = face_region(pos, face_nodes, face_edges, face_flat_sign, face_edge_slot,
-                                        edge_nodes, edge_inward, face_normal, f, px, py, pz, h)
-        if not inside:
-            return _miss()
-        qx = u * pos[f0, 0] + w1 * pos[f1, 0] + w2 * pos[f2, 0]
-        qy = u * pos[f0, 1] + w1 * pos[f1, 1] + w2 * pos[f2, 1]
-        qz = u * pos[f0, 2] + w1 * pos[f1, 2] + w2 * pos[f2, 2]
-        if kind == VF:
-            pax, pay, paz, ra, pbx, pby, pbz, rb = px, py, pz, rv, qx, qy, qz, rf
-            na0, na1, na2, wa0, wa1, wa2 = iv, -1, -1, 1.0, 0.0, 0.0
-            nb0, nb1, nb2, wb0, wb1, wb2 = f0, f1, f2, u, w1, w2
-        else:
-            pax, pay, paz, ra, pbx, pby, pbz, rb = qx, qy, qz, rf, px, py, pz, rv
-            na0, na1, na2, wa0, wa1, wa2 = f0, f1, f2, u, w1, w2
-            nb0, nb1, nb2, wb0, wb1, wb2 = iv, -1, -1, 1.0, 0.0, 0.0
+        g = _vf_points(kind, fa, fb, pos, ca)
     else:  # EE
-        ok, s, t, pax, pay, paz, pbx, pby, pbz, slot_b, slot_a = _ee_closest(
-            pos, edge_nodes, edge_radius, edge_faces, edge_inward, fa, fb)
-        ee_ok[at] = ok
-        if not ok:
-            return _miss()
-        a0 = edge_nodes[fa, 0]
-        a1 = edge_nodes[fa, 1]
-        b0 = edge_nodes[fb, 0]
-        b1 = edge_nodes[fb, 1]
-        ra = edge_radius[fa]
-        rb = edge_radius[fb]
-        na0, na1, na2, wa0, wa1, wa2 = a0, a1, -1, 1.0 - s, s, 0.0
-        nb0, nb1, nb2, wb0, wb1, wb2 = b0, b1, -1, 1.0 - t, t, 0.0
+        g = _ee_points(fa, fb, pos, ca, at)
+    ok, pa, ra, pb, rb, na, wa, nb, wb, weight, slot_b, slot_a = g
+    if not ok:
+        return _miss()
+    pax, pay, paz = pa
+    pbx, pby, pbz = pb
     dx, dy, dz = pbx - pax, pby - pay, pbz - paz
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     overlap = ra + rb - d
     if overlap <= 0.0 or d == 0.0:
         return _miss()
-    c_nodes[row, 0], c_nodes[row, 1], c_nodes[row, 2] = na0, na1, na2
-    c_nodes[row, 3], c_nodes[row, 4], c_nodes[row, 5] = nb0, nb1, nb2
-    c_w[row, 0], c_w[row, 1], c_w[row, 2] = wa0, wa1, wa2
-    c_w[row, 3], c_w[row, 4], c_w[row, 5] = wb0, wb1, wb2
+    c_nodes, c_w = ca.c_nodes, ca.c_w
+    c_nodes[row, NODES_A], c_nodes[row, NODES_A + 1], c_nodes[row, NODES_A + 2] = na
+    c_nodes[row, NODES_B], c_nodes[row, NODES_B + 1], c_nodes[row, NODES_B + 2] = nb
+    c_w[row, NODES_A], c_w[row, NODES_A + 1], c_w[row, NODES_A + 2] = wa
+    c_w[row, NODES_B], c_w[row, NODES_B + 1], c_w[row, NODES_B + 2] = wb
     nx, ny, nz = dx / d, dy / d, dz / d
-    c_geo[row, GEO_CLIP_B] = slot_b
-    c_geo[row, GEO_CLIP_A] = slot_a
+    ca.c_geo[row, GEO_CLIP_B] = slot_b
+    ca.c_geo[row, GEO_CLIP_A] = slot_a
     h = ra - 0.5 * overlap          # contact point midway between the two surfaces
     return True, overlap, nx, ny, nz, pax + h * nx, pay + h * ny, paz + h * nz, weight

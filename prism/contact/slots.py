@@ -1,6 +1,7 @@
 """The slots of the kernels' small records, by name: the running totals ``acc``, the force
-evaluation's energies, the per-range sums of the parallel loops, and the contact rows' geometry
-record, the bodies' displacement bounds and the refresh trigger of :class:`ContactArrays`.
+evaluation's energies, the per-range sums of the parallel loops, and the columns of the contact
+rows (``cand``, ``c_phys``, ``c_nodes``/``c_w``, ``c_geo``), the pfacets' frames, the bodies'
+displacement bounds, the dampers' pending kick and the refresh trigger of :class:`ContactArrays`.
 
 Module-level integers are compile-time constants in Numba: ``acc[ACC_DISSIPATED]`` compiles to
 ``acc[1]``.
@@ -34,6 +35,25 @@ CONTACT_CHUNK_DISSIPATED = 1    #: contact chunks: dissipation [J] (the chunk's 
 CONTACT_CHUNK_EVALUATED = 2     #: contact chunks: rows evaluated
 CONTACT_CHUNK_TOUCHING = 3      #: contact chunks: rows touching
 
+# ----------------------------------------------------------------------------- cand (rows, 5): candidate pairs
+CAND_KIND = 0           #: pair kind (narrowphase.VV … EE)
+CAND_FEATURE_A = 1      #: feature of body A (vertex, edge or pfacet, by the kind)
+CAND_FEATURE_B = 2      #: feature of body B
+CAND_BODY_A = 3         #: body A
+CAND_BODY_B = 4         #: body B
+
+# ----------------------------------------------------------------------------- c_phys (rows, 4): law.contact_physics
+PHYS_KN = 0             #: normal stiffness kn [N/m]
+PHYS_KS = 1             #: shear stiffness ks [N/m]
+PHYS_FRICTION = 2       #: friction coefficient tan φ
+PHYS_ZETA = 3           #: damping ratio ζ
+PHYS_SLOTS = 4
+
+# ----------------------------------------------------------------------------- c_nodes, c_w (rows, 6): force carriers
+NODES_A = 0             #: slots 0–2: side A's nodes (-1 none) and their weights
+NODES_B = 3             #: slots 3–5: side B's
+NODES_SLOTS = 6
+
 # ----------------------------------------------------------------------------- c_geo (rows, 9): narrowphase
 GEO_NORMAL = 0          #: slots 0–2: unit contact normal, from A to B
 GEO_POINT = 3           #: slots 3–5: contact point [m]
@@ -42,6 +62,9 @@ GEO_CLIP_B = 7          #: an edge–edge contact's clip slot slot_B (narrowphas
 GEO_CLIP_A = 8          #: an edge–edge contact's clip slot slot_A (-1 none)
 GEO_SLOTS = 9
 
+# ----------------------------------------------------------------------------- face_normal (faces, 4): surface frames
+FACE_AREA2 = 3          #: slots 0–2 the unit outward normal, slot 3 |ab × ac| (twice the area) [m^2]
+
 # ----------------------------------------------------------------------------- body_disp (bodies, 9): skip bounds
 DISP_MAX = 0            #: largest node displacement since the refresh [m]
 DISP_SHIFT = 1          #: slots 1–3: common shift T (first the lower, then the mid values of the bounds) [m]
@@ -49,6 +72,11 @@ DISP_SHIFT_HI = 4       #: slots 4–6: work: the upper bounds of the displaceme
 DISP_SPREAD = 7         #: largest deviation r of a node's displacement from T [m]
 DISP_MIN = 8            #: smallest node displacement since the refresh [m]
 DISP_SLOTS = 9
+
+# ----------------------------------------------------------------------------- damp_pending (3,): law.damping_dissipation
+DAMP_POWER = 0          #: Σq, the dampers' power at the whole-step velocities of the last evaluation [W]
+DAMP_POWER_RATE = 1     #: Σ(q − q_h)/dt [W/s]
+DAMP_ON = 2             #: 1 if any material is damped (0: the booking is skipped)
 
 # ----------------------------------------------------------------------------- stale (4,): refresh trigger
 STALE_FIRST = 0         #: rows evaluated at the first step after the refresh (-1: none yet)
