@@ -341,30 +341,6 @@ def _core_normal_velocity(ids, w, nx, ny, nz, nodes, inv_mass):
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _candidate_geometry(c, pos, ca, at, visited_end):
-    """The narrowphase of candidate c (positions ``pos``, contact arrays ``ca``) into its rows of
-    ``c_overlap`` and ``c_geo`` (1 if touching); ``at``, ``visited_end``: the row's position in its
-    block's visiting order and the end of the rows visited (:func:`prism.contact.narrowphase.pair_geometry`).
-    Inlined into the candidate loop: an out-of-line call measured slower there (5.9 against 9.7 ms
-    for pass 1 of the 512 rigid settling cubes, alternating rounds)."""
-    cand, c_geo = ca.cand, ca.c_geo
-    ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
-        cand[c, CAND_KIND], cand[c, CAND_FEATURE_A], cand[c, CAND_FEATURE_B], pos, ca, c, at, visited_end)
-    if not ok:
-        ca.c_overlap[c] = 0.0
-        return 0
-    ca.c_overlap[c] = ov
-    c_geo[c, GEO_NORMAL] = nx
-    c_geo[c, GEO_NORMAL + 1] = ny
-    c_geo[c, GEO_NORMAL + 2] = nz
-    c_geo[c, GEO_POINT] = cx
-    c_geo[c, GEO_POINT + 1] = cy
-    c_geo[c, GEO_POINT + 2] = cz
-    c_geo[c, GEO_WEIGHT] = wt
-    return 1
-
-
-@njit(inline="always", **NJ_NO_NRT)
 def _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc):
     """A wire junction's correction term (weight ``wt`` ≤ −1, see the module docstring) of candidate
     c, stiffness ``kn``, overlap ``ov``, spring force ``fn_el``: a normal spring only, no damper and
@@ -385,35 +361,11 @@ def _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc):
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _relative_velocity(c, n, cp, nodes, ca):
-    """The relative velocity (B minus A) of candidate c's two contact points at c_p = ``cp`` and its
-    part along the normal ``n`` (both (x, y, z) tuples): (vx, vy, vz, v·n)."""
-    nx, ny, nz = n
-    cx, cy, cz = cp
-    vax, vay, vaz = _point_velocity(ca.c_nodes[c, NODES_A:NODES_A + 3], ca.c_w[c, NODES_A:NODES_A + 3], cx, cy, cz,
-                                    nodes, ca.node_omega)
-    vbx, vby, vbz = _point_velocity(ca.c_nodes[c, NODES_B:NODES_B + 3], ca.c_w[c, NODES_B:NODES_B + 3], cx, cy, cz,
-                                    nodes, ca.node_omega)
-    rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
-    return rvx, rvy, rvz, rvx * nx + rvy * ny + rvz * nz
-
-
-@njit(inline="always", **NJ_NO_NRT)
-def _damped_normal_force(c, kn, fn_el, n, nodes, ca, dt):
+def _damped_normal_force(c, kn, fn_el, vd, im, ca, dt):
     """The normal force of candidate c with its damper (stiffness ``kn``, spring force ``fn_el``,
-    normal ``n``, time step ``dt``), clamped at 0; the damper's power at the half-step velocity goes
-    to ``ca.c_damp[c]`` for the booking after the kick (:func:`damping_dissipation`).
-
-    The damper's force acts at the core points without moments, so its velocity is theirs
-    (work-conjugate: it only removes energy), cn = 2ζ√(kn·m) with m the effective mass of the two
-    core points along n."""
-    nx, ny, nz = n
-    va, ia = _core_normal_velocity(ca.c_nodes[c, NODES_A:NODES_A + 3], ca.c_w[c, NODES_A:NODES_A + 3], nx, ny, nz,
-                                   nodes, ca.inv_mass)
-    vb, ib = _core_normal_velocity(ca.c_nodes[c, NODES_B:NODES_B + 3], ca.c_w[c, NODES_B:NODES_B + 3], nx, ny, nz,
-                                   nodes, ca.inv_mass)
-    vd = vb - va
-    im = ia + ib
+    the core points' normal separation velocity ``vd`` and inverse effective mass ``im``, time step
+    ``dt``), clamped at 0: cn = 2ζ√(kn·m). The damper's power at the half-step velocity goes to
+    ``ca.c_damp[c]`` for the booking after the kick (:func:`damping_dissipation`)."""
     cn = 0.0
     if im > 0.0:
         cn = 2.0 * ca.c_phys[c, PHYS_ZETA] * math.sqrt(kn / im)
@@ -555,11 +507,21 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
     if wt != 1.0:
         fn, energy = _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc)
     elif friction or c_phys[c, PHYS_ZETA] > 0.0:
+        na, wa = ca.c_nodes[c, NODES_A:NODES_A + 3], ca.c_w[c, NODES_A:NODES_A + 3]
+        nb, wb = ca.c_nodes[c, NODES_B:NODES_B + 3], ca.c_w[c, NODES_B:NODES_B + 3]
         rv = (0.0, 0.0, 0.0, 0.0)
         if friction:
-            rv = _relative_velocity(c, n, cp, nodes, ca)
+            # the relative velocity (B minus A) of the two contact points, and its normal part
+            vax, vay, vaz = _point_velocity(na, wa, cp[0], cp[1], cp[2], nodes, ca.node_omega)
+            vbx, vby, vbz = _point_velocity(nb, wb, cp[0], cp[1], cp[2], nodes, ca.node_omega)
+            rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
+            rv = (rvx, rvy, rvz, rvx * n[0] + rvy * n[1] + rvz * n[2])
         if c_phys[c, PHYS_ZETA] > 0.0:
-            fn = _damped_normal_force(c, kn, fn_el, n, nodes, ca, dt)
+            # the damper's force acts at the core points without moments, so its velocity is
+            # theirs (work-conjugate: it only removes energy)
+            va, ia = _core_normal_velocity(na, wa, n[0], n[1], n[2], nodes, ca.inv_mass)
+            vb, ib = _core_normal_velocity(nb, wb, n[0], n[1], n[2], nodes, ca.inv_mass)
+            fn = _damped_normal_force(c, kn, fn_el, vb - va, ia + ib, ca, dt)
         if friction and c_phys[c, PHYS_FRICTION] > 0.0:
             fsx, fsy, fsz, energy = _shear_force(c, fn_el, n, rv, energy, ca, dt, acc)
     # 1: a plain contact; 2: a wire junction's correction term (no shear history to hand on).
@@ -640,7 +602,7 @@ def _skip_block(k, ca, friction, acc):
 @njit(inline="always", **NJ_NO_NRT)
 def _geometry_pass(k, lim, pos, ca):
     """Geometry (pass 1) of block k at the body bound ``lim`` (positions ``pos``): the narrowphase of
-    every row that cannot be skipped. Lists the rows the next passes must see in ``ca.c_list[c0:c0 +
+    every row that cannot be skipped into its ``c_overlap`` and ``c_geo`` rows. Lists the rows the next passes must see in ``ca.c_list[c0:c0 +
     m]`` (c0 the block's first row) and returns (m, rows evaluated, rows touching).
 
     The rows are read by increasing skip distance (blk_order, skip_sorted: the rows the body bound
@@ -651,7 +613,8 @@ def _geometry_pass(k, lim, pos, ca):
     last step (which end now), are listed; the other rows neither touch nor held a contact (their
     overlap is 0 already: only a touching row, which is then active, has a non-zero one), and those
     passes would do nothing with them."""
-    cand, c_active, c_overlap, c_list, blk_order = ca.cand, ca.c_active, ca.c_overlap, ca.c_list, ca.blk_order
+    cand, c_active, c_overlap, c_list, blk_order, c_geo = (ca.cand, ca.c_active, ca.c_overlap, ca.c_list,
+                                                           ca.blk_order, ca.c_geo)
     c0 = ca.blk_ptr[k]
     c1 = ca.blk_ptr[k + 1]
     A = ca.blk_bodies[k, 0]
@@ -685,7 +648,16 @@ def _geometry_pass(k, lim, pos, ca):
                         m += 1
                     continue
             n_eval += 1
-            n_touch += _candidate_geometry(c, pos, ca, j, j_end)
+            # the narrowphase into the row's c_overlap and c_geo (inlined here: an out-of-line call
+            # measured slower, 5.9 against 9.7 ms for pass 1 of the 512 rigid settling cubes)
+            ok, ov, nx, ny, nz, cx, cy, cz, wt = pair_geometry(
+                kind, cand[c, CAND_FEATURE_A], cand[c, CAND_FEATURE_B], pos, ca, c, j, j_end)
+            c_overlap[c] = ov if ok else 0.0
+            if ok:
+                n_touch += 1
+                c_geo[c, GEO_NORMAL], c_geo[c, GEO_NORMAL + 1], c_geo[c, GEO_NORMAL + 2] = nx, ny, nz
+                c_geo[c, GEO_POINT], c_geo[c, GEO_POINT + 1], c_geo[c, GEO_POINT + 2] = cx, cy, cz
+                c_geo[c, GEO_WEIGHT] = wt
             c_list[c0 + m] = c
             m += 1
     ca.blk_eval[k] = n_eval
@@ -746,23 +718,6 @@ def _hand_over(c0, m, ca):
             c_shear[best, 2] = 0.0
 
 
-@njit(inline="always", **NJ_NO_NRT)
-def _force_pass(c0, m, energy, nodes, ca, dt, friction, force, torque, acc):
-    """Forces (pass 3) of the listed rows ``ca.c_list[c0:c0 + m]``: the touching rows' forces into
-    ``force``/``torque`` (:func:`_contact_force`), the end of the contacts that stopped touching
-    (:func:`_release`). Returns (``energy`` plus the rows' elastic energies, rows touching)."""
-    held = 0
-    for j in range(c0, c0 + m):
-        c = ca.c_list[j]
-        ov = ca.c_overlap[c]
-        if ov <= 0.0:
-            _release(c, ca, friction, acc)
-            continue
-        energy = _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc)
-        held += 1
-    return energy, held
-
-
 @njit(**NJ_NO_NRT)
 def _block_range(k0, k1, nodes, ca, dt, friction, force, torque, acc):
     """The passes of :func:`contact_forces`, block by block, for the blocks k0 … k1 − 1 (one body
@@ -794,7 +749,16 @@ def _block_range(k0, k1, nodes, ca, dt, friction, force, torque, acc):
         _into_row_order(ca.c_list, c0, m)
         if friction:
             _hand_over(c0, m, ca)
-        energy, held = _force_pass(c0, m, energy, nodes, ca, dt, friction, force, torque, acc)
+        # forces (pass 3) of the touching listed rows, and the end of the contacts that stopped touching
+        held = 0
+        for j in range(c0, c0 + m):
+            c = ca.c_list[j]
+            ov = ca.c_overlap[c]
+            if ov <= 0.0:
+                _release(c, ca, friction, acc)
+                continue
+            energy = _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc)
+            held += 1
         ca.blk_active[k] = held
     return energy, n_eval, n_touch
 
@@ -823,45 +787,56 @@ def _chunked_blocks(nodes, ca, dt, friction):
         chunk_acc[ch, CONTACT_CHUNK_TOUCHING] = nt
 
 
+#: the fields of :class:`ContactArrays` that the prologue's range kernels read, by the same names:
+#: a parfor that carries the whole ContactArrays and NodeArrays into its body compiles far longer
+#: (``_frames_in_chunks`` alone, cold: 2.9 s with these arrays, 31.9 s with the two namedtuples)
+_FrameArrays = namedtuple("_FrameArrays", ["body_frames", "body_master", "edge_nodes", "edge_faces", "edge_third",
+                                           "face_nodes", "body_framed_edge_ptr", "body_framed_edge", "body_face_ptr",
+                                           "body_face", "edge_inward_body", "face_normal_body", "edge_inward",
+                                           "face_normal"])
+_DisplacementArrays = namedtuple("_DisplacementArrays", ["ref_pos", "node_disp", "node_body", "body_disp",
+                                                         "body_frames", "rigid_masters", "node_omega"])
+
+
 @njit(**NJ_NO_NRT)
-def _frames_of_bodies(b0, b1, nodes, ca):
-    """This step's surface frames (``ca.edge_inward``, ``ca.face_normal``) of the bodies b0 … b1 − 1
-    flagged in ``ca.body_frames``, from the positions and orientations of ``nodes`` (a rigid body's
-    turned from its body-frame ones, see the module docstring); each body writes only the rows of
-    its own edges and pfacets."""
-    pos, quat = nodes.pos, nodes.quat
+def _frames_of_bodies(b0, b1, pos, quat, fr):
+    """This step's surface frames (``fr.edge_inward``, ``fr.face_normal``) of the bodies b0 … b1 − 1
+    flagged in ``fr.body_frames``, from the positions ``pos`` and orientations ``quat`` (a rigid
+    body's turned from its body-frame ones, see the module docstring); ``fr`` a ``_FrameArrays``
+    (those fields of :class:`ContactArrays`). Each body writes only the rows of its own edges and
+    pfacets."""
     for b in range(b0, b1):
-        if not ca.body_frames[b]:
+        if not fr.body_frames[b]:
             continue
-        if ca.body_master[b] >= 0:
-            rigid_surface_frames_of_body(b, quat[ca.body_master[b]], ca.body_framed_edge_ptr, ca.body_framed_edge,
-                                         ca.body_face_ptr, ca.body_face, ca.edge_inward_body, ca.face_normal_body,
-                                         ca.edge_inward, ca.face_normal)
+        if fr.body_master[b] >= 0:
+            rigid_surface_frames_of_body(b, quat[fr.body_master[b]], fr.body_framed_edge_ptr, fr.body_framed_edge,
+                                         fr.body_face_ptr, fr.body_face, fr.edge_inward_body, fr.face_normal_body,
+                                         fr.edge_inward, fr.face_normal)
         else:
-            surface_frames_of_body(b, pos, ca.edge_nodes, ca.edge_faces, ca.edge_third, ca.face_nodes,
-                                   ca.body_framed_edge_ptr, ca.body_framed_edge, ca.body_face_ptr, ca.body_face,
-                                   ca.edge_inward, ca.face_normal)
+            surface_frames_of_body(b, pos, fr.edge_nodes, fr.edge_faces, fr.edge_third, fr.face_nodes,
+                                   fr.body_framed_edge_ptr, fr.body_framed_edge, fr.body_face_ptr, fr.body_face,
+                                   fr.edge_inward, fr.face_normal)
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _frames_in_chunks(n_chunks, nodes, ca):
+def _frames_in_chunks(n_chunks, pos, quat, fr):
     """:func:`_frames_of_bodies` in ``n_chunks`` equal ranges of bodies on Numba's threads (the
     same frames to the bit: each body's are computed alone)."""
-    nb = ca.body_frames.shape[0]
+    nb = fr.body_frames.shape[0]
     for ch in prange(n_chunks):
-        _frames_of_bodies(nb * ch // n_chunks, nb * (ch + 1) // n_chunks, nodes, ca)
+        _frames_of_bodies(nb * ch // n_chunks, nb * (ch + 1) // n_chunks, pos, quat, fr)
 
 
 @njit(**NJ_NO_NRT)
-def _displacements_range(i0, i1, b0, b1, nodes, ca):
+def _displacements_range(i0, i1, b0, b1, pos, quat, angmom, inertia, da):
     """The prologue of :func:`contact_forces` for the nodes i0 … i1 − 1 and the bodies b0 … b1 − 1
-    (every node of those bodies among those nodes, and no other body's), from ``nodes`` (the
-    :class:`NodeArrays`) into ``ca`` (the :class:`ContactArrays`): each node's displacement since
-    the refresh (``node_disp``), each body's ``body_disp`` row, its ``body_frames`` flag cleared,
-    and the angular velocity of each rigid master among the nodes (``node_omega``)."""
-    pos, quat, angmom, inertia = nodes.pos, nodes.quat, nodes.angmom, nodes.inertia
-    ref_pos, node_disp, node_body, body_disp = ca.ref_pos, ca.node_disp, ca.node_body, ca.body_disp
-    rigid_masters, node_omega = ca.rigid_masters, ca.node_omega
+    (every node of those bodies among those nodes, and no other body's), from the nodes' positions,
+    orientations, angular momenta and inertias into ``da`` (a ``_DisplacementArrays``: those fields
+    of :class:`ContactArrays`): each node's displacement since the refresh (``node_disp``), each
+    body's ``body_disp`` row, its ``body_frames`` flag cleared, and the angular velocity of each
+    rigid master among the nodes (``node_omega``)."""
+    ref_pos, node_disp, node_body, body_disp = da.ref_pos, da.node_disp, da.node_body, da.body_disp
+    rigid_masters, node_omega = da.rigid_masters, da.node_omega
     for b in range(b0, b1):
         body_disp[b, DISP_MAX] = 0.0
         for k in range(3):
@@ -909,7 +884,7 @@ def _displacements_range(i0, i1, b0, b1, nodes, ca):
     # which blocks are visited this step, and so which bodies need this step's surface frames (set
     # by the block loop)
     for b in range(b0, b1):
-        ca.body_frames[b] = 0
+        da.body_frames[b] = 0
     # angular velocity of each rigid body, for the contact-point velocities of its surface nodes
     for k in range(np.searchsorted(rigid_masters, i0), np.searchsorted(rigid_masters, i1)):
         j = rigid_masters[k]
@@ -920,12 +895,13 @@ def _displacements_range(i0, i1, b0, b1, nodes, ca):
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _displacements_in_chunks(node_split, body_split, nodes, ca):
+def _displacements_in_chunks(node_split, body_split, pos, quat, angmom, inertia, da):
     """:func:`_displacements_range` in the node ranges ``node_split`` and their bodies'
     ranges ``body_split`` (:func:`prism.parallel.body_ranges`) on Numba's threads: each
     body's values from its nodes in node order, the serial ones to the bit."""
     for ch in prange(node_split.shape[0] - 1):
-        _displacements_range(node_split[ch], node_split[ch + 1], body_split[ch], body_split[ch + 1], nodes, ca)
+        _displacements_range(node_split[ch], node_split[ch + 1], body_split[ch], body_split[ch + 1], pos, quat,
+                             angmom, inertia, da)
 
 
 @njit(**NJ_NO_NRT)
@@ -1068,16 +1044,23 @@ def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
     the node ranges of the time loop's node loops (:func:`prism.parallel.node_chunk_split`) and
     their bodies' ranges (:func:`prism.parallel.body_ranges`). Returns (elastic energy [J], number
     of touching contacts); ``ca.stale`` gets this step's count of rows evaluated."""
+    pos, quat = nodes.pos, nodes.quat
+    da = _DisplacementArrays(ca.ref_pos, ca.node_disp, ca.node_body, ca.body_disp, ca.body_frames, ca.rigid_masters,
+                             ca.node_omega)
     if body_split.shape[0] > 2:
-        _displacements_in_chunks(node_split, body_split, nodes, ca)
+        _displacements_in_chunks(node_split, body_split, pos, quat, nodes.angmom, nodes.inertia, da)
     else:
-        _displacements_range(np.int64(0), nodes.pos.shape[0], np.int64(0), ca.body_disp.shape[0], nodes, ca)
+        _displacements_range(np.int64(0), pos.shape[0], np.int64(0), ca.body_disp.shape[0], pos, quat, nodes.angmom,
+                             nodes.inertia, da)
     cost = _block_bounds(ca)
     n_chunks = ca.chunk_acc.shape[0]
+    fr = _FrameArrays(ca.body_frames, ca.body_master, ca.edge_nodes, ca.edge_faces, ca.edge_third, ca.face_nodes,
+                      ca.body_framed_edge_ptr, ca.body_framed_edge, ca.body_face_ptr, ca.body_face,
+                      ca.edge_inward_body, ca.face_normal_body, ca.edge_inward, ca.face_normal)
     if n_chunks > 1:
-        _frames_in_chunks(n_chunks, nodes, ca)
+        _frames_in_chunks(n_chunks, pos, quat, fr)
     else:
-        _frames_of_bodies(np.int64(0), ca.body_frames.shape[0], nodes, ca)
+        _frames_of_bodies(np.int64(0), ca.body_frames.shape[0], pos, quat, fr)
     if n_chunks <= 1:
         # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for
         # its serial call (Literal[int](0) against the parallel callers' int64): _block_range took
