@@ -536,6 +536,19 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
     return energy
 
 
+#: the fields of :class:`ContactArrays` that the block passes (:func:`_block_range` and the kernels it
+#: inlines) read, by the same names: the parallel chunks' parfor (:func:`_chunked_blocks`) passes each
+#: array of a namedtuple separately and rebuilds the tuple, and carrying all of ContactArrays there
+#: made its lowering 2.4× longer (cold: 20.7 s against 8.5 s with these fields)
+_BlockArrays = namedtuple("_BlockArrays", [
+    "cand", "c_phys", "c_shear", "c_active", "c_point", "c_overlap", "c_fn", "c_damp", "c_nodes",
+    "c_w", "c_geo", "c_gap0", "c_list", "ee_ptr", "ee_pos", "ee_ok", "node_radius", "vert_node",
+    "vert_nbr_ptr", "vert_nbr", "vert_wire", "edge_nodes", "edge_radius", "edge_faces",
+    "edge_inward", "face_nodes", "face_edges", "face_flat_sign", "face_edge_slot", "face_normal",
+    "inv_mass", "node_disp", "node_omega", "body_disp", "blk_ptr", "blk_bodies", "blk_min",
+    "blk_order", "skip_sorted", "blk_live", "blk_active", "blk_eval", "blk_lim"])
+
+
 @njit(inline="always", **NJ_NO_NRT)
 def _release(c, ca, friction, acc):
     """End candidate c's contact if it held one: adds the released shear energy to the dissipated
@@ -728,8 +741,8 @@ def _block_range(k0, k1, nodes, ca, dt, friction, force, torque, acc):
     into ``acc[ACC_DISSIPATED]``).
 
     ``nodes``: the :class:`NodeArrays` (positions, velocities, spins; its own ``force``/``torque``
-    are not read here: the caller passes the buffers to add into), ``ca``: the
-    :class:`ContactArrays`, ``dt`` the time step, ``friction`` whether shear forces are on. Each
+    are not read here: the caller passes the buffers to add into), ``ca``: the contact arrays the
+    passes read (a ``_BlockArrays``: those fields of :class:`ContactArrays`), ``dt`` the time step, ``friction`` whether shear forces are on. Each
     block's passes read and write only that block's rows (and pass 3 the nodes' forces, which
     passes 1 and 2 do not read). Returns (elastic energy, rows evaluated, rows touching)."""
     n_eval = 0
@@ -764,15 +777,15 @@ def _block_range(k0, k1, nodes, ca, dt, friction, force, torque, acc):
 
 
 @njit(parallel=True, **NJ_NO_NRT)
-def _chunked_blocks(nodes, ca, dt, friction):
-    """:func:`_block_range` in ``ca.chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
-    the blocks ``ca.chunk_blocks[ch]`` … ``ca.chunk_blocks[ch + 1]`` − 1; ``nodes``, ``ca``, ``dt``,
-    ``friction`` as there). Chunk 0 adds into ``nodes.force``/``nodes.torque``, chunk ch > 0 into
-    its own zeroed ``ca.chunk_force[ch − 1]``/``ca.chunk_torque[ch − 1]``; chunk ch leaves (elastic
-    energy, dissipation, rows evaluated, rows touching) in ``ca.chunk_acc[ch]``. The caller adds
-    them up in chunk order, so the result depends on the number of chunks, never on the number of
-    threads or on which thread ran which chunk."""
-    chunk_acc, chunk_blocks, chunk_force, chunk_torque = ca.chunk_acc, ca.chunk_blocks, ca.chunk_force, ca.chunk_torque
+def _chunked_blocks(nodes, blk, dt, friction, chunk_acc, chunk_blocks, chunk_force, chunk_torque):
+    """:func:`_block_range` in ``chunk_acc.shape[0]`` chunks of blocks on Numba's threads (chunk ch:
+    the blocks ``chunk_blocks[ch]`` … ``chunk_blocks[ch + 1]`` − 1; ``nodes``, ``blk``, ``dt``,
+    ``friction`` as there; the other arguments the :class:`ContactArrays` fields of those names).
+    Chunk 0 adds into ``nodes.force``/``nodes.torque``, chunk ch > 0 into its own zeroed
+    ``chunk_force[ch − 1]``/``chunk_torque[ch − 1]``; chunk ch leaves (elastic energy, dissipation,
+    rows evaluated, rows touching) in ``chunk_acc[ch]``. The caller adds them up in chunk order, so
+    the result depends on the number of chunks, never on the number of threads or on which thread
+    ran which chunk."""
     force, torque = nodes.force, nodes.torque
     n_chunks = chunk_acc.shape[0]
     for ch in prange(n_chunks):
@@ -781,7 +794,7 @@ def _chunked_blocks(nodes, ca, dt, friction):
         chunk_acc[ch, CONTACT_CHUNK_DISSIPATED] = 0.0
         f = force if ch == 0 else chunk_force[ch - 1]
         t = torque if ch == 0 else chunk_torque[ch - 1]
-        e, ne, nt = _block_range(k0, k1, nodes, ca, dt, friction, f, t, chunk_acc[ch])
+        e, ne, nt = _block_range(k0, k1, nodes, blk, dt, friction, f, t, chunk_acc[ch])
         chunk_acc[ch, CONTACT_CHUNK_ENERGY] = e
         chunk_acc[ch, CONTACT_CHUNK_EVALUATED] = ne
         chunk_acc[ch, CONTACT_CHUNK_TOUCHING] = nt
@@ -1002,9 +1015,9 @@ def _block_bounds(ca):
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _chunked_sums(nodes, ca, dt, friction, acc, node_split, cost):
-    """The block passes in ``ca.chunk_acc.shape[0]`` chunks of about equal estimated cost (``cost``
-    the blocks' total, ``ca.blk_cost`` cumulative) on the threads (:func:`_chunked_blocks`), and the
+def _chunked_sums(nodes, ca, blk, dt, friction, acc, node_split, cost):
+    """The block passes (on ``blk``, the ``_BlockArrays`` of ``ca``) in ``ca.chunk_acc.shape[0]``
+    chunks of about equal estimated cost (``cost`` the blocks' total, ``ca.blk_cost`` cumulative) on the threads (:func:`_chunked_blocks`), and the
     chunks' sums in chunk order (the same result on any number of threads): dissipation into
     ``acc``, the buffers into ``nodes.force``/``nodes.torque`` unless the node ranges
     ``node_split`` add them. Returns (elastic energy, rows evaluated, rows touching)."""
@@ -1014,7 +1027,7 @@ def _chunked_sums(nodes, ca, dt, friction, acc, node_split, cost):
     for ch in range(1, n_chunks):
         ca.chunk_blocks[ch] = np.searchsorted(ca.blk_cost, cost * ch / n_chunks, side="right")
     ca.chunk_blocks[n_chunks] = nb
-    _chunked_blocks(nodes, ca, dt, friction)
+    _chunked_blocks(nodes, blk, dt, friction, ca.chunk_acc, ca.chunk_blocks, ca.chunk_force, ca.chunk_torque)
     energy = 0.0
     n_eval = 0
     n_touch = 0
@@ -1061,14 +1074,22 @@ def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
         _frames_in_chunks(n_chunks, pos, quat, fr)
     else:
         _frames_of_bodies(np.int64(0), ca.body_frames.shape[0], pos, quat, fr)
+    blk = _BlockArrays(ca.cand, ca.c_phys, ca.c_shear, ca.c_active, ca.c_point, ca.c_overlap, ca.c_fn, ca.c_damp,
+                       ca.c_nodes, ca.c_w, ca.c_geo, ca.c_gap0, ca.c_list, ca.ee_ptr, ca.ee_pos,
+                       ca.ee_ok, ca.node_radius, ca.vert_node, ca.vert_nbr_ptr, ca.vert_nbr,
+                       ca.vert_wire, ca.edge_nodes, ca.edge_radius, ca.edge_faces, ca.edge_inward,
+                       ca.face_nodes, ca.face_edges, ca.face_flat_sign, ca.face_edge_slot,
+                       ca.face_normal, ca.inv_mass, ca.node_disp, ca.node_omega, ca.body_disp,
+                       ca.blk_ptr, ca.blk_bodies, ca.blk_min, ca.blk_order, ca.skip_sorted,
+                       ca.blk_live, ca.blk_active, ca.blk_eval, ca.blk_lim)
     if n_chunks <= 1:
         # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for
         # its serial call (Literal[int](0) against the parallel callers' int64): _block_range took
         # ~55 s of a cold compile twice. The same at the other serial calls of range functions
-        energy, n_eval, n_touch = _block_range(np.int64(0), ca.blk_ptr.shape[0] - 1, nodes, ca, dt, friction,
+        energy, n_eval, n_touch = _block_range(np.int64(0), ca.blk_ptr.shape[0] - 1, nodes, blk, dt, friction,
                                                nodes.force, nodes.torque, acc)
     else:
-        energy, n_eval, n_touch = _chunked_sums(nodes, ca, dt, friction, acc, node_split, cost)
+        energy, n_eval, n_touch = _chunked_sums(nodes, ca, blk, dt, friction, acc, node_split, cost)
     # staleness of the skip bounds: rows evaluated beyond the count just after the refresh
     if ca.stale[STALE_FIRST] < 0.0:
         ca.stale[STALE_FIRST] = n_eval
