@@ -723,7 +723,7 @@ class Simulation:
         ``tolerance`` × the sum of the contact's rounding radii. The energy balance starts again from
         the separated state. Returns the number of passes; raises ValueError if ``max_passes`` do
         not separate the bodies (e.g. a body wedged between fixed ones)."""
-        c, m, s = self.contacts, self.model, self.state
+        c, s = self.contacts, self.state
         if c is None:
             return 0
         if not (np.isfinite(tolerance) and tolerance > 0):

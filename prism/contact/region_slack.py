@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..numba_options import NJ, NJ_NO_NRT
-from .narrowphase import EE, EV, FV, VE, VF, VV
+from .narrowphase import EV, FV, VE, VF, VV
 
 __all__ = ["region_slack", "prune_by_region", "SlackArrays", "SLACK_ARRAY_FIELDS", "slack_arrays"]
 
