@@ -75,10 +75,12 @@ def impact_scene(lead, e, young=1e9, speed=1.0):
     return sb.build()
 
 
-def measured_restitution(model, state):
-    """Run at dt auto until the contacts have ended: −v_z(after)/v_z(before) of the centre of mass,
-    the dissipation booked and the kinetic energy lost."""
-    sim = Simulation(model, state, dt="auto")
+def measured_restitution(model, state, dt_factor=None):
+    """Run at dt auto (``dt_factor``: at that fraction of the automatic dt at the start, fixed)
+    until the contacts have ended: −v_z(after)/v_z(before) of the centre of mass, the dissipation
+    booked and the kinetic energy lost."""
+    dt = "auto" if dt_factor is None else dt_factor * Simulation(model, state.copy(), dt="auto").dt
+    sim = Simulation(model, state, dt=dt)
     mass = model.node_mass.sum()
     v_in = sim.linear_momentum()[2] / mass
     e0 = sim.energies()
@@ -95,22 +97,22 @@ def measured_restitution(model, state):
     return -sim.linear_momentum()[2] / mass / v_in, e1["dissipated"], lost
 
 
-ONSET = ("the damper's force jumps to cn·v at a contact's first step, applied at the step's instant "
-         "instead of at the touch: an error of order ζ·ω·dt that changes sign with the touch's phase in the "
-         "step (sphere node, e = 0.2: −5.8 % at dt auto, +6.6 % at dt/4, −0.5 % at dt/16)")
+RESOLUTION = ("the sphere node's contact lasts six steps at dt auto, and the damped contact's leapfrog "
+              "error is of order (ω·dt)² (ζ = 0.46 at e = 0.2): within 1 % from dt auto/2 on (+0.68 %, "
+              "−0.10 %, −0.07 % at dt/2, /4, /8)")
 
 
 def _case(lead, e, measured):
     if measured is None:
         return pytest.param(lead, e, id=f"{lead}-{e}")
     return pytest.param(lead, e, id=f"{lead}-{e}",
-                        marks=pytest.mark.xfail(strict=True, reason=f"{ONSET}; measured {measured} at dt auto"))
+                        marks=pytest.mark.xfail(strict=True, reason=f"{RESOLUTION}; measured {measured} at dt auto"))
 
 
 @pytest.mark.parametrize("lead, e", [
-    _case("node", 0.2, "−5.8 %"), _case("node", 0.5, None), _case("node", 0.8, None),
-    _case("face", 0.2, "−2.4 %"), _case("face", 0.5, None), _case("face", 0.8, None),
-    _case("vertex", 0.2, "−1.1 %"), _case("vertex", 0.5, None), _case("vertex", 0.8, None)])
+    _case("node", 0.2, "−2.84 %"), _case("node", 0.5, None), _case("node", 0.8, None),
+    _case("face", 0.2, None), _case("face", 0.5, None), _case("face", 0.8, None),
+    _case("vertex", 0.2, None), _case("vertex", 0.5, None), _case("vertex", 0.8, None)])
 def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
     """A sphere node on a face, a rigid cube face-on (four corner contacts, each of effective mass
     M/4) and vertex-on (one contact under the centre of mass): e within 1 % of the request at dt
@@ -121,6 +123,19 @@ def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
     got, dissipated, lost = measured_restitution(*impact_scene(lead, e))
     assert got == pytest.approx(e, rel=0.01)
     assert dissipated == pytest.approx(lost, rel=0.1)
+
+
+@pytest.mark.parametrize("lead, tolerance", [("node", 0.01), ("face", 0.001), ("vertex", 0.001)])
+def test_restitution_converges_as_dt_falls(lead, tolerance):
+    """e = 0.2 (ζ = 0.46, the hardest of the three) at 1/2, 1/4 and 1/8 of the automatic dt: the
+    damper's first step carries the share of its impulse that falls after the touch, so the
+    rebound converges to the request as dt falls instead of swinging with the touch's phase in the
+    step (without that share: +16.8 %, +6.6 %, +1.8 % for the node, +2.6 %, +0.27 %, −0.87 %
+    face-on). Measured: node +0.68, −0.10, −0.07 % (within 1 %); face −0.06, −0.02, −0.00 %;
+    vertex −0.02, −0.00, −0.00 % (within 0.1 %)."""
+    for factor in (0.5, 0.25, 0.125):
+        got, _, _ = measured_restitution(*impact_scene(lead, 0.2), dt_factor=factor)
+        assert got == pytest.approx(0.2, rel=tolerance), factor
 
 
 # ----------------------------------------------------------------------------- scenes

@@ -450,7 +450,7 @@ def test_stiffness_contrast_1e4_between_bonds_is_stable_at_auto_dt():
 # ----------------------------------------------------------------------------- 5. resting stack
 def rest_stack(rigid, n=10, seconds=5.0, local_damping=0.2):
     """Run the stack; every 0.1 s the top cube's centre of mass (and at t = 0) and the kinetic
-    energy; also returns the top cube's mass."""
+    energy; also returns the top cube's mass and the simulation."""
     model, state = cube_stack(rigid, n=n, local_damping=local_damping)
     sim = Simulation(model, state, dt="auto")
     top = model.particle_node_indices(model.n_particles - 1)
@@ -459,7 +459,19 @@ def rest_stack(rigid, n=10, seconds=5.0, local_damping=0.2):
         sim.run(duration=0.1)
         tops.append(sim.centre_of_mass(top))
         ke.append(kinetic(sim))
-    return np.array(tops), np.array(ke), float(model.node_mass[top].sum())
+    return np.array(tops), np.array(ke), float(model.node_mass[top].sum()), sim
+
+
+def largest_net_force_over_weight(sim):
+    """The largest net force (internal forces and gravity) on a particle, over its weight."""
+    sim.update_forces()
+    g = np.asarray(sim.model.gravity)
+    worst = 0.0
+    for p in range(sim.model.n_particles):
+        idx = sim.model.particle_node_indices(p)
+        m = sim.model.node_mass[idx].sum()
+        worst = max(worst, np.linalg.norm(sim.force[idx].sum(axis=0) + m * g) / (m * np.linalg.norm(g)))
+    return worst
 
 
 def p_delta_lean(n, k_theta, mass, pitch=SIDE + 2 * SKIN, offset=1e-3):
@@ -501,16 +513,19 @@ def test_stack_of_cubes_comes_to_rest_at_its_p_delta_lean(rigid, n, seconds):
     own weight (P-delta) and sways about that lean; the sway decays to rest, without creep.
 
     Checked: the top cube's motion within each second, maximum over blocks of 5 s, falls by at
-    least 4× from block to block (a creep would leave a floor; measured ≥ 7.9× rigid), and the
-    kinetic energy of the last second is below 1e-5 of that of the second second (measured 2.5e-7
-    rigid). The rigid stack's lean at rest (1.748 mm) is an equilibrium, not a drift: within 2 % of
-    the lean reached at local damping 0.7 (1.761 mm, 0.7 % apart; the friction makes the rest state
-    depend a little on the path), and within 15 % of the linear P-delta model
+    least 4× from block to block (a creep would leave a floor; measured ≥ 7.3× rigid), and the
+    kinetic energy of the last second is below 1e-5 of that of the second second (measured 4.6e-7
+    rigid). The rigid stack's lean at rest (1.730 mm) is an equilibrium, not a drift: every cube's
+    net force (contacts and weight) is below 1e-4 of its weight (measured 4.3e-7), and with the
+    local damping switched off the top cube stays within 1 % of the lean for 5 s more (measured
+    0.02 %). The rest state depends a little on the path, through the friction's stored shear:
+    leans of 1.730, 1.736, 1.758, 1.768, 1.771 mm at local damping 0.2, 0.3, 0.5, 0.7, 0.9. The
+    lean is within 15 % of the linear P-delta model
     (:func:`p_delta_lean`, rigid blocks on rotational springs) with k_θ fitted to a 5-cube stack
-    (measured 4.3e4 N m/rad, 1.61 mm model, 7.9 % below: the one-parameter model lacks the
-    interfaces' shear compliance, and fitted at 3 cubes it gives 1.50 mm; at 0.2 damping the
-    simulated leans of 3, 4, 5, 6, 7 cubes are 0.0102, 0.0347, 0.0895, 0.193, 0.370 mm, the model
-    fitted at 5 cubes 0.0108, 0.0360, -, 0.188, 0.354). The 10-cube rigid stack sways with a
+    (measured 4.4e4 N m/rad, 1.56 mm model, 9.9 % below: the one-parameter model lacks the
+    interfaces' shear compliance, and fitted at 3 cubes it gives 1.46 mm; at 0.2 damping the
+    simulated leans of 3, 4, 6, 7 cubes are 0.0099, 0.0337, 0.189, 0.363 mm, the model
+    fitted at 5 cubes 0.0105, 0.0350, 0.183, 0.344). The 10-cube rigid stack sways with a
     period of 1.1 s and its sway decays by ~1.6× per second, so at 2–5 s the top cube still swings
     by 0.3–0.8 mm: a test that read the lean at 5 s would take that sway for creep.
 
@@ -520,7 +535,7 @@ def test_stack_of_cubes_comes_to_rest_at_its_p_delta_lean(rigid, n, seconds):
     0.0095, 0.059, 0.58, 1.4, 3.2, 7.5, ~23 mm, growing faster than the linear model, and the
     10-cube stack topples also at local damping 0.7: a static instability, not a dynamic one). Its
     lean (0.62 mm) is not compared with the model: the cubes' own shear is not in it."""
-    tops, ke, _ = rest_stack(rigid, n=n, seconds=seconds)
+    tops, ke, _, sim = rest_stack(rigid, n=n, seconds=seconds)
     spread = spread_per_second(tops)
     blocks = spread.reshape(-1, 5).max(axis=1)
     assert len(blocks) >= 2
@@ -528,9 +543,13 @@ def test_stack_of_cubes_comes_to_rest_at_its_p_delta_lean(rigid, n, seconds):
     assert ke[-10:].max() < 1e-5 * ke[10:20].max()
     if rigid:
         lean = tops[-1, 0] - tops[0, 0]
-        tops_damped, _, _ = rest_stack(rigid, n=n, seconds=10.0, local_damping=0.7)
-        assert lean == pytest.approx(tops_damped[-1, 0] - tops_damped[0, 0], rel=0.02)
-        tops5, _, mass = rest_stack(rigid, n=5, seconds=8.0)
+        assert largest_net_force_over_weight(sim) < 1e-4
+        top = sim.model.particle_node_indices(sim.model.n_particles - 1)
+        x_rest = sim.centre_of_mass(top)[0]
+        sim.model.local_damping = 0.0
+        sim.run(duration=5.0)
+        assert abs(sim.centre_of_mass(top)[0] - x_rest) < 0.01 * lean
+        tops5, _, mass, _ = rest_stack(rigid, n=5, seconds=8.0)
         lean5 = tops5[-1, 0] - tops5[0, 0]
         k_theta = scipy.optimize.brentq(lambda k: p_delta_lean(5, k, mass) - lean5, 1e3, 1e9)
         assert lean == pytest.approx(p_delta_lean(n, k_theta, mass), rel=0.15)

@@ -339,6 +339,11 @@ def _contact_force(c, ov, energy, pos, vel, quat, angmom, inertia, aspherical, e
                     cap = (2.0 * DAMPER_STEP_SHARE - 0.5 * kn * im * dt * dt) / (im * dt)
                     if cn > cap:
                         cn = max(cap, 0.0)
+                    if vd < 0.0 and ov < -vd * dt:
+                        # the contact's first step: its force acts over [t − ½dt, t + ½dt], and the
+                        # touch was τ = δ/|v_d| before t, so the dashpot's impulse is cn·v_d·(τ + ½dt)
+                        # (the part that fell in the step before, which saw no contact, included)
+                        cn *= ov / (-vd * dt) + 0.5
             fn = fn_el - cn * vd
             if fn < 0.0:
                 fn = 0.0
