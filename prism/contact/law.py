@@ -361,11 +361,11 @@ def _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc):
 
 
 @njit(inline="always", **NJ_NO_NRT)
-def _damped_normal_force(c, kn, fn_el, vd, im, ca, dt):
-    """The normal force of candidate c with its damper (stiffness ``kn``, spring force ``fn_el``,
-    the core points' normal separation velocity ``vd`` and inverse effective mass ``im``, time step
-    ``dt``), clamped at 0: cn = 2ζ√(kn·m). The damper's power at the half-step velocity goes to
-    ``ca.c_damp[c]`` for the booking after the kick (:func:`damping_dissipation`)."""
+def _damped_normal_force(c, kn, ov, fn_el, vd, im, ca, dt):
+    """The normal force of candidate c with its damper (stiffness ``kn``, overlap ``ov``, spring
+    force ``fn_el``, the core points' normal separation velocity ``vd`` and inverse effective mass
+    ``im``, time step ``dt``), clamped at 0: cn = 2ζ√(kn·m). The damper's power at the half-step
+    velocity goes to ``ca.c_damp[c]`` for the booking after the kick (:func:`damping_dissipation`)."""
     cn = 0.0
     if im > 0.0:
         cn = 2.0 * ca.c_phys[c, PHYS_ZETA] * math.sqrt(kn / im)
@@ -381,6 +381,11 @@ def _damped_normal_force(c, kn, fn_el, vd, im, ca, dt):
             cap = (2.0 * DAMPER_STEP_SHARE - 0.5 * kn * im * dt * dt) / (im * dt)
             if cn > cap:
                 cn = max(cap, 0.0)
+            if vd < 0.0 and ov < -vd * dt:
+                # the contact's first step: its force acts over [t − ½dt, t + ½dt], and the
+                # touch was τ = δ/|v_d| before t, so the dashpot's impulse is cn·v_d·(τ + ½dt)
+                # (the part that fell in the step before, which saw no contact, included)
+                cn *= ov / (-vd * dt) + 0.5
     fn = fn_el - cn * vd
     if fn < 0.0:
         fn = 0.0
@@ -521,7 +526,7 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
             # theirs (work-conjugate: it only removes energy)
             va, ia = _core_normal_velocity(na, wa, n[0], n[1], n[2], nodes, ca.inv_mass)
             vb, ib = _core_normal_velocity(nb, wb, n[0], n[1], n[2], nodes, ca.inv_mass)
-            fn = _damped_normal_force(c, kn, fn_el, vb - va, ia + ib, ca, dt)
+            fn = _damped_normal_force(c, kn, ov, fn_el, vb - va, ia + ib, ca, dt)
         if friction and c_phys[c, PHYS_FRICTION] > 0.0:
             fsx, fsy, fsz, energy = _shear_force(c, fn_el, n, rv, energy, ca, dt, acc)
     # 1: a plain contact; 2: a wire junction's correction term (no shear history to hand on).
