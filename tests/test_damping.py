@@ -187,10 +187,9 @@ def test_damped_deformable_rock_stack_keeps_its_energy_balance(friction):
     assert end["dissipated"] > 0.02 * scale
 
 
-MANIFOLD = ("a face–vertex contact of a deformed rock starts at 0.12 mm overlap (t = 0.2739 s) and adds its "
-            "elastic energy at once, +0.069 J = +0.12 % of the scene: the manifold's force is not the gradient "
-            "of one potential as features appear, and the damper is not the cause (its booking moves the balance "
-            "by 6e-5 J in that step)")
+MANIFOLD = ("a face–vertex contact of a deformed rock starts at non-zero overlap and adds its elastic energy at "
+            "once: +0.068 J in the sample that ends at t = 0.28 s, the balance's peak +0.067 J = +0.12 % of the "
+            "scene (measured): the manifold's force is not the gradient of one potential as features appear")
 
 
 @pytest.mark.parametrize("friction", [pytest.param(0.0, marks=pytest.mark.xfail(strict=True, reason=MANIFOLD)),
