@@ -21,6 +21,7 @@ from .contact.slots import (ACC_DISSIPATED, ACC_PLASTIC_WORK, ACC_WORK_EXTERNAL,
 from .forces import compute_forces
 from .geometry.rotation import quat_to_matrix
 from .integrate.arrays import RunControl, load_arrays
+from .integrate.slots import QUANTITY_CROSSING, STATUS_CODE, STATUS_SLOTS
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_CROSSING, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
                                  gravity_potential, kinetic_energies)
 from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, rigid_contact_compliance,
@@ -321,7 +322,7 @@ class Simulation:
         self.torque = np.zeros((n, 3))
         self._qhalf = np.zeros((n, 4))
         self.bond_energy = np.zeros(6)   # bond axial, shear, bending, twisting, contact, n touching
-        self._status = np.zeros(4, dtype=np.int64)
+        self._status = np.zeros(STATUS_SLOTS, dtype=np.int64)
         if any(len(a) != nb for a in (state.bond_plastic_elongation, state.bond_plastic_path,
                                       state.bond_axial_force)):
             raise ValueError("state does not match the model (bond plastic arrays have the wrong length)")
@@ -1077,18 +1078,18 @@ class Simulation:
         backup = self.state.copy()
         acc_backup = self._acc.copy()
         ran = self._advance(k)
-        refreshed = self._status[0] == STATUS_REFRESH
+        refreshed = self._status[STATUS_CODE] == STATUS_REFRESH
         if refreshed:
             self.contacts.refresh(self.state.pos, self.state.quat)
             inside = None if self.allow_core_crossing or not self._fixed_cores else \
                 self._node_inside_a_fixed_core()
             if inside is not None:
                 node, b_node, b_core, depth = inside
-                self._status[:] = (STATUS_CROSSING, self.state.step + ran, node, 5)
+                self._status[:] = (STATUS_CROSSING, self.state.step + ran, node, QUANTITY_CROSSING)
                 self._unstable(backup, acc_backup, f"the cores of {self._describe_pair((b_core, b_node))} "
                                f"cross: node {node} is {depth:.4g} m inside the fixed body's core (it went "
                                f"through; allow_core_crossing=True to go on)")
-        elif self._status[0] != STATUS_OK:
+        elif self._status[STATUS_CODE] != STATUS_OK:
             self._unstable(backup, acc_backup)
         s = self.state
         s.step += ran
