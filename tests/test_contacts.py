@@ -1106,3 +1106,66 @@ def test_prefetch_hint_compiles_to_a_prefetch_and_changes_nothing():
         asm = row_sums.inspect_asm(row_sums.signatures[0])
         # (a write hint is prefetchw where the CPU has it, else a plain prefetch)
         assert sum("prefetch" in line for line in asm.splitlines()) >= 2
+
+
+def _point_triangle_distance(p, a, b, c):
+    """Distance of point p from triangle abc (nearest point on the plane if its projection is
+    inside, else on the nearest edge)."""
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n)
+    q = p - np.dot(p - a, n) * n
+    inside = all(np.dot(np.cross(y - x, q - x), n) >= 0.0 for x, y in ((a, b), (b, c), (c, a)))
+    if inside:
+        return abs(np.dot(p - a, n))
+    best = np.inf
+    for x, y in ((a, b), (b, c), (c, a)):
+        t = np.clip(np.dot(p - x, y - x) / np.dot(y - x, y - x), 0.0, 1.0)
+        best = min(best, np.linalg.norm(p - (x + t * (y - x))))
+    return best
+
+
+@pytest.mark.parametrize("fold", [2e-3, -2e-3], ids=["ridge", "valley"])
+def test_sphere_across_the_folded_diagonal_of_a_deformed_face(fold):
+    """A deformable cube's top face with one corner raised (ridge) or lowered (valley) by 2 mm: its
+    two pfacets fold along the diagonal. A sphere node swept across the diagonal at a fixed height
+    touches the face with the energy ½kn(R − d)², d its distance from the nearer pfacet (computed
+    here independently), and that energy is continuous across the fold (one contact throughout)."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("s", young=1e9, density=2000.0))
+    part = build_particle(cube_points(0.2), 2000.0, 0.01)
+    sb.add_particle(part, m, position=(0.0, 0.0, 0.0))
+    s = sb.add_node((0.0, 0.0, 0.16 - 5e-4), 0.05, m)
+    model, state = sb.build()
+    sim = Simulation(model, state, dt=1e-6, accept_initial_overlap=True)
+    t = sim.contacts.topology
+    top = np.flatnonzero(np.isclose(state.pos[:, 2], 0.1) & (t.node_body >= 0) & (np.arange(model.n_nodes) != s))
+    diag = [e for e in np.flatnonzero(t.edge_flat) if set(t.edge_nodes[e]) <= set(top)]
+    assert len(diag) == 1 and len(top) == 4
+    ends = t.edge_nodes[diag[0]]
+    corner = [i for i in top if i not in ends][0]
+    base = state.pos.copy()
+    base[corner, 2] += fold
+    tris = [f for f in range(t.n_faces) if set(t.face_nodes[f]) <= set(top)]
+    assert len(tris) == 2
+    mid = 0.5 * (base[ends[0]] + base[ends[1]])
+    across = base[corner] - mid
+    across[2] = 0.0
+    across /= np.linalg.norm(across)
+    R = 0.05 + 0.01
+    energies, expected = [], []
+    for x in np.linspace(-0.01, 0.01, 81):
+        p = mid + x * across
+        p[2] = 0.1 + R - 5e-4
+        sim.state.pos[:] = base
+        sim.state.pos[s] = p
+        sim.contacts.refresh(sim.state.pos, sim.state.quat)
+        sim.update_forces()
+        rows = [c for c in sim.contacts.touching() if s in sim.contacts.nodes[c]]
+        assert len(rows) == 1, x
+        energies.append(sim.energies()["contact_elastic"])
+        d = min(_point_triangle_distance(p, *base[t.face_nodes[f]]) for f in tris)
+        expected.append(0.5 * sim.contacts.kn[rows[0]] * (R - d) ** 2)
+    energies, expected = np.array(energies), np.array(expected)
+    assert np.allclose(energies, expected, rtol=1e-9, atol=0.0)
+    # continuous: neighbouring samples differ by no more than the slope allows
+    assert np.abs(np.diff(energies)).max() < 3.0 * np.abs(np.diff(expected)).max() + 1e-15

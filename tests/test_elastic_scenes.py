@@ -97,18 +97,12 @@ def test_frictionless_rigid_cube_keeps_its_energy_to_the_integrators_error(case)
     assert fine["max_abs_balance_relative"] <= 1e-6
 
 
-ROCK_VERTEX_DEFORMABLE = ("the deformable cube vertex-on at 50 m/s gains +0.95 % of its kinetic energy at "
-                          "dt_auto, +0.94 to +1.00 % at dt_auto/2 … /10 (not a time-step error: the "
-                          "contacts of the deformed, no longer convex cubes appear and vanish at non-zero "
-                          "overlap; measured)")
-
-
 @pytest.mark.parametrize("case", ["rock-edge-rigid", "rock-vertex-rigid", "rock-edge-deformable",
-                                  pytest.param("rock-vertex-deformable", marks=pytest.mark.xfail(
-                                      strict=True, reason=ROCK_VERTEX_DEFORMABLE))])
+                                  "rock-vertex-deformable"])
 def test_50ms_rock_on_rock_gains_at_most_a_thousandth_of_its_energy(case):
     """50 m/s rock on rock, nothing dissipating, at dt_auto: the balance never rises above +0.1 % of
     the kinetic energy (measured +0.0034 % edge rigid, +0.00007 % vertex rigid, +0.0098 % edge
-    deformable)."""
+    deformable, +0.038 % vertex deformable: the vertex passes the folding diagonal of the dented
+    face)."""
     r = run_case(case, 1.0)
     assert r["max_gain_relative"] <= 1e-3

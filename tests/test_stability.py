@@ -220,12 +220,11 @@ def test_a_scene_that_starts_with_overlaps_is_no_runaway(rigid):
 def test_50ms_rock_on_rock_no_tunnelling_no_energy_gain_exact_momentum(lead, rigid):
     """Rock on rock at 50 m/s, dt auto (speed-limited: at most 0.5 mm per step, SPEED_FRACTION
     of the 10 mm rounding, against 1.4 mm at the critical estimate): the cores never cross (core clearance
-    > 0, sampled every step; measured ≥ 4.9 mm rigid, 0.94 mm deformable), the projectile ends
+    > 0, sampled every step; measured ≥ 4.9 mm rigid, 0.79 mm deformable), the projectile ends
     behind the target and slower, linear momentum to 1e-10 relative and the energy balance never
-    above +1 % of the kinetic energy (measured: rigid +0.028 % edge-on, +0.015 % vertex-on;
-    deformable +0.021 % edge-on, +0.59 % vertex-on, where the contacts of the deformed, no longer
-    convex cubes appear and vanish at non-zero overlap: +1.34 % at the critical-estimate dt, and
-    between +0.59 % and +1.21 % as the dt's growth after the approach's speed limit varies)."""
+    above +0.1 % of the kinetic energy (measured: rigid +0.028 % edge-on, +0.015 % vertex-on;
+    deformable +0.021 % edge-on, +0.011 % vertex-on, where the vertex passes the folding diagonal
+    of the face it dents)."""
     model, state = rock_on_rock(lead, rigid)
     sim = Simulation(model, state, dt="auto")
     a, b = model.particle_node_indices(0), model.particle_node_indices(1)
@@ -240,7 +239,7 @@ def test_50ms_rock_on_rock_no_tunnelling_no_energy_gain_exact_momentum(lead, rig
     ua, ub = body_velocity(sim, a)[0], body_velocity(sim, b)[0]
     assert sim.centre_of_mass(a)[0] < sim.centre_of_mass(b)[0] and ua < ub and ub > 0
     assert int(sim.bond_energy[5]) == 0                       # separated
-    assert gain <= 1e-2
+    assert gain <= 1e-3
 
 
 def rock_on_net(lead, rigid, speed=50.0, size=1.0, opening=0.1):

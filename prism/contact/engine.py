@@ -275,6 +275,12 @@ class ContactEngine:
         # a body whose nodes all follow one master turns its surface frames with it: they are
         # computed once here in the master's body frame (narrowphase.rigid_surface_frames)
         self.body_master = _body_masters(t.node_body, model.node_master, self.rigid_masters, nb)
+        # the flat diagonals of a deformable body fold as it deforms: the pfacets on either side own
+        # a touching vertex by distance there (flat sign ±2, narrowphase.face_region)
+        if t.n_faces:
+            folding = ((self.body_master[t.node_body[t.face_nodes[:, 0]]] < 0)
+                       & np.any(self.inv_mass[t.face_nodes] > 0.0, axis=1))
+            t.face_flat_sign[folding] *= 2
         self.edge_inward_body = np.zeros((t.n_edges, 2, 3))
         self.face_normal_body = np.zeros((t.n_faces, 4))
         if np.any(self.body_master >= 0):

@@ -41,7 +41,7 @@ CONTACT_ARRAY_FIELDS = (
     ("edge_third", _I, (0, 2), "the third node of each of those pfacets (-1 none)"),
     ("face_nodes", _I, (0, 3), "the three nodes of each pfacet"),
     ("face_edges", _I, (0, 3), "the edge feature of each pfacet's edge (k, k + 1)"),
-    ("face_flat_sign", _I, (0, 3), "flat edges: +1 where this pfacet owns the boundary, -1 else; 0 real"),
+    ("face_flat_sign", _I, (0, 3), "flat edges: +1 where this pfacet owns the boundary, -1 else (±2: a deformable body's, owned by distance); 0 real"),
     ("face_edge_slot", _I, (0, 3), "the slot of the in-plane inward vector each region test reads"),
     ("node_body", _I, (0,), "body of every node (-1: on no surface)"),
     ("body_framed_edge_ptr", _I, (0,), "CSR offsets of each body's edges with a pfacet"),

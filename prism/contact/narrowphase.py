@@ -416,29 +416,84 @@ def face_height(pos, face_nodes, face_normal, f, px, py, pz):
 
 
 @njit(inline="always", **NJ)
-def face_region(pos, ca, f, px, py, pz, h):
-    """P (at height ``h`` > 0 in front of face f, see :func:`face_height`) in face f's region: strictly
-    inside each real edge (flat edges: the owning face takes the boundary). ``pos`` the positions,
-    ``ca`` the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`: the faces' edges,
-    slots and flat signs, this step's ``edge_inward``/``face_normal``). Returns (inside, u, v, w)
-    with the barycentrics of P's projection."""
-    face_nodes, face_edges, edge_nodes, edge_inward, face_normal = (ca.face_nodes, ca.face_edges, ca.edge_nodes,
-                                                                    ca.edge_inward, ca.face_normal)
+def _inside_real_edges(pos, ca, f, px, py, pz):
+    """P strictly inside each real edge of face f (the side tests of :func:`face_region`), and
+    whether f has a folding flat edge (flat sign ±2: see :func:`face_region`). Flat edges with
+    sign ±1: the owning face takes the boundary."""
+    face_edges, edge_nodes, edge_inward = ca.face_edges, ca.edge_nodes, ca.edge_inward
+    fold = False
     for k in range(3):
         e = face_edges[f, k]
+        sgn = ca.face_flat_sign[f, k]
+        if sgn == 2 or sgn == -2:
+            fold = True
+            continue
         lo = edge_nodes[e, 0]
         slot = ca.face_edge_slot[f, k]
         side = ((px - pos[lo, 0]) * edge_inward[e, slot, 0] + (py - pos[lo, 1]) * edge_inward[e, slot, 1]
                 + (pz - pos[lo, 2]) * edge_inward[e, slot, 2])
-        sgn = ca.face_flat_sign[f, k]
         if sgn == 0:
             if side <= 0.0:
-                return False, 0.0, 0.0, 0.0
+                return False, fold
         elif sgn > 0:
             if side < 0.0:
-                return False, 0.0, 0.0, 0.0
+                return False, fold
         elif side >= 0.0:
-            return False, 0.0, 0.0, 0.0
+            return False, fold
+    return True, fold
+
+
+@njit(inline="always", **NJ)
+def _face_d2(pos, face_nodes, f, px, py, pz):
+    """_pt_tri of P and face f: (u, v, w, q, d²)."""
+    a, b, c = face_nodes[f, 0], face_nodes[f, 1], face_nodes[f, 2]
+    return _pt_tri(px, py, pz, pos[a, 0], pos[a, 1], pos[a, 2], pos[b, 0], pos[b, 1], pos[b, 2],
+                   pos[c, 0], pos[c, 1], pos[c, 2])
+
+
+@njit(inline="always", **NJ)
+def face_region(pos, ca, f, px, py, pz, h, reach):
+    """P (at height ``h`` > 0 in front of face f, see :func:`face_height`, below ``reach``, the sum of
+    the radii) in face f's region: strictly inside each real edge; at a flat edge (a diagonal
+    between coplanar pfacets at rest) the owning face takes the boundary. ``pos`` the positions,
+    ``ca`` the contact arrays (:class:`prism.contact.kernel_arrays.ContactArrays`: the faces' edges,
+    slots and flat signs, this step's ``edge_inward``/``face_normal``). Returns (inside, u, v, w)
+    with the barycentrics of the face's point.
+
+    A flat edge of a deformable body (flat sign ±2) folds as the body deforms, and the two pfacets'
+    planes then give different heights at the diagonal: there P belongs to the pfacet nearer to it
+    (the point–triangle distances, the sign's owner taking ties) where both claim it (in front within
+    reach, inside their real edges; where only one does, the diagonal's plane splits as on a rigid
+    body), and the face's point is the nearest point of the pfacet, so the vertex's overlap is
+    continuous as it passes the fold (and its force the gradient of the energy: the nearest point
+    minimises the distance)."""
+    inside, fold = _inside_real_edges(pos, ca, f, px, py, pz)
+    if not inside:
+        return False, 0.0, 0.0, 0.0
+    face_nodes, face_normal = ca.face_nodes, ca.face_normal
+    if fold:
+        u, v, w, qx, qy, qz, d2, _ = _face_d2(pos, face_nodes, f, px, py, pz)
+        for k in range(3):
+            sgn = ca.face_flat_sign[f, k]
+            if sgn != 2 and sgn != -2:
+                continue
+            e = ca.face_edges[f, k]
+            g = ca.edge_faces[e, 0] if ca.edge_faces[e, 0] != f else ca.edge_faces[e, 1]
+            hg = face_height(pos, face_nodes, face_normal, g, px, py, pz)
+            if hg <= 0.0 or hg >= reach or not _inside_real_edges(pos, ca, g, px, py, pz)[0]:
+                # g does not claim P: the diagonal's plane splits as on a rigid body (beyond it,
+                # P belongs to g's rim, past which g does not claim it)
+                lo = ca.edge_nodes[e, 0]
+                slot = ca.face_edge_slot[f, k]
+                side = ((px - pos[lo, 0]) * ca.edge_inward[e, slot, 0] + (py - pos[lo, 1]) * ca.edge_inward[e, slot, 1]
+                        + (pz - pos[lo, 2]) * ca.edge_inward[e, slot, 2])
+                if side < 0.0 if sgn > 0 else side >= 0.0:
+                    return False, 0.0, 0.0, 0.0
+                continue
+            d2g = _face_d2(pos, face_nodes, g, px, py, pz)[6]
+            if d2g < d2 or (d2g == d2 and sgn < 0):
+                return False, 0.0, 0.0, 0.0
+        return True, u, v, w
     # barycentrics of the projection s of P: u = area(s, b, c)/area, v = area(a, s, c)/area
     a = face_nodes[f, 0]
     b = face_nodes[f, 1]
@@ -619,7 +674,7 @@ def _vf_points(kind, fa, fb, pos, ca):
     h = face_height(pos, ca.face_nodes, ca.face_normal, f, px, py, pz)
     if h <= 0.0 or h >= rv + rf:       # behind the face, or too far from its plane
         return _no_points()
-    inside, u, w1, w2 = face_region(pos, ca, f, px, py, pz, h)
+    inside, u, w1, w2 = face_region(pos, ca, f, px, py, pz, h, rv + rf)
     if not inside:
         return _no_points()
     qx = u * pos[f0, 0] + w1 * pos[f1, 0] + w2 * pos[f2, 0]

@@ -67,7 +67,7 @@ SLACK_ARRAY_FIELDS = (
     ("edge_third", "the third node of each of those pfacets (-1 none)"),
     ("face_nodes", "the three nodes of each pfacet"),
     ("face_edges", "the edge feature of each pfacet's edge (k, k + 1)"),
-    ("face_flat_sign", "flat edges: +1 where this pfacet owns the boundary, -1 else; 0 real"),
+    ("face_flat_sign", "flat edges: +1 where this pfacet owns the boundary, -1 else (±2: owned by distance); 0 real"),
     ("face_edge_slot", "the slot of the in-plane inward vector each region test reads"),
     ("edge_inward", "(edges, 2, 3) each edge's in-plane inward vectors of its two pfacets"),
     ("face_normal", "(faces, 4) each pfacet's unit outward normal, and twice its area [m^2]"),
@@ -245,6 +245,8 @@ def _vertex_face_slack(pos, sa, v, f, dmax):
         slot = face_edge_slot[f, k]
         lo = edge_nodes[e, 0]
         hi = edge_nodes[e, 1]
+        if face_flat_sign[f, k] == 2 or face_flat_sign[f, k] == -2:
+            continue        # a folding diagonal: ownership by distance there (narrowphase.face_region)
         sign = -1.0 if face_flat_sign[f, k] >= 0 else 1.0
         best = max(best, _line_plane_slack(pos, p, lo, hi, edge_inward[e, slot, 0], edge_inward[e, slot, 1],
                                            edge_inward[e, slot, 2], sign, edge_third[e, slot]))

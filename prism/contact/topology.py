@@ -58,7 +58,8 @@ class ContactTopology:
     face_nodes: np.ndarray       #: (nf, 3)
     face_edges: np.ndarray       #: (nf, 3) edge feature of edge (k, k+1) of the face
     face_flat_sign: np.ndarray   #: (nf, 3) for flat edges: +1 if this face owns the boundary, -1 else;
-                                 #: 0 for real edges
+                                 #: 0 for real edges (the contact engine doubles it on deformable
+                                 #: bodies, whose diagonals fold: narrowphase.face_region)
     face_edge_slot: np.ndarray   #: (nf, 3) slot of edge k's in-plane inward vector the face's region
                                  #: test reads: this face's slot for a real edge, the lower-index
                                  #: face's slot for a flat edge (one shared vector, exact complements)
