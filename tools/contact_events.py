@@ -146,7 +146,12 @@ def main(argv=None):
     counts, energy = Counter(), Counter()
     for st in r["steps"]:
         for e in st["events"]:
-            key = ("handover" if "handover" in e else e["change"], e["kind"])
+            if "handover" not in e:
+                key = (e["change"], e["kind"])
+            elif e["change"] == "end":          # one row per handover: ending kind → starting kind
+                key = ("handover", f"{e['kind']} → {st['events'][e['handover']]['kind']}")
+            else:
+                continue
             counts[key] += 1
             energy[key] += e.get("handover_change", e["energy"])
     print(table([{"change": c, "kind": k, "n": counts[(c, k)], "energy": energy[(c, k)]}

@@ -461,38 +461,50 @@ def face_region(pos, ca, f, px, py, pz, h, reach):
     with the barycentrics of the face's point.
 
     A flat edge of a deformable body (flat sign ±2) folds as the body deforms, and the two pfacets'
-    planes then give different heights at the diagonal: there P belongs to the pfacet nearer to it
-    (the point–triangle distances, the sign's owner taking ties) where both claim it (in front within
-    reach, inside their real edges; where only one does, the diagonal's plane splits as on a rigid
-    body), and the face's point is the nearest point of the pfacet, so the vertex's overlap is
-    continuous as it passes the fold (and its force the gradient of the energy: the nearest point
-    minimises the distance)."""
+    planes then give different heights at the diagonal: within ``reach`` of the diagonal's plane P
+    belongs to the pfacet nearer to it (the point–triangle distances, the sign's owner taking ties)
+    where both claim it (in front within reach, inside their real edges; where only one does, and
+    farther from the diagonal, where the nearer is the one on P's side, the diagonal's plane splits
+    as on a rigid body), and the face's point is then the nearest point of the pfacet, so the
+    vertex's overlap is continuous as it passes the fold (and its force the gradient of the
+    energy: the nearest point minimises the distance)."""
     inside, fold = _inside_real_edges(pos, ca, f, px, py, pz)
     if not inside:
         return False, 0.0, 0.0, 0.0
     face_nodes, face_normal = ca.face_nodes, ca.face_normal
+    near = False            # decided by distance at some diagonal: the nearest point's barycentrics
+    u = v = w = d2 = 0.0
     if fold:
-        u, v, w, qx, qy, qz, d2, _ = _face_d2(pos, face_nodes, f, px, py, pz)
         for k in range(3):
             sgn = ca.face_flat_sign[f, k]
             if sgn != 2 and sgn != -2:
                 continue
             e = ca.face_edges[f, k]
             g = ca.edge_faces[e, 0] if ca.edge_faces[e, 0] != f else ca.edge_faces[e, 1]
-            hg = face_height(pos, face_nodes, face_normal, g, px, py, pz)
-            if hg <= 0.0 or hg >= reach or not _inside_real_edges(pos, ca, g, px, py, pz)[0]:
-                # g does not claim P: the diagonal's plane splits as on a rigid body (beyond it,
-                # P belongs to g's rim, past which g does not claim it)
-                lo = ca.edge_nodes[e, 0]
-                slot = ca.face_edge_slot[f, k]
-                side = ((px - pos[lo, 0]) * ca.edge_inward[e, slot, 0] + (py - pos[lo, 1]) * ca.edge_inward[e, slot, 1]
-                        + (pz - pos[lo, 2]) * ca.edge_inward[e, slot, 2])
+            # the diagonal's plane (the vector both pfacets' tests read: the same number in both rows)
+            lo = ca.edge_nodes[e, 0]
+            slot = ca.face_edge_slot[f, k]
+            side = ((px - pos[lo, 0]) * ca.edge_inward[e, slot, 0] + (py - pos[lo, 1]) * ca.edge_inward[e, slot, 1]
+                    + (pz - pos[lo, 2]) * ca.edge_inward[e, slot, 2])
+            claimed = False
+            if abs(side) < reach:
+                hg = face_height(pos, face_nodes, face_normal, g, px, py, pz)
+                claimed = 0.0 < hg < reach and _inside_real_edges(pos, ca, g, px, py, pz)[0]
+            if not claimed:
+                # farther from the diagonal than the reach (the nearer pfacet is then the one on
+                # P's side: P is within reach of its plane and farther from the other), or g does
+                # not claim P (beyond the plane P belongs to g's rim): the plane splits as on a
+                # rigid body
                 if side < 0.0 if sgn > 0 else side >= 0.0:
                     return False, 0.0, 0.0, 0.0
                 continue
+            if not near:
+                u, v, w, qx, qy, qz, d2, _ = _face_d2(pos, face_nodes, f, px, py, pz)
+                near = True
             d2g = _face_d2(pos, face_nodes, g, px, py, pz)[6]
             if d2g < d2 or (d2g == d2 and sgn < 0):
                 return False, 0.0, 0.0, 0.0
+    if near:
         return True, u, v, w
     # barycentrics of the projection s of P: u = area(s, b, c)/area, v = area(a, s, c)/area
     a = face_nodes[f, 0]
