@@ -468,7 +468,7 @@ class ContactEngine:
                 rigid_surface_frames(quat, self.body_master, t.body_framed_edge_ptr, t.body_framed_edge,
                                      t.body_face_ptr, t.body_face, self.edge_inward_body, self.face_normal_body,
                                      self.edge_inward, self.face_normal)
-            n = prune_by_region(n, new_cand, new_gap0, skip0, pos, slack_arrays(t, self.edge_inward, self.face_normal),
+            n = prune_by_region(n, new_cand, new_gap0, skip0, pos, slack_arrays(t, self.edge_inward, self.face_normal, self.node_radius),
                                 self.margin, np.empty(n), n_chunks)
         if cap != len(self.cand):
             self._alloc(cap)

@@ -71,19 +71,21 @@ SLACK_ARRAY_FIELDS = (
     ("face_edge_slot", "the slot of the in-plane inward vector each region test reads"),
     ("edge_inward", "(edges, 2, 3) each edge's in-plane inward vectors of its two pfacets"),
     ("face_normal", "(faces, 4) each pfacet's unit outward normal, and twice its area [m^2]"),
+    ("node_radius", "radius of every node [m]"),
 )
 
 SlackArrays = namedtuple("SlackArrays", [f[0] for f in SLACK_ARRAY_FIELDS])
 SlackArrays.__doc__ = "The region slacks' arrays by name (:data:`SLACK_ARRAY_FIELDS`)."
 
 
-def slack_arrays(topology, edge_inward, face_normal) -> SlackArrays:
+def slack_arrays(topology, edge_inward, face_normal, node_radius) -> SlackArrays:
     """The :class:`SlackArrays` of a contact topology (:mod:`prism.contact.topology`) with the
     surface frames ``edge_inward``, ``face_normal``
-    (:func:`prism.contact.narrowphase.surface_frames`)."""
+    (:func:`prism.contact.narrowphase.surface_frames`) and the nodes' radii."""
     t = topology
     return SlackArrays(t.vert_node, t.vert_nbr_ptr, t.vert_nbr, t.vert_wire, t.edge_nodes, t.edge_faces, t.edge_third,
-                       t.face_nodes, t.face_edges, t.face_flat_sign, t.face_edge_slot, edge_inward, face_normal)
+                       t.face_nodes, t.face_edges, t.face_flat_sign, t.face_edge_slot, edge_inward, face_normal,
+                       node_radius)
 
 #: the kernels allocate nothing: compiled without reference counting (NJ_NO_NRT), and region_slack
 #: inlined into prune_by_region's slack loop (_slacks_range) — a call of a Numba function with
@@ -134,11 +136,12 @@ def _inward_rate(pos, a, b, third):
 
 
 @njit(inline="always", **NJ)
-def _line_plane_slack(pos, p, a, b, ux, uy, uz, sign, third):
-    """Slack of ``sign·(p − a)·u > 0`` for a plane through edge line a–b (u ⊥ the edge, unit: the
-    in-plane inward normal towards node ``third``), measured from the point f of the line nearest p."""
+def _line_plane_slack(pos, p, a, b, ux, uy, uz, sign, third, offset=0.0):
+    """Slack of ``sign·(p − a)·u > offset`` for a plane through edge line a–b (u ⊥ the edge, unit:
+    the in-plane inward normal towards node ``third``), measured from the point f of the line
+    nearest p."""
     dx, dy, dz = pos[p, 0] - pos[a, 0], pos[p, 1] - pos[a, 1], pos[p, 2] - pos[a, 2]
-    v = sign * (dx * ux + dy * uy + dz * uz)
+    v = sign * (dx * ux + dy * uy + dz * uz) - offset
     if v <= 0.0:            # the test holds: no slack (the rate and the lengths are not needed)
         return 0.0
     c = _inward_rate(pos, a, b, third)
@@ -245,11 +248,14 @@ def _vertex_face_slack(pos, sa, v, f, dmax):
         slot = face_edge_slot[f, k]
         lo = edge_nodes[e, 0]
         hi = edge_nodes[e, 1]
-        if face_flat_sign[f, k] == 2 or face_flat_sign[f, k] == -2:
-            continue        # a folding diagonal: ownership by distance there (narrowphase.face_region)
         sign = -1.0 if face_flat_sign[f, k] >= 0 else 1.0
+        # a folding diagonal (flat sign ±2): within reach of its plane ownership goes by distance
+        # (narrowphase.face_region), so the face fails for sure only beyond it by the reach
+        offset = 0.0
+        if face_flat_sign[f, k] == 2 or face_flat_sign[f, k] == -2:
+            offset = sa.node_radius[p] + sa.node_radius[a]
         best = max(best, _line_plane_slack(pos, p, lo, hi, edge_inward[e, slot, 0], edge_inward[e, slot, 1],
-                                           edge_inward[e, slot, 2], sign, edge_third[e, slot]))
+                                           edge_inward[e, slot, 2], sign, edge_third[e, slot], offset))
     return best
 
 
