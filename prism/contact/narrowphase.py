@@ -416,29 +416,40 @@ def face_height(pos, face_nodes, face_normal, f, px, py, pz):
 
 
 @njit(inline="always", **NJ)
+def _edge_side(pos, ca, f, k, px, py, pz):
+    """(P − x_lo)·t for edge k of face f, t the in-plane inward vector its region test reads
+    (``face_edge_slot``: for a flat edge the one both pfacets read, so the two tests are exact
+    complements)."""
+    e = ca.face_edges[f, k]
+    lo = ca.edge_nodes[e, 0]
+    slot = ca.face_edge_slot[f, k]
+    t = ca.edge_inward
+    return (px - pos[lo, 0]) * t[e, slot, 0] + (py - pos[lo, 1]) * t[e, slot, 1] + (pz - pos[lo, 2]) * t[e, slot, 2]
+
+
+@njit(inline="always", **NJ)
+def _outside_edge(sgn, side):
+    """P outside face f at an edge with flat sign ``sgn`` and side value ``side`` (:func:`_edge_side`):
+    a real edge (0) excludes its boundary, a flat edge's owner (> 0) takes it."""
+    if sgn == 0:
+        return side <= 0.0
+    if sgn > 0:
+        return side < 0.0
+    return side >= 0.0
+
+
+@njit(inline="always", **NJ)
 def _inside_real_edges(pos, ca, f, px, py, pz):
     """P strictly inside each real edge of face f (the side tests of :func:`face_region`), and
     whether f has a folding flat edge (flat sign ±2: see :func:`face_region`). Flat edges with
     sign ±1: the owning face takes the boundary."""
-    face_edges, edge_nodes, edge_inward = ca.face_edges, ca.edge_nodes, ca.edge_inward
     fold = False
     for k in range(3):
-        e = face_edges[f, k]
         sgn = ca.face_flat_sign[f, k]
         if sgn == 2 or sgn == -2:
             fold = True
             continue
-        lo = edge_nodes[e, 0]
-        slot = ca.face_edge_slot[f, k]
-        side = ((px - pos[lo, 0]) * edge_inward[e, slot, 0] + (py - pos[lo, 1]) * edge_inward[e, slot, 1]
-                + (pz - pos[lo, 2]) * edge_inward[e, slot, 2])
-        if sgn == 0:
-            if side <= 0.0:
-                return False, fold
-        elif sgn > 0:
-            if side < 0.0:
-                return False, fold
-        elif side >= 0.0:
+        if _outside_edge(sgn, _edge_side(pos, ca, f, k, px, py, pz)):
             return False, fold
     return True, fold
 
@@ -481,11 +492,7 @@ def face_region(pos, ca, f, px, py, pz, h, reach):
                 continue
             e = ca.face_edges[f, k]
             g = ca.edge_faces[e, 0] if ca.edge_faces[e, 0] != f else ca.edge_faces[e, 1]
-            # the diagonal's plane (the vector both pfacets' tests read: the same number in both rows)
-            lo = ca.edge_nodes[e, 0]
-            slot = ca.face_edge_slot[f, k]
-            side = ((px - pos[lo, 0]) * ca.edge_inward[e, slot, 0] + (py - pos[lo, 1]) * ca.edge_inward[e, slot, 1]
-                    + (pz - pos[lo, 2]) * ca.edge_inward[e, slot, 2])
+            side = _edge_side(pos, ca, f, k, px, py, pz)    # the same number in both pfacets' rows
             claimed = False
             if abs(side) < reach:
                 hg = face_height(pos, face_nodes, face_normal, g, px, py, pz)
@@ -495,7 +502,7 @@ def face_region(pos, ca, f, px, py, pz, h, reach):
                 # P's side: P is within reach of its plane and farther from the other), or g does
                 # not claim P (beyond the plane P belongs to g's rim): the plane splits as on a
                 # rigid body
-                if side < 0.0 if sgn > 0 else side >= 0.0:
+                if _outside_edge(sgn, side):
                     return False, 0.0, 0.0, 0.0
                 continue
             if not near:
