@@ -1,8 +1,8 @@
 """``python -m prism [info] [--json]``: how PRISM runs on this machine.
 
 Versions of Python and the libraries, the CPU and the features Numba compiles for, cores and Numba
-threads, the threading layer in use and why, and whether the kernel cache is warm for this source
-tree (its location and size).
+threads, the threading layer in use and why, whether the kernel cache is warm for this source
+tree (its location and size), and whether PRISM's compile-time fix of Numba's inliner is installed.
 """
 from __future__ import annotations
 
@@ -33,6 +33,7 @@ def _lines(info: dict) -> list[str]:
         f"  kernel cache  {warm}",
         f"                {cache['files']} files, {cache['bytes'] / 1e6:.1f} MB in "
         + ", ".join(cache["directories"]),
+        f"  inlining      {info['numba_inlining']['reason']}",
     ]
 
 

@@ -276,6 +276,7 @@ def runtime_info() -> dict:
 
     from . import __version__
     from .kernel_cache import cache_status
+    from .numba_inlining import status as inlining_status
     info = {"prism": __version__, "python": sys.version.split()[0], "numpy": numpy.__version__,
             "numba": numba.__version__, "llvmlite": llvmlite.__version__, "scipy": scipy.__version__,
             "h5py": h5py.__version__, "platform": platform.platform()}
@@ -291,4 +292,5 @@ def runtime_info() -> dict:
     info["numba_num_threads"] = int(numba.config.NUMBA_NUM_THREADS)
     info["layers_available"] = [name for name in ("omp", "tbb", "workqueue") if _layer_loads(name)]
     info["kernel_cache"] = cache_status()
+    info["numba_inlining"] = inlining_status()
     return info
