@@ -1003,13 +1003,14 @@ ROOF = np.array([[-0.3, 0, 0], [0.1, 0, 0], [-0.3, -0.1, 0.15], [-0.3, 0.1, 0.15
                  [0.1, 0.1, 0.15]])
 
 
-def _rock_on_box(points, position, quat, r=0.02):
-    """A rigid rock (points, placed with its centroid at ``position`` and turned by ``quat``) on a
-    fixed 1 m box centred at the origin; the simulation at that state (forces evaluated)."""
+def _rock_on_box(points, position, quat, r=0.02, rigid=True):
+    """A rock (points, placed with its centroid at ``position`` and turned by ``quat``; rigid or
+    deformable) on a fixed 1 m box centred at the origin; the simulation at that state (forces
+    evaluated)."""
     sb = SceneBuilder()
     m = sb.add_material(ROCK)
     sb.add_fixed_box((0, 0, 0), (1.0, 1.0, 1.0), m, r)
-    sb.add_particle(build_particle(points, 2500.0, r), m, position=position, quaternion=quat, rigid=True)
+    sb.add_particle(build_particle(points, 2500.0, r), m, position=position, quaternion=quat, rigid=rigid)
     model, state = sb.build()
     # the rock is placed into the box at the penetration the test studies
     return Simulation(model, state, dt="auto", accept_initial_overlap=True)
@@ -1077,6 +1078,58 @@ def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(nam
     assert np.abs(sim.force.sum(axis=0)).max() < 1e-9 * scale
     moment = np.cross(pos_all, sim.force).sum(axis=0) + sim.torque.sum(axis=0)
     assert np.abs(moment).max() < 1e-9 * scale
+
+
+#: the force error and torque of each clip configuration on the deformable rock (None: passes; the
+#: rock's pfacet plane clips the box's edge in the three that fail)
+MEASURED_DEFORMABLE_CLIP = [None, None, None, "force error 1.8e-5 of |F|, torques 2.9e-5 of 0.1 m × |F|",
+                            "2.4e-5, 2.5e-5", "4.8e-6, 8.1e-6"]
+DEFORMABLE_CLIP = ("a deformable body's clip plane turns with its face's third node, and the clip terms "
+                   "put that dependence into couples on the edge nodes' spins (exact for rigid motions "
+                   "only): the nodes' forces miss it and their torques are not zero (the exact gradient puts "
+                   "forces on the plane's three nodes, from the derivative of (q − a)·t of the clip point q); "
+                   "measured {}")
+
+
+def _deformable_clip_case(config, measured):
+    name = config[0]
+    if measured is None:
+        return pytest.param(*config, id=name)
+    return pytest.param(*config, id=name, marks=pytest.mark.xfail(strict=True, reason=DEFORMABLE_CLIP.format(measured)))
+
+
+@pytest.mark.parametrize("name, points, pos, quat, clip", [
+    _deformable_clip_case(c, m) for c, m in zip(_clip_configs(), MEASURED_DEFORMABLE_CLIP)])
+def test_clipped_edge_edge_contact_on_a_deformable_rock_is_the_exact_gradient_of_its_energy(name, points, pos,
+                                                                                           quat, clip):
+    """The same contacts as the rigid test above, the rock deformable (its nodes at their rest
+    positions: no bond forces): each node's contact force equals minus the derivative of the
+    contact energy with respect to that node's position (central differences, step 1e-8 m), and no
+    node gets a contact torque (the energy does not depend on the nodes' orientations; frictionless).
+    Measured where it passes: force error 4e-9–7e-9 of |F|, torques ~1e-15 (a plain crossing, "roof
+    tilt -1e-04", and clip points on the rock's edges by the fixed box's planes); where the rock's
+    pfacet plane clips the box's edge it fails (the xfail reasons)."""
+    sim = _rock_on_box(points, pos, quat, rigid=False)
+    model, state = sim.model, sim.state
+    t = sim.contacts.touching()
+    clipped = t[(sim.contacts.geo[t, 7] >= 0) | (sim.contacts.geo[t, 8] >= 0)]
+    assert (len(clipped) > 0) == clip
+    n_rock = len(build_particle(points, 2500.0, 0.02).node_positions)
+    rock = np.arange(model.n_nodes - n_rock, model.n_nodes)
+    F = sim.force[rock].copy()
+    scale = np.abs(F).max()
+    eps = 1e-8
+
+    def contact_energy(i, k, h):
+        s = state.copy()
+        s.pos[i, k] += h
+        return Simulation(model, s, dt="auto", accept_initial_overlap=True).energies()["contact_elastic"]
+
+    grad = np.array([[(contact_energy(i, k, eps) - contact_energy(i, k, -eps)) / (2 * eps) for k in range(3)]
+                     for i in rock])
+    force_error = np.abs(F + grad).max() / scale
+    torque = np.abs(sim.torque[rock]).max() / (0.1 * scale)
+    assert force_error < 1e-7 and torque < 1e-12, (force_error, torque)
 
 
 def test_prefetch_hint_compiles_to_a_prefetch_and_changes_nothing():
