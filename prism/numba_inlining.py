@@ -7,15 +7,16 @@ each block with a fresh ``copy.deepcopy`` memo; every variable of a block refers
 scope, so each block copy copies the whole scope with every variable of the function again, twice
 per call site (numba/numba#8989, open in Numba 0.68). The cost is the callee's blocks times its
 variables: quadratic in its size, and PRISM's geometry pass, which holds the whole narrowphase,
-is large. On the collision scene's cold first run this copying took about a quarter of the compile
-time (``tools/compile_time.py``; docs/performance.md, "Compile time").
+is large. Without this fix the collision scene's cold first run takes about a quarter longer to
+compile (``tools/compile_time.py``; docs/performance.md, "Compile time").
 
 :func:`install` makes those block copies of a PRISM function share one memo per copy of the
 function, so the scope and each variable are copied once per copy, as they are shared in the IR
 being copied. The IR that results is the same (the same statements, variables and scope contents;
 the blocks of the copy share one scope object, as those of the original do), and so is the
-compiled code: ``tests/test_numba_inlining.py`` compares the machine code of inlining kernels
-compiled with and without it. Functions defined outside the ``prism`` package are copied by
+compiled code: ``tests/test_numba_inlining.py`` compares the machine code of an inlining kernel
+compiled with and without it, ``tools/compile_time.py --against`` that of every kernel a scene
+compiles. Functions defined outside the ``prism`` package are copied by
 Numba's own code, unchanged. Setting ``PRISM_NUMBA_INLINE_COPY=numba`` in the environment before
 importing ``prism`` leaves Numba's copying alone everywhere. If Numba's inliner no longer has the
 shape this fix expects (its module's ``copy`` and ``InlineWorker.inline_ir``), nothing is changed.
