@@ -460,12 +460,9 @@ def test_command_line_study_table_plot_and_refusals(tmp_path):
 
 @pytest.mark.parametrize("scheduler", ["sync", pytest.param("local", marks=dask_installed)])
 def test_ctrl_c_leaves_whole_rows_and_the_same_command_resumes(tmp_path, scheduler):
-    # six cases of about a second each: the interrupt, sent once the first row is in the table, must
-    # find cases still to run even when the machine delays this process's polling
-    speeds = [4.0, 5.0, 6.0, 7.0, 8.0, 9.0]
     out = tmp_path / "i.csv"
-    args = ["collision", "--speed", *[str(v) for v in speeds], "--dt", "2e-8", "--max-time", "0.002",
-            "--scheduler", scheduler, "--out", str(out), "--quiet"] + (["--workers", "1"] if scheduler == "local" else [])
+    args = ["collision", "--speed", "4", "6", "8", "--dt", "2e-8", "--max-time", "0.002", "--scheduler", scheduler,
+            "--out", str(out), "--quiet"] + (["--workers", "1"] if scheduler == "local" else [])
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen([sys.executable, "-m", "prism.study", *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
@@ -476,16 +473,16 @@ def test_ctrl_c_leaves_whole_rows_and_the_same_command_resumes(tmp_path, schedul
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)
     rows = read_table(out)
-    assert p.returncode == 130, (stdout, stderr)
+    assert p.returncode == 130, stderr
     assert stderr.strip().splitlines()[-1] == (f"python -m prism.study: interrupted; {out} keeps {len(rows)} ok "
                                                f"cases, and the same command resumes the study")
-    assert "Traceback" not in stderr and 1 <= len(rows) < len(speeds) and all(r["status"] == "ok" for r in rows)
+    assert "Traceback" not in stderr and 1 <= len(rows) < 3 and all(r["status"] == "ok" for r in rows)
     assert out.read_text().endswith("\n")
     again = _cli(*args, "--json")
     assert again.returncode == 0, again.stderr
     summary = json.loads(again.stdout)
-    assert (summary["skipped"], summary["ok"]) == (len(rows), len(speeds) - len(rows))
-    assert sorted(r["speed"] for r in read_table(out)) == speeds
+    assert (summary["skipped"], summary["ok"]) == (len(rows), 3 - len(rows))
+    assert sorted(r["speed"] for r in read_table(out)) == [4.0, 6.0, 8.0]
 
 
 @dask_installed
