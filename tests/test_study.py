@@ -464,8 +464,12 @@ def test_ctrl_c_leaves_whole_rows_and_the_same_command_resumes(tmp_path, schedul
     args = ["collision", "--speed", "4", "6", "8", "--dt", "2e-8", "--max-time", "0.002", "--scheduler", scheduler,
             "--out", str(out), "--quiet"] + (["--workers", "1"] if scheduler == "local" else [])
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # the study as a user's terminal starts it: SIGINT at its default, even when this suite runs from a
+    # background job (a shell without job control starts those with SIGINT ignored, and Python keeps
+    # an ignored SIGINT ignored: Ctrl-C would never reach the study)
     p = subprocess.Popen([sys.executable, "-m", "prism.study", *args], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 240
     while time.time() < deadline and p.poll() is None and not (out.is_file() and read_table(out)):
         time.sleep(0.1)                 # until the first case's row is in the table
@@ -473,7 +477,7 @@ def test_ctrl_c_leaves_whole_rows_and_the_same_command_resumes(tmp_path, schedul
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)
     rows = read_table(out)
-    assert p.returncode == 130, stderr
+    assert p.returncode == 130, (stdout, stderr)
     assert stderr.strip().splitlines()[-1] == (f"python -m prism.study: interrupted; {out} keeps {len(rows)} ok "
                                                f"cases, and the same command resumes the study")
     assert "Traceback" not in stderr and 1 <= len(rows) < 3 and all(r["status"] == "ok" for r in rows)
