@@ -28,6 +28,8 @@ import functools
 import os
 from pathlib import Path
 
+from numba.core import ir
+
 __all__ = ["install", "uninstall", "status", "DISABLE_ENV"]
 
 #: environment variable: ``numba`` leaves Numba's own IR copying in place for every function
@@ -54,7 +56,6 @@ class _SharedMemoCopy:
 
 
 def _is_ours(x) -> bool:
-    from numba.core import ir
     if not isinstance(x, ir.Block) or x.scope is None:
         return False
     return _under_roots(getattr(x.loc, "filename", None) or "", _state["roots"])

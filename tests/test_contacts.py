@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from prism.contact.narrowphase import PAIR_NAMES
+from prism.contact.slots import GEO_CLIP_A, GEO_CLIP_B
 from prism.geometry import build_particle, cube_points, random_rock_points
 from prism.geometry.rotation import quat_from_axis_angle, quat_from_matrix, quat_mul, quat_rotate
 from prism.model import Material
@@ -1051,7 +1052,7 @@ def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(nam
     c = sim.contacts
     t = c.touching()
     kinds = [PAIR_NAMES[k] for k in c.cand[t, 0]]
-    clipped = t[(c.geo[t, 7] >= 0) | (c.geo[t, 8] >= 0)]
+    clipped = t[(c.geo[t, GEO_CLIP_B] >= 0) | (c.geo[t, GEO_CLIP_A] >= 0)]
     assert "edge-edge" in kinds and (len(clipped) > 0) == clip, kinds
     masters = np.unique(sim.model.node_master[sim.model.node_master >= 0])
     assert len(masters) == 1
@@ -1112,7 +1113,7 @@ def test_clipped_edge_edge_contact_on_a_deformable_rock_is_the_exact_gradient_of
     sim = _rock_on_box(points, pos, quat, rigid=False)
     model, state = sim.model, sim.state
     t = sim.contacts.touching()
-    clipped = t[(sim.contacts.geo[t, 7] >= 0) | (sim.contacts.geo[t, 8] >= 0)]
+    clipped = t[(sim.contacts.geo[t, GEO_CLIP_B] >= 0) | (sim.contacts.geo[t, GEO_CLIP_A] >= 0)]
     assert (len(clipped) > 0) == clip
     n_rock = len(build_particle(points, 2500.0, 0.02).node_positions)
     rock = np.arange(model.n_nodes - n_rock, model.n_nodes)

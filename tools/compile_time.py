@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # run in the child: record compile events, run the scene module, dump the records
 _CHILD = r"""
-import json, runpy, sys, time
+import json, os, runpy, sys, time
 import numba.core.event as ev
 out_path, module, args = sys.argv[1], sys.argv[2], sys.argv[3:]
 records, stack = [], []
@@ -75,7 +75,7 @@ for r in records:
         seen[key] = passes
     r["passes"] = {k: round(v, 3) for k, v in sorted(seen[key].items(), key=lambda kv: -kv[1])[:6]}
 code = {}
-if __import__("os").environ.get("PRISM_COMPILE_TIME_MACHINE_CODE"):
+if os.environ.get("PRISM_COMPILE_TIME_MACHINE_CODE"):
     import hashlib, importlib, pkgutil, re
     import prism
     from numba.core.registry import CPUDispatcher
