@@ -24,9 +24,9 @@ from .integrate.arrays import RunControl, load_arrays
 from .integrate.slots import QUANTITY_CROSSING, STATUS_CODE, STATUS_SLOTS
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_CROSSING, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
                                  gravity_potential, kinetic_energies)
-from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, rigid_contact_compliance,
-                                 speed_limited_dt)
-from .model import FIX_ROTATION, FIX_TRANSLATION, Model
+from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, damped_contact_dt,
+                                 rigid_contact_compliance, speed_limited_dt)
+from .model import FIX_ROTATION, FIX_TRANSLATION, NO_PARTICLE, Model
 from .node_arrays import node_arrays
 from .parallel import (PARALLEL_BOND_CHUNKS, PARALLEL_MIN_BONDS, PARALLEL_MIN_NODES, PARALLEL_NODE_CHUNKS,
                        ParallelRanges, body_ranges, bond_ranges, node_chunk_split)
@@ -194,6 +194,8 @@ class Simulation:
         ``|offset| + radius`` over the smallest moment.)
 
         ``dt="auto"`` is ``safety`` × the critical estimate, and with contacts at most
+        ``dt_damped_contact`` (the step that resolves the damped contacts of free nodes,
+        :func:`~prism.integrate.timestep.damped_contact_dt`; inf without damping or free nodes) and
         :data:`~prism.integrate.timestep.SPEED_FRACTION` × the time any surface node takes to travel
         its radius at its current speed (:func:`~prism.integrate.timestep.speed_limited_dt`),
         re-estimated at every contact refresh and at the start of every :meth:`run`
@@ -220,6 +222,7 @@ class Simulation:
         self.model, self.state = model, state
         self.contacts = _contact_engine(model, state, contacts, contact_margin, collision_groups, group_mask)
         self.critical = critical_time_step(model, *self._contact_rows(rigid_contacts_per_vertex, per_particle))
+        self.dt_damped_contact = self._damped_contact_dt()
         self.allow_core_crossing = bool(allow_core_crossing)
         resumed_dt = self._choose_dt(dt, safety, force_dt)
         self.check_every = int(check_every)
@@ -246,6 +249,26 @@ class Simulation:
         self._seen = self._state_seen()
 
     # ------------------------------------------------------------------ set-up
+    def _damped_contact_dt(self) -> float:
+        """The step that resolves the damped contacts of the free nodes (no bond, no particle, not
+        held; e.g. sphere nodes): :func:`~prism.integrate.timestep.damped_contact_dt` of each one's
+        stiffest contact and the scene's largest damping ratio; inf without them. A node held by
+        bonds (a deformable particle's, a wire's) or a rigid body shares its contacts' load with the
+        rest of its body, which the critical estimate's rows count."""
+        c, m = self.contacts, self.model
+        if c is None or not len(c.mat_zeta) or not np.any(c.mat_zeta > 0):
+            return np.inf
+        free = (m.node_particle == NO_PARTICLE) & (m.node_master < 0) & ((m.node_fixed & FIX_TRANSLATION) == 0)
+        if m.n_bonds:
+            free[m.bond_nodes.ravel()] = False
+        free[m.node_master[m.node_master >= 0]] = False
+        nodes = np.flatnonzero(free)
+        if not len(nodes):
+            return np.inf
+        k = c.max_stiffness_per_node(m.n_nodes)[nodes]
+        dt, _ = damped_contact_dt(k, m.node_mass[nodes], np.full(len(nodes), c.mat_zeta.max()))
+        return dt
+
     def _contact_rows(self, rigid_contacts_per_vertex: float, per_particle):
         """The contacts' rows of the critical time step estimate (:func:`critical_time_step`'s
         ``extra_t``, ``extra_r``, ``body_rows``; all None without contacts): up to CONTACTS_PER_NODE
@@ -285,6 +308,7 @@ class Simulation:
         ``force_dt``, checked against the critical estimate; True if dt="auto" resumes the time step
         saved with the state (:meth:`_resumes_dt`)."""
         self._auto_dt = None
+        self._auto_limit = "critical"
         self.dt_limit = "given"
         resumed_dt = False
         if isinstance(dt, str):
@@ -296,12 +320,14 @@ class Simulation:
                                                                       and safety > 0.0)):
                 raise ValueError(f"safety must lie in (0, 1] (the fraction of the critical time step "
                                  f"dt='auto' takes; above 1 only with force_dt=True), got {safety!r}")
-            self._auto_dt = safety * self.critical.dt_crit
+            self._auto_dt = min(safety * self.critical.dt_crit, self.dt_damped_contact)
+            self._auto_limit = "damped contact" if self.dt_damped_contact < safety * self.critical.dt_crit \
+                else "critical"
             dt, self.dt_limit = self._speed_limited(self._auto_dt)
             resumed_dt = self._resumes_dt(self.state, dt)
             if resumed_dt:
                 dt = self.state.dt
-                self.dt_limit = "speed" if dt < self._auto_dt else "critical"
+                self.dt_limit = "speed" if dt < self._auto_dt else self._auto_limit
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be positive and finite, got {dt!r}")
@@ -766,10 +792,10 @@ class Simulation:
         """(dt, which limit holds) of dt="auto" at the current speeds."""
         c = self.contacts
         if c is None:
-            return dt_auto, "critical"
+            return dt_auto, self._auto_limit
         surface = c.topology.node_body >= 0
         dt_v, _ = speed_limited_dt(self.state.vel[surface], self.model.node_radius[surface], SPEED_FRACTION)
-        return (dt_v, "speed") if dt_v < dt_auto else (dt_auto, "critical")
+        return (dt_v, "speed") if dt_v < dt_auto else (dt_auto, self._auto_limit)
 
     def _resumes_dt(self, state, dt_now: float) -> bool:
         """Whether dt="auto" keeps the time step and re-estimate step saved with ``state`` (a state a

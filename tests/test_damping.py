@@ -10,6 +10,8 @@ from prism.geometry import build_particle, cube_points, random_rock_points
 from prism.geometry.rotation import quat_from_axis_angle
 from prism.model import Material
 from prism.builder import SceneBuilder
+from prism.integrate import timestep
+from prism.integrate.timestep import DEFAULT_SAFETY
 from prism.simulation import Simulation
 
 from tests.test_stability import leading_quaternion
@@ -55,22 +57,22 @@ def test_restitution_a_dashpot_cannot_give_is_refused():
 
 
 # ----------------------------------------------------------------------------- normal impacts
-def impact_scene(lead, e, young=1e9, speed=1.0):
+def impact_scene(lead, e, young=1e9, speed=1.0, gap=5e-4):
     """A sphere node (r = 1 cm), or a rigid 0.2 m cube face- or vertex-on (the corner below the
-    centre of mass), at 1 m/s straight down onto a fixed box, 0.5 mm above it; no gravity, no
+    centre of mass), at 1 m/s straight down onto a fixed box, ``gap`` [m] above it; no gravity, no
     friction."""
     sb = SceneBuilder()
     m = sb.add_material(Material("rock", young=young, density=2500.0, restitution=e))
     sb.add_fixed_box((0, 0, -0.05), (1.0, 1.0, 0.1), m, 0.01)
     if lead == "node":
-        sb.add_node((0.013, 0.021, 0.02 + 5e-4), 0.01, m, velocity=(0, 0, -speed))
+        sb.add_node((0.013, 0.021, 0.02 + gap), 0.01, m, velocity=(0, 0, -speed))
         return sb.build()
     part = build_particle(cube_points(0.2), 2500.0, 0.01)
     if lead == "face":
         q, h = (1.0, 0.0, 0.0, 0.0), 0.1
     else:
         q, h = leading_quaternion("vertex", 2), 0.1 * np.sqrt(3.0)
-    sb.add_particle(part, m, position=(0.013, 0.021, h + 0.02 + 5e-4), quaternion=q, velocity=(0, 0, -speed),
+    sb.add_particle(part, m, position=(0.013, 0.021, h + 0.02 + gap), quaternion=q, velocity=(0, 0, -speed),
                     rigid=True)
     return sb.build()
 
@@ -97,45 +99,57 @@ def measured_restitution(model, state, dt_factor=None):
     return -sim.linear_momentum()[2] / mass / v_in, e1["dissipated"], lost
 
 
-RESOLUTION = ("the sphere node's contact lasts six steps at dt auto, and the damped contact's leapfrog "
-              "error is of order (ω·dt)² (ζ = 0.46 at e = 0.2): within 1 % from dt auto/2 on (+0.68 %, "
-              "−0.10 %, −0.07 % at dt/2, /4, /8)")
+#: where in a step the touch falls, as fractions of the step (the gap is 10 + phase steps of approach)
+TOUCH_PHASES = (0.0, 0.25, 0.5, 0.75)
 
 
-def _case(lead, e, measured):
-    if measured is None:
-        return pytest.param(lead, e, id=f"{lead}-{e}")
-    return pytest.param(lead, e, id=f"{lead}-{e}",
-                        marks=pytest.mark.xfail(strict=True, reason=f"{RESOLUTION}; measured {measured} at dt auto"))
-
-
-@pytest.mark.parametrize("lead, e", [
-    _case("node", 0.2, "−2.84 %"), _case("node", 0.5, None), _case("node", 0.8, None),
-    _case("face", 0.2, None), _case("face", 0.5, None), _case("face", 0.8, None),
-    _case("vertex", 0.2, None), _case("vertex", 0.5, None), _case("vertex", 0.8, None)])
+@pytest.mark.parametrize("lead", ["node", "face", "vertex"])
+@pytest.mark.parametrize("e", [0.2, 0.5, 0.8])
 def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
     """A sphere node on a face, a rigid cube face-on (four corner contacts, each of effective mass
     M/4) and vertex-on (one contact under the centre of mass): e within 1 % of the request at dt
-    auto (with the relation without the clamp and the effective mass M of each corner, face-on
-    rebounds at about e/3). The dissipation booked is the kinetic energy lost to within the penalty
-    spring's own error at the touch and the release, which is of order (ω·dt)² of the impact's energy
-    (0.4 % of the energy lost at e = 1 for the sphere node, whose contact lasts six steps)."""
-    got, dissipated, lost = measured_restitution(*impact_scene(lead, e))
-    assert got == pytest.approx(e, rel=0.01)
-    assert dissipated == pytest.approx(lost, rel=0.1)
+    auto wherever in a step the touch falls (TOUCH_PHASES; with the relation without the clamp and
+    the effective mass M of each corner, face-on rebounds at about e/3). The node's step is the
+    damped-contact bound (:func:`prism.integrate.timestep.damped_contact_dt`): at the critical
+    estimate's step, 4 to 6 steps per contact, its rebound ranged from −5.0 % to +39 % of e = 0.2
+    over the touch's phase. The dissipation booked is the kinetic energy lost to within the penalty
+    spring's own error at the touch and the release, which is of order (ω·dt)² of the impact's
+    energy."""
+    dt = Simulation(*impact_scene(lead, e)).dt
+    for phase in TOUCH_PHASES:
+        got, dissipated, lost = measured_restitution(*impact_scene(lead, e, gap=(10 + phase) * dt))
+        assert got == pytest.approx(e, rel=0.01), phase
+        assert dissipated == pytest.approx(lost, rel=0.1), phase
 
 
-@pytest.mark.parametrize("lead, tolerance", [("node", 0.01), ("face", 0.001), ("vertex", 0.001)])
-def test_restitution_converges_as_dt_falls(lead, tolerance):
-    """e = 0.2 (ζ = 0.46, the hardest of the three) at 1/2, 1/4 and 1/8 of the automatic dt: the
+def test_a_free_nodes_damped_contact_sets_the_automatic_step():
+    """dt="auto" of a sphere node on a damped face is DAMPED_CONTACT_RESOLUTION·(√(1 + ζ²) − ζ)/ω,
+    ω = √(kn/m) (kn = 2·E·r·E·r/(E·r + E·r) = E·r for two equal surfaces), and says so; with e = 1
+    or a rigid cube it is the critical estimate's."""
+    model, state = impact_scene("node", 0.2)
+    sim = Simulation(model, state)
+    zeta = law.damping_ratio(0.2)
+    omega = np.sqrt(1e9 * 0.01 / model.node_mass[-1])
+    expected = timestep.DAMPED_CONTACT_RESOLUTION * (np.sqrt(1.0 + zeta ** 2) - zeta) / omega
+    assert sim.dt == pytest.approx(expected, rel=1e-12) and sim.dt_limit == "damped contact"
+    assert sim.dt < 0.5 * sim.critical.dt_crit
+    for lead, e in (("node", 1.0), ("face", 0.2)):
+        sim = Simulation(*impact_scene(lead, e))
+        assert sim.dt_damped_contact == np.inf
+        assert sim.dt == pytest.approx(DEFAULT_SAFETY * sim.critical.dt_crit, rel=1e-12)
+        assert sim.dt_limit == "critical"
+
+
+@pytest.mark.parametrize("lead", ["node", "face", "vertex"])
+def test_restitution_converges_as_dt_falls(lead):
+    """e = 0.2 (ζ = 0.73, the hardest of the three) at 1/2, 1/4 and 1/8 of the automatic dt: the
     damper's first step carries the share of its impulse that falls after the touch, so the
     rebound converges to the request as dt falls instead of swinging with the touch's phase in the
-    step (without that share: +16.8 %, +6.6 %, +1.8 % for the node, +2.6 %, +0.27 %, −0.87 %
-    face-on). Measured: node +0.68, −0.10, −0.07 % (within 1 %); face −0.06, −0.02, −0.00 %;
-    vertex −0.02, −0.00, −0.00 % (within 0.1 %)."""
+    step (docs/physics.md, "Contact damping"). Measured: node −0.07, −0.01, −0.01 %; face −0.06,
+    −0.02, −0.00 %; vertex −0.02, −0.01, −0.00 % (within 0.1 %)."""
     for factor in (0.5, 0.25, 0.125):
         got, _, _ = measured_restitution(*impact_scene(lead, 0.2), dt_factor=factor)
-        assert got == pytest.approx(0.2, rel=tolerance), factor
+        assert got == pytest.approx(0.2, rel=0.001), factor
 
 
 # ----------------------------------------------------------------------------- scenes

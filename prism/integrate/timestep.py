@@ -26,13 +26,16 @@ import numpy as np
 
 from ..model import FIX_ROTATION, FIX_TRANSLATION, Model
 
-__all__ = ["CriticalStep", "critical_time_step", "rigid_contact_compliance", "speed_limited_dt", "DEFAULT_SAFETY",
-           "SPEED_FRACTION"]
+__all__ = ["CriticalStep", "critical_time_step", "damped_contact_dt", "rigid_contact_compliance", "speed_limited_dt",
+           "DEFAULT_SAFETY", "SPEED_FRACTION", "DAMPED_CONTACT_RESOLUTION"]
 
 #: ``dt="auto"`` uses DEFAULT_SAFETY × the critical estimate
 DEFAULT_SAFETY = 0.8
 #: ... and lets no surface node travel more than this fraction of its radius in one step
 SPEED_FRACTION = 0.05
+#: ... and steps a damped contact of a free node at most this fraction of 1/ω times the damper's
+#: factor (see :func:`damped_contact_dt`)
+DAMPED_CONTACT_RESOLUTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,32 @@ def speed_limited_dt(vel, radius, fraction: float = SPEED_FRACTION) -> tuple[flo
         t = np.where(speed > 0, radius / speed, np.inf)
     k = int(np.argmin(t))
     return float(fraction * t[k]), k
+
+
+def damped_contact_dt(stiffness, mass, zeta, resolution: float = DAMPED_CONTACT_RESOLUTION) -> tuple[float, int]:
+    """(dt, node): the largest step that resolves a damped normal contact of each node, stiffness
+    ``stiffness`` [N/m] against an immovable partner, node ``mass`` [kg], damping ratio ``zeta``
+    (arrays over the nodes; inf and -1 if no node has a damped contact):
+    ``resolution · (√(1 + ζ²) − ζ) / ω`` with ω = √(k/m), i.e. ``resolution``/2 of the contact's own
+    stability limit (2/ω)(√(1 + ζ²) − ζ).
+
+    The restitution of one contact, stepped at a fixed dt, depends on where in a step the touch
+    falls: the force's kinks at the touch and at the release, and the dashpot's onset, cost an
+    impulse of order (ω·dt)² that no correction of the damper removes (the undamped contact of a
+    sphere node rebounds −2.0 % to +2.2 % off at ω·dt = 0.5 over twenty phases of the touch). At ``resolution`` = 0.25 the rebound of a sphere node on a
+    fixed face is within 0.95 % of the requested e for e from 0.05 to 0.95 over sixteen phases of the
+    touch, at 13 to 28 steps per contact for e from 0.8 to 0.2 (85 at e = 0.05; docs/physics.md,
+    "Contact damping")."""
+    k = np.asarray(stiffness, dtype=np.float64)
+    m = np.asarray(mass, dtype=np.float64)
+    z = np.asarray(zeta, dtype=np.float64)
+    ok = (k > 0) & (m > 0) & (z > 0)
+    if not np.any(ok):
+        return np.inf, -1
+    dt = np.full(len(k), np.inf)
+    dt[ok] = resolution * (np.sqrt(1.0 + z[ok] ** 2) - z[ok]) / np.sqrt(k[ok] / m[ok])
+    i = int(np.argmin(dt))
+    return float(dt[i]), i
 
 
 def critical_time_step(model: Model, extra_translational_stiffness=None,
