@@ -58,7 +58,7 @@ from .distance import _pt_seg, _pt_tri, _seg_seg
 from .slots import FACE_AREA2, GEO_CLIP_A, GEO_CLIP_B, NODES_A, NODES_B
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
-           "surface_frames", "surface_frames_of_body", "rigid_surface_frames", "rigid_surface_frames_of_body",
+           "clip_plane_forces", "surface_frames", "surface_frames_of_body", "rigid_surface_frames", "rigid_surface_frames_of_body",
            "vertex_weight", "crossing_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
@@ -608,6 +608,55 @@ def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, 
     return (e1x + e2x, e1y + e2y, e1z + e2z,
             -d * (ny * e1z - nz * e1y), -d * (nz * e1x - nx * e1z), -d * (nx * e1y - ny * e1x),
             -d * (ny * e2z - nz * e2y), -d * (nz * e2x - nx * e2z), -d * (nx * e2y - ny * e2x))
+
+
+@njit(inline="always", **NJ)
+def clip_plane_forces(pos, edge_nodes, edge_third, edge_inward, plane_edge, slot, edge, px, py, pz, nx, ny, nz,
+                      coef, force):
+    """The forces of an edge–edge contact on the three nodes of the pfacet whose boundary plane clips
+    ``edge`` at P = (px, py, pz) (the plane of ``edge_inward[plane_edge, slot]``, through the plane
+    edge's first node a, along the plane edge and ⊥ to t, the in-plane inward unit vector towards the
+    pfacet's third node), added into ``force``: ``coef`` · (σ t on a, minus σ ∂((P − a)·t)/∂x_j on each
+    node j, P held), σ = (n·u)/(u·t), u the clipped edge's direction. With ``coef`` = kδ when the
+    clipped edge is B's and −kδ when it is A's, these are the exact gradient of ½kδ² with respect
+    to the plane's nodes (the clip point slides along the clipped edge as the plane moves and turns),
+    for any motion of them: :func:`ee_clip_terms`' couple, exact for rigid motions only, is for
+    rigid bodies. Returns nothing; their sum is coef · σ t (the plane's nodes turn t, they do not
+    translate it)."""
+    lo = edge_nodes[plane_edge, 0]
+    hi = edge_nodes[plane_edge, 1]
+    th = edge_third[plane_edge, slot]
+    tx, ty, tz = edge_inward[plane_edge, slot, 0], edge_inward[plane_edge, slot, 1], edge_inward[plane_edge, slot, 2]
+    e0 = edge_nodes[edge, 0]
+    e1 = edge_nodes[edge, 1]
+    ux, uy, uz = pos[e1, 0] - pos[e0, 0], pos[e1, 1] - pos[e0, 1], pos[e1, 2] - pos[e0, 2]
+    den = tx * ux + ty * uy + tz * uz
+    if den == 0.0:
+        return
+    sig = coef * (nx * ux + ny * uy + nz * uz) / den
+    # t = m/|m|, m = w3 − k·e the part of w3 = x_third − x_lo ⊥ e = x_hi − x_lo; with w = P − x_lo
+    # (w·t = 0): d(w·t) = w·dm/|m| = g3·dx_third + ge·dx_hi − (g3 + ge)·dx_lo
+    ex, ey, ez = pos[hi, 0] - pos[lo, 0], pos[hi, 1] - pos[lo, 1], pos[hi, 2] - pos[lo, 2]
+    w3x, w3y, w3z = pos[th, 0] - pos[lo, 0], pos[th, 1] - pos[lo, 1], pos[th, 2] - pos[lo, 2]
+    wx, wy, wz = px - pos[lo, 0], py - pos[lo, 1], pz - pos[lo, 2]
+    ee = ex * ex + ey * ey + ez * ez
+    k = (w3x * ex + w3y * ey + w3z * ez) / ee
+    mx, my, mz = w3x - k * ex, w3y - k * ey, w3z - k * ez
+    inv_m = 1.0 / math.sqrt(mx * mx + my * my + mz * mz)
+    r = (wx * ex + wy * ey + wz * ez) / ee
+    g3x, g3y, g3z = (wx - r * ex) * inv_m, (wy - r * ey) * inv_m, (wz - r * ez) * inv_m
+    gex = (-r * w3x + 2.0 * k * r * ex - k * wx) * inv_m
+    gey = (-r * w3y + 2.0 * k * r * ey - k * wy) * inv_m
+    gez = (-r * w3z + 2.0 * k * r * ez - k * wz) * inv_m
+    force[th, 0] -= sig * g3x
+    force[th, 1] -= sig * g3y
+    force[th, 2] -= sig * g3z
+    force[hi, 0] -= sig * gex
+    force[hi, 1] -= sig * gey
+    force[hi, 2] -= sig * gez
+    force[lo, 0] += sig * (tx + g3x + gex)
+    force[lo, 1] += sig * (ty + g3y + gey)
+    force[lo, 2] += sig * (tz + g3z + gez)
 
 
 @njit(inline="always", **NJ)
