@@ -1080,35 +1080,17 @@ def test_clipped_edge_edge_contact_force_is_the_exact_gradient_of_its_energy(nam
     assert np.abs(moment).max() < 1e-9 * scale
 
 
-#: the force error and torque of each clip configuration on the deformable rock (None: passes; the
-#: rock's pfacet plane clips the box's edge in the three that fail)
-MEASURED_DEFORMABLE_CLIP = [None, None, None, "force error 1.8e-5 of |F|, torques 2.9e-5 of 0.1 m × |F|",
-                            "2.4e-5, 2.5e-5", "4.8e-6, 8.1e-6"]
-DEFORMABLE_CLIP = ("a deformable body's clip plane turns with its face's third node, and the clip terms "
-                   "put that dependence into couples on the edge nodes' spins (exact for rigid motions "
-                   "only): the nodes' forces miss it and their torques are not zero (the exact gradient puts "
-                   "forces on the plane's three nodes, from the derivative of (q − a)·t of the clip point q); "
-                   "measured {}")
-
-
-def _deformable_clip_case(config, measured):
-    name = config[0]
-    if measured is None:
-        return pytest.param(*config, id=name)
-    return pytest.param(*config, id=name, marks=pytest.mark.xfail(strict=True, reason=DEFORMABLE_CLIP.format(measured)))
-
-
-@pytest.mark.parametrize("name, points, pos, quat, clip", [
-    _deformable_clip_case(c, m) for c, m in zip(_clip_configs(), MEASURED_DEFORMABLE_CLIP)])
+@pytest.mark.parametrize("name, points, pos, quat, clip", _clip_configs(), ids=[c[0] for c in _clip_configs()])
 def test_clipped_edge_edge_contact_on_a_deformable_rock_is_the_exact_gradient_of_its_energy(name, points, pos,
                                                                                            quat, clip):
     """The same contacts as the rigid test above, the rock deformable (its nodes at their rest
     positions: no bond forces): each node's contact force equals minus the derivative of the
     contact energy with respect to that node's position (central differences, step 1e-8 m), and no
     node gets a contact torque (the energy does not depend on the nodes' orientations; frictionless).
-    Measured where it passes: force error 4e-9–7e-9 of |F|, torques ~1e-15 (a plain crossing, "roof
-    tilt -1e-04", and clip points on the rock's edges by the fixed box's planes); where the rock's
-    pfacet plane clips the box's edge it fails (the xfail reasons)."""
+    Measured: force error 4e-9–9e-9 of |F|, torques ~1e-15, in all six (the rock's own pfacet plane
+    clips the box's edge in the last three: there the forces on that pfacet's three nodes, from
+    narrowphase.clip_plane_forces, carry the plane's turn; the rigid couple of ee_clip_terms would
+    leave force errors of 5e-6–2.4e-5 of |F| and torques of that order)."""
     sim = _rock_on_box(points, pos, quat, rigid=False)
     model, state = sim.model, sim.state
     t = sim.contacts.touching()
