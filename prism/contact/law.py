@@ -137,12 +137,13 @@ from numba import njit, prange
 
 from ..geometry.rotation import angular_velocity_xyz, rotate_inv_xyz
 from ..numba_options import NJ, NJ_NO_NRT
-from .slots import (ACC_DISSIPATED, CAND_FEATURE_A, CAND_FEATURE_B, CAND_KIND, CONTACT_CHUNK_DISSIPATED,
-                    CONTACT_CHUNK_ENERGY, CONTACT_CHUNK_EVALUATED, CONTACT_CHUNK_TOUCHING, DAMP_ON, DAMP_POWER,
+from .slots import (ACC_DISSIPATED, CAND_BODY_A, CAND_BODY_B, CAND_FEATURE_A, CAND_FEATURE_B, CAND_KIND,
+                    CONTACT_CHUNK_DISSIPATED, CONTACT_CHUNK_ENERGY, CONTACT_CHUNK_EVALUATED,
+                    CONTACT_CHUNK_TOUCHING, DAMP_ON, DAMP_POWER,
                     DAMP_POWER_RATE, DISP_MAX, DISP_MIN, DISP_SHIFT, DISP_SHIFT_HI, DISP_SPREAD, GEO_CLIP_A,
                     GEO_CLIP_B, GEO_NORMAL, GEO_POINT, GEO_WEIGHT, NODES_A, NODES_B, PHYS_FRICTION, PHYS_KN,
-                    PHYS_KS, PHYS_ZETA, STALE_EXCESS, STALE_FIRST, STALE_NOW, CAND_BODY_A, CAND_BODY_B)
-from .narrowphase import (EE, _slide_term, clip_plane_forces, ee_clip_terms, pair_geometry,
+                    PHYS_KS, PHYS_ZETA, STALE_EXCESS, STALE_FIRST, STALE_NOW)
+from .narrowphase import (EE, clip_plane_forces, clip_slide_term, ee_clip_terms, pair_geometry,
                           rigid_surface_frames_of_body, surface_frames_of_body)
 from .prefetch import prefetch
 
@@ -452,74 +453,78 @@ def _weighted_point(c_nodes, c_w, c, side, pos):
 
 
 @njit(inline="always", **NJ_NO_NRT)
+def _clip_point_terms(c, ov, fn_el, n, pos, ca, force):
+    """The clip terms of candidate c, an edge–edge contact at a clip point (spring force ``fn_el`` =
+    kδ, overlap ``ov``, normal ``n``), times kδ, as (x, y, z) tuples (e, c_A, c_B, e_B, e_A): e at the
+    core points of both sides and the couples c_A on A's nodes, c_B on B's (:func:`ee_clip_terms`)
+    for a rigid or held body's plane, exact for its rigid motions (a held node's forces and moments
+    move nothing). A deformable body's plane moves with its pfacet's nodes: the forces on those
+    three nodes go into ``force`` (:func:`clip_plane_forces`, exact for any motion of them), and
+    the other side's slide term goes on that side's weights only (e_B on B's, e_A on A's)."""
+    nx, ny, nz = n
+    fa = ca.cand[c, CAND_FEATURE_A]
+    fb = ca.cand[c, CAND_FEATURE_B]
+    slot_b = int(ca.c_geo[c, GEO_CLIP_B])
+    slot_a = int(ca.c_geo[c, GEO_CLIP_A])
+    d = ca.edge_radius[fa] + ca.edge_radius[fb] - ov
+    rigid_a = ca.body_master[ca.cand[c, CAND_BODY_A]] >= 0 or ca.inv_mass[ca.edge_nodes[fa, 0]] == 0.0
+    rigid_b = ca.body_master[ca.cand[c, CAND_BODY_B]] >= 0 or ca.inv_mass[ca.edge_nodes[fb, 0]] == 0.0
+    zero = (0.0, 0.0, 0.0)
+    if rigid_a and rigid_b:
+        ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
+            pos, ca.edge_nodes, ca.edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d)
+        return ((fn_el * ex, fn_el * ey, fn_el * ez), (fn_el * tax, fn_el * tay, fn_el * taz),
+                (fn_el * tbx, fn_el * tby, fn_el * tbz), zero, zero)
+    # e1: B's point slides (A's plane), e2: A's point slides (B's plane)
+    e1x, e1y, e1z = clip_slide_term(pos, ca.edge_nodes, ca.edge_inward, fa, slot_b, fb, nx, ny, nz)
+    e2x, e2y, e2z = clip_slide_term(pos, ca.edge_nodes, ca.edge_inward, fb, slot_a, fa, nx, ny, nz)
+    ex, ey, ez = 0.0, 0.0, 0.0
+    ta, tb = zero, zero
+    on_b = (fn_el * e1x, fn_el * e1y, fn_el * e1z)
+    on_a = (fn_el * e2x, fn_el * e2y, fn_el * e2z)
+    if rigid_a:
+        on_b = zero
+        ex, ey, ez = fn_el * e1x, fn_el * e1y, fn_el * e1z
+        ta = (-d * fn_el * (ny * e1z - nz * e1y), -d * fn_el * (nz * e1x - nx * e1z),
+              -d * fn_el * (nx * e1y - ny * e1x))
+    elif slot_b >= 0:
+        clip_plane_forces(pos, ca.edge_nodes, ca.edge_third, ca.edge_inward, fa, slot_b, fb,
+                          _weighted_point(ca.c_nodes, ca.c_w, c, NODES_B, pos), n, fn_el, force)
+    if rigid_b:
+        on_a = zero
+        ex, ey, ez = ex + fn_el * e2x, ey + fn_el * e2y, ez + fn_el * e2z
+        tb = (-d * fn_el * (ny * e2z - nz * e2y), -d * fn_el * (nz * e2x - nx * e2z),
+              -d * fn_el * (nx * e2y - ny * e2x))
+    elif slot_a >= 0:
+        clip_plane_forces(pos, ca.edge_nodes, ca.edge_third, ca.edge_inward, fb, slot_a, fa,
+                          _weighted_point(ca.c_nodes, ca.c_w, c, NODES_A, pos), n, -fn_el, force)
+    return (ex, ey, ez), ta, tb, on_b, on_a
+
+
+@njit(inline="always", **NJ_NO_NRT)
 def _apply_contact_force(c, ov, fn, fn_el, fs, n, cp, pos, ca, force, torque):
     """Add candidate c's force (normal force ``fn``, spring force ``fn_el``, shear force ``fs``,
     normal ``n``, contact point ``cp``: (x, y, z) tuples; overlap ``ov``) to ``force``/``torque``
     through its nodes' weights: on B fn·n + fs, on A the opposite; the normal part at the core
-    points, the shear part at the contact point (its moments about each node)."""
+    points, the shear part at the contact point (its moments about each node); at a clip point
+    also the clip terms (:func:`_clip_point_terms`, exact gradient, see the narrowphase)."""
     nx, ny, nz = n
     cx, cy, cz = cp
     fsx, fsy, fsz = fs
-    c_geo = ca.c_geo
     fx, fy, fz = fn * nx + fsx, fn * ny + fsy, fn * nz + fsz
-    # an edge–edge contact at a clip point: kδ·e more at the core points, and the couples kδ·c_A,
-    # kδ·c_B that put each side's force where it acts (exact gradient, see the narrowphase)
-    tax = 0.0
-    tay = 0.0
-    taz = 0.0
-    tbx = 0.0
-    tby = 0.0
-    tbz = 0.0
-    # on a deformable side the clip plane's dependence on its pfacet's nodes is forces on them
-    # (clip_plane_forces) instead of the couple, and that side's weights do not carry its e part
-    bx, by, bz = 0.0, 0.0, 0.0         # added on B's weights only
-    ax_, ay_, az_ = 0.0, 0.0, 0.0      # added on A's weights only (with A's sign)
-    if c_geo[c, GEO_CLIP_B] >= 0.0 or c_geo[c, GEO_CLIP_A] >= 0.0:
-        fa = ca.cand[c, CAND_FEATURE_A]
-        fb = ca.cand[c, CAND_FEATURE_B]
-        slot_b = int(c_geo[c, GEO_CLIP_B])
-        slot_a = int(c_geo[c, GEO_CLIP_A])
-        d = ca.edge_radius[fa] + ca.edge_radius[fb] - ov
-        # a rigid or a held body's plane: the couple (exact for its rigid motions; a held node's
-        # forces and moments move nothing)
-        rigid_a = ca.body_master[ca.cand[c, CAND_BODY_A]] >= 0 or ca.inv_mass[ca.edge_nodes[fa, 0]] == 0.0
-        rigid_b = ca.body_master[ca.cand[c, CAND_BODY_B]] >= 0 or ca.inv_mass[ca.edge_nodes[fb, 0]] == 0.0
-        if rigid_a and rigid_b:
-            ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
-                pos, ca.edge_nodes, ca.edge_inward, fa, fb, slot_b, slot_a, nx, ny, nz, d)
-            fx += fn_el * ex
-            fy += fn_el * ey
-            fz += fn_el * ez
-            tax, tay, taz = fn_el * tax, fn_el * tay, fn_el * taz
-            tbx, tby, tbz = fn_el * tbx, fn_el * tby, fn_el * tbz
-        else:
-            # e1: B's point slides (A's plane), e2: A's point slides (B's plane)
-            e1x, e1y, e1z = _slide_term(pos, ca.edge_nodes, ca.edge_inward, fa, slot_b, fb, nx, ny, nz)
-            e2x, e2y, e2z = _slide_term(pos, ca.edge_nodes, ca.edge_inward, fb, slot_a, fa, nx, ny, nz)
-            bx, by, bz = fn_el * e1x, fn_el * e1y, fn_el * e1z
-            ax_, ay_, az_ = fn_el * e2x, fn_el * e2y, fn_el * e2z
-            if rigid_a:
-                bx, by, bz = 0.0, 0.0, 0.0
-                fx += fn_el * e1x
-                fy += fn_el * e1y
-                fz += fn_el * e1z
-                tax, tay, taz = (-d * fn_el * (ny * e1z - nz * e1y), -d * fn_el * (nz * e1x - nx * e1z),
-                                 -d * fn_el * (nx * e1y - ny * e1x))
-            elif slot_b >= 0:
-                pbx, pby, pbz = _weighted_point(ca.c_nodes, ca.c_w, c, NODES_B, pos)
-                clip_plane_forces(pos, ca.edge_nodes, ca.edge_third, ca.edge_inward, fa, slot_b, fb,
-                                  pbx, pby, pbz, nx, ny, nz, fn_el, force)
-            if rigid_b:
-                ax_, ay_, az_ = 0.0, 0.0, 0.0
-                fx += fn_el * e2x
-                fy += fn_el * e2y
-                fz += fn_el * e2z
-                tbx, tby, tbz = (-d * fn_el * (ny * e2z - nz * e2y), -d * fn_el * (nz * e2x - nx * e2z),
-                                 -d * fn_el * (nx * e2y - ny * e2x))
-            elif slot_a >= 0:
-                pax, pay, paz = _weighted_point(ca.c_nodes, ca.c_w, c, NODES_A, pos)
-                clip_plane_forces(pos, ca.edge_nodes, ca.edge_third, ca.edge_inward, fb, slot_a, fa,
-                                  pax, pay, paz, nx, ny, nz, -fn_el, force)
+    tax, tay, taz = 0.0, 0.0, 0.0      # couples on A's and B's nodes
+    tbx, tby, tbz = 0.0, 0.0, 0.0
+    bx, by, bz = 0.0, 0.0, 0.0         # on B's weights only
+    ax_, ay_, az_ = 0.0, 0.0, 0.0      # on A's weights only (with A's sign)
+    if ca.c_geo[c, GEO_CLIP_B] >= 0.0 or ca.c_geo[c, GEO_CLIP_A] >= 0.0:
+        e, ta, tb, on_b, on_a = _clip_point_terms(c, ov, fn_el, n, pos, ca, force)
+        fx += e[0]
+        fy += e[1]
+        fz += e[2]
+        tax, tay, taz = ta
+        tbx, tby, tbz = tb
+        bx, by, bz = on_b
+        ax_, ay_, az_ = on_a
     for k in range(3):
         i = ca.c_nodes[c, NODES_B + k]
         if i >= 0:
@@ -606,7 +611,8 @@ _BlockArrays = namedtuple("_BlockArrays", [
     "cand", "c_phys", "c_shear", "c_active", "c_point", "c_overlap", "c_fn", "c_damp", "c_nodes",
     "c_w", "c_geo", "c_gap0", "c_list", "ee_ptr", "ee_pos", "ee_ok", "node_radius", "vert_node",
     "vert_nbr_ptr", "vert_nbr", "vert_wire", "edge_nodes", "edge_radius", "edge_faces",
-    "edge_inward", "edge_third", "body_master", "face_nodes", "face_edges", "face_flat_sign", "face_edge_slot", "face_normal",
+    "edge_inward", "edge_third", "body_master", "face_nodes", "face_edges", "face_flat_sign", "face_edge_slot",
+    "face_normal",
     "inv_mass", "node_disp", "node_omega", "body_disp", "blk_ptr", "blk_bodies", "blk_min",
     "blk_order", "skip_sorted", "blk_live", "blk_active", "blk_eval", "blk_lim"])
 
@@ -1140,8 +1146,8 @@ def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
                        ca.c_nodes, ca.c_w, ca.c_geo, ca.c_gap0, ca.c_list, ca.ee_ptr, ca.ee_pos,
                        ca.ee_ok, ca.node_radius, ca.vert_node, ca.vert_nbr_ptr, ca.vert_nbr,
                        ca.vert_wire, ca.edge_nodes, ca.edge_radius, ca.edge_faces, ca.edge_inward,
-                       ca.edge_third, ca.body_master, ca.face_nodes, ca.face_edges, ca.face_flat_sign, ca.face_edge_slot,
-                       ca.face_normal, ca.inv_mass, ca.node_disp, ca.node_omega, ca.body_disp,
+                       ca.edge_third, ca.body_master, ca.face_nodes, ca.face_edges, ca.face_flat_sign,
+                       ca.face_edge_slot, ca.face_normal, ca.inv_mass, ca.node_disp, ca.node_omega, ca.body_disp,
                        ca.blk_ptr, ca.blk_bodies, ca.blk_min, ca.blk_order, ca.skip_sorted,
                        ca.blk_live, ca.blk_active, ca.blk_eval, ca.blk_lim)
     if n_chunks <= 1:

@@ -58,7 +58,8 @@ from .distance import _pt_seg, _pt_tri, _seg_seg
 from .slots import FACE_AREA2, GEO_CLIP_A, GEO_CLIP_B, NODES_A, NODES_B
 
 __all__ = ["VV", "VE", "EV", "VF", "FV", "EE", "PAIR_NAMES", "pair_geometry", "core_gap", "ee_clip_terms",
-           "clip_plane_forces", "surface_frames", "surface_frames_of_body", "rigid_surface_frames", "rigid_surface_frames_of_body",
+           "clip_plane_forces", "clip_slide_term", "surface_frames", "surface_frames_of_body", "rigid_surface_frames",
+           "rigid_surface_frames_of_body",
            "vertex_weight", "crossing_weight", "edge_region", "face_region", "face_height"]
 
 VV, VE, EV, VF, FV, EE = 0, 1, 2, 3, 4, 5
@@ -567,7 +568,7 @@ def core_gap(kind, fa, fb, pos, node_radius, vert_node, edge_nodes, edge_radius,
 
 
 @njit(inline="always", **NJ)
-def _slide_term(pos, edge_nodes, edge_inward, plane_edge, slot, edge, nx, ny, nz):
+def clip_slide_term(pos, edge_nodes, edge_inward, plane_edge, slot, edge, nx, ny, nz):
     """−σ t of a closest point on ``edge`` clipped by the boundary plane (unit normal t =
     ``edge_inward[plane_edge, slot]``) of the other body: σ = (n·d)/(t·d), d the edge's direction;
     zero when not clipped (slot < 0)."""
@@ -603,26 +604,27 @@ def ee_clip_terms(pos, edge_nodes, edge_inward, fa, fb, slot_b, slot_a, nx, ny, 
     force is continuous. The narrowphase stores only the two slots (``c_geo[:, GEO_CLIP_B]``,
     ``c_geo[:, GEO_CLIP_A]``); the law
     calls this for the touching contacts that have one."""
-    e1x, e1y, e1z = _slide_term(pos, edge_nodes, edge_inward, fa, slot_b, fb, nx, ny, nz)
-    e2x, e2y, e2z = _slide_term(pos, edge_nodes, edge_inward, fb, slot_a, fa, nx, ny, nz)
+    e1x, e1y, e1z = clip_slide_term(pos, edge_nodes, edge_inward, fa, slot_b, fb, nx, ny, nz)
+    e2x, e2y, e2z = clip_slide_term(pos, edge_nodes, edge_inward, fb, slot_a, fa, nx, ny, nz)
     return (e1x + e2x, e1y + e2y, e1z + e2z,
             -d * (ny * e1z - nz * e1y), -d * (nz * e1x - nx * e1z), -d * (nx * e1y - ny * e1x),
             -d * (ny * e2z - nz * e2y), -d * (nz * e2x - nx * e2z), -d * (nx * e2y - ny * e2x))
 
 
 @njit(inline="always", **NJ)
-def clip_plane_forces(pos, edge_nodes, edge_third, edge_inward, plane_edge, slot, edge, px, py, pz, nx, ny, nz,
-                      coef, force):
-    """The forces of an edge–edge contact on the three nodes of the pfacet whose boundary plane clips
-    ``edge`` at P = (px, py, pz) (the plane of ``edge_inward[plane_edge, slot]``, through the plane
-    edge's first node a, along the plane edge and ⊥ to t, the in-plane inward unit vector towards the
-    pfacet's third node), added into ``force``: ``coef`` · (σ t on a, minus σ ∂((P − a)·t)/∂x_j on each
-    node j, P held), σ = (n·u)/(u·t), u the clipped edge's direction. With ``coef`` = kδ when the
-    clipped edge is B's and −kδ when it is A's, these are the exact gradient of ½kδ² with respect
-    to the plane's nodes (the clip point slides along the clipped edge as the plane moves and turns),
-    for any motion of them: :func:`ee_clip_terms`' couple, exact for rigid motions only, is for
-    rigid bodies. Returns nothing; their sum is coef · σ t (the plane's nodes turn t, they do not
-    translate it)."""
+def clip_plane_forces(pos, edge_nodes, edge_third, edge_inward, plane_edge, slot, edge, p, n, coef, force):
+    """The forces of an edge–edge contact (unit normal ``n``) on the three nodes of the pfacet whose
+    boundary plane clips ``edge`` at P = ``p`` (the plane of ``edge_inward[plane_edge, slot]``,
+    through the plane edge's first node a, along the plane edge and ⊥ to t, the in-plane inward
+    unit vector towards the pfacet's third node), added into ``force``: ``coef`` · (σ t on a, minus
+    σ ∂((P − a)·t)/∂x_j on each node j, P held), σ = (n·u)/(u·t), u the clipped edge's direction.
+    With ``coef`` = kδ when the clipped edge is B's and −kδ when it is A's, these are the exact
+    gradient of ½kδ² with respect to the plane's nodes (the clip point slides along the clipped
+    edge as the plane moves and turns), for any motion of them: :func:`ee_clip_terms`' couple,
+    exact for rigid motions only, is for rigid bodies. Returns nothing; their sum is coef · σ t
+    (the plane's nodes turn t, they do not translate it)."""
+    px, py, pz = p
+    nx, ny, nz = n
     lo = edge_nodes[plane_edge, 0]
     hi = edge_nodes[plane_edge, 1]
     th = edge_third[plane_edge, slot]
