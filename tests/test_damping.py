@@ -201,9 +201,12 @@ def test_damped_deformable_rock_stack_keeps_its_energy_balance(friction):
     assert end["dissipated"] > 0.02 * scale
 
 
-MANIFOLD = ("a face–vertex contact of a deformed rock starts at non-zero overlap and adds its elastic energy at "
-            "once: +0.068 J in the sample that ends at t = 0.28 s, the balance's peak +0.067 J = +0.12 % of the "
-            "scene (measured): the manifold's force is not the gradient of one potential as features appear")
+MANIFOLD = ("one touching point becomes two: at t = 0.2731 s a vertex of the middle rock crosses an edge of the "
+            "bottom rock's face into the face's prism, and its face–vertex contact starts at 0.117 mm of overlap "
+            "(+0.069 J) while no contact ends. Before, the vertex's contact with that edge had yielded to the "
+            "edge–edge crossing of the edge with one of the vertex's own edges (crossing_weight), whose closest "
+            "point lies 1 % along that edge from the vertex; the crossing stays in the edge's wedge and keeps "
+            "touching (0.127 mm). The balance peaks at +0.067 J = +0.12 % of the scene (measured)")
 
 
 @pytest.mark.parametrize("friction", [pytest.param(0.0, marks=pytest.mark.xfail(strict=True, reason=MANIFOLD)),
