@@ -81,7 +81,11 @@ def test_observed_order_is_log2_of_the_fall_per_halving():
 
 TUMBLE = ("the tumbling rigid cube's balance falls as dt² (orders 1.92, 2.19, 2.25 over dt/dt_auto = 1, "
           "0.5, 0.25, 0.1) but is 6.1e-6 of its kinetic energy at dt_auto/10, against the target 1e-6 "
-          "(measured)")
+          "(measured). At dt_auto/10 the balance changes by 1.10e-4 J in the 6 steps where a contact "
+          "starts or ends (−2.2e-4 J at a touch, +3.5e-4 J at its release) and by −4e-6 J in all "
+          "others, final 1.06e-4 J: the penalty spring's kink at the touch and the release, an "
+          "impulse error of order (ω·dt)²; the synchronous-velocity energy's dt²|F|²/(8m) term is "
+          "not it (the balance with that term taken out: 6.30e-6)")
 
 
 @pytest.mark.parametrize("case", ["slide", pytest.param("tumble", marks=pytest.mark.xfail(strict=True,
