@@ -111,7 +111,7 @@ def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
     auto wherever in a step the touch falls (TOUCH_PHASES; with the relation without the clamp and
     the effective mass M of each corner, face-on rebounds at about e/3). The node's step is the
     damped-contact bound (:func:`prism.integrate.timestep.damped_contact_dt`): at the critical
-    estimate's step, 4 to 6 steps per contact, its rebound ranged from −5.0 % to +39 % of e = 0.2
+    estimate's step, 4 to 6 steps per contact, its rebound ranges from −5.0 % to +39 % of e = 0.2
     over the touch's phase. The dissipation booked is the kinetic energy lost to within the penalty
     spring's own error at the touch and the release, which is of order (ω·dt)² of the impact's
     energy."""
