@@ -252,21 +252,30 @@ class Simulation:
     def _damped_contact_dt(self) -> float:
         """The step that resolves the damped contacts of the free nodes (no bond, no particle, not
         held; e.g. sphere nodes): :func:`~prism.integrate.timestep.damped_contact_dt` of each one's
-        stiffest contact and the scene's largest damping ratio; inf without them. A node held by
-        bonds (a deformable particle's, a wire's) or a rigid body shares its contacts' load with the
-        rest of its body, which the critical estimate's rows count."""
+        stiffest contact and the scene's largest damping ratio, its mass in series with the lightest
+        other free node's (two free nodes meet with their reduced mass); inf without them. A node
+        held by bonds (a deformable particle's, a wire's) or a rigid body shares its contacts' load
+        with the rest of its body, which the critical estimate's rows count, and counts here as an
+        immovable partner."""
         c, m = self.contacts, self.model
         if c is None or not len(c.mat_zeta) or not np.any(c.mat_zeta > 0):
             return np.inf
-        free = (m.node_particle == NO_PARTICLE) & (m.node_master < 0) & ((m.node_fixed & FIX_TRANSLATION) == 0)
+        k = c.max_stiffness_per_node(m.n_nodes)
+        free = ((m.node_particle == NO_PARTICLE) & (m.node_master < 0) & ((m.node_fixed & FIX_TRANSLATION) == 0)
+                & (m.node_mass > 0) & (k > 0))
         if m.n_bonds:
             free[m.bond_nodes.ravel()] = False
         free[m.node_master[m.node_master >= 0]] = False
         nodes = np.flatnonzero(free)
         if not len(nodes):
             return np.inf
-        k = c.max_stiffness_per_node(m.n_nodes)[nodes]
-        dt, _ = damped_contact_dt(k, m.node_mass[nodes], np.full(len(nodes), c.mat_zeta.max()))
+        k = k[nodes]
+        inv = 1.0 / m.node_mass[nodes]
+        # the largest inverse mass among the other free nodes: the first, or the second for the first
+        order = np.argsort(inv)[::-1]
+        other = np.full(len(nodes), inv[order[0]])
+        other[order[0]] = inv[order[1]] if len(nodes) > 1 else 0.0
+        dt, _ = damped_contact_dt(k, 1.0 / (inv + other), np.full(len(nodes), c.mat_zeta.max()))
         return dt
 
     def _contact_rows(self, rigid_contacts_per_vertex: float, per_particle):

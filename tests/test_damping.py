@@ -122,10 +122,40 @@ def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
         assert dissipated == pytest.approx(lost, rel=0.1), phase
 
 
+def node_pair(e, gap=1e-3):
+    """Two equal sphere nodes (r = 1 cm) meeting head-on at 0.5 m/s each, ``gap`` [m] apart."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e9, density=2500.0, restitution=e))
+    sb.add_node((0.0, 0.0, 0.0), 0.01, m, velocity=(0.5, 0, 0))
+    sb.add_node((0.02 + gap, 0.0, 0.0), 0.01, m, velocity=(-0.5, 0, 0))
+    return sb.build()
+
+
+@pytest.mark.parametrize("e", [0.2, 0.5, 0.8])
+def test_two_free_nodes_rebound_with_the_requested_restitution(e):
+    """Two sphere nodes head-on: their relative speed after / before is e within 1 % at dt auto
+    wherever in a step the touch falls; the damped-contact step takes the pair's reduced mass
+    (with each node's own mass, e = 0.5 rebounded up to 1.54 % off). Measured over eight phases:
+    0.46, 0.69, 0.51 % at e = 0.2, 0.5, 0.8."""
+    dt = Simulation(*node_pair(e)).dt
+    for phase in TOUCH_PHASES:
+        sim = Simulation(*node_pair(e, gap=(10 + phase) * dt))
+        touched = False
+        for _ in range(10000):
+            sim.run(n_steps=1)
+            n = int(sim.bond_energy[5])
+            touched |= n > 0
+            if touched and n == 0:
+                break
+        v = sim.state.vel
+        assert touched and (v[1, 0] - v[0, 0]) / 1.0 == pytest.approx(e, rel=0.01), phase
+
+
 def test_a_free_nodes_damped_contact_sets_the_automatic_step():
     """dt="auto" of a sphere node on a damped face is DAMPED_CONTACT_RESOLUTION·(√(1 + ζ²) − ζ)/ω,
-    ω = √(kn/m) (kn = 2·E·r·E·r/(E·r + E·r) = E·r for two equal surfaces), and says so; with e = 1
-    or a rigid cube it is the critical estimate's."""
+    ω = √(kn/m) (kn = 2·E·r·E·r/(E·r + E·r) = E·r for two equal surfaces), and says so; of two
+    such nodes, ω = √(2kn/m) (the reduced mass m/2); with e = 1 or a rigid cube it is the critical
+    estimate's."""
     model, state = impact_scene("node", 0.2)
     sim = Simulation(model, state)
     zeta = law.damping_ratio(0.2)
@@ -133,6 +163,9 @@ def test_a_free_nodes_damped_contact_sets_the_automatic_step():
     expected = timestep.DAMPED_CONTACT_RESOLUTION * (np.sqrt(1.0 + zeta ** 2) - zeta) / omega
     assert sim.dt == pytest.approx(expected, rel=1e-12) and sim.dt_limit == "damped contact"
     assert sim.dt < 0.5 * sim.critical.dt_crit
+    pair_model, pair_state = node_pair(0.2)              # two free nodes: the reduced mass
+    expected = timestep.DAMPED_CONTACT_RESOLUTION * (np.sqrt(1.0 + zeta ** 2) - zeta) / (omega * np.sqrt(2.0))
+    assert Simulation(pair_model, pair_state).dt == pytest.approx(expected, rel=1e-12)
     for lead, e in (("node", 1.0), ("face", 0.2)):
         sim = Simulation(*impact_scene(lead, e))
         assert sim.dt_damped_contact == np.inf

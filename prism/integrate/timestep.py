@@ -122,7 +122,8 @@ def speed_limited_dt(vel, radius, fraction: float = SPEED_FRACTION) -> tuple[flo
 
 def damped_contact_dt(stiffness, mass, zeta, resolution: float = DAMPED_CONTACT_RESOLUTION) -> tuple[float, int]:
     """(dt, node): the largest step that resolves a damped normal contact of each node, stiffness
-    ``stiffness`` [N/m] against an immovable partner, node ``mass`` [kg], damping ratio ``zeta``
+    ``stiffness`` [N/m], effective ``mass`` [kg] (the node's; with a movable partner, the two in
+    series), damping ratio ``zeta``
     (arrays over the nodes; inf and -1 if no node has a damped contact):
     ``resolution · (√(1 + ζ²) − ζ) / ω`` with ω = √(k/m), i.e. ``resolution``/2 of the contact's own
     stability limit (2/ω)(√(1 + ζ²) − ζ).
