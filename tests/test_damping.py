@@ -77,6 +77,19 @@ def impact_scene(lead, e, young=1e9, speed=1.0, gap=5e-4):
     return sb.build()
 
 
+def run_through_contact(sim, max_steps=200000) -> bool:
+    """Step ``sim`` one step at a time until its contacts have started and ended again; whether
+    they did within ``max_steps``."""
+    touched = False
+    for _ in range(max_steps):
+        sim.run(n_steps=1)
+        n = int(sim.bond_energy[5])
+        touched |= n > 0
+        if touched and n == 0:
+            return True
+    return False
+
+
 def measured_restitution(model, state, dt_factor=None):
     """Run at dt auto (``dt_factor``: at that fraction of the automatic dt at the start, fixed)
     until the contacts have ended: −v_z(after)/v_z(before) of the centre of mass, the dissipation
@@ -86,13 +99,7 @@ def measured_restitution(model, state, dt_factor=None):
     mass = model.node_mass.sum()
     v_in = sim.linear_momentum()[2] / mass
     e0 = sim.energies()
-    touched = False
-    for _ in range(200000):
-        sim.run(n_steps=1)
-        n = int(sim.bond_energy[5])
-        touched |= n > 0
-        if touched and n == 0:
-            break
+    assert run_through_contact(sim)
     e1 = sim.energies()
     lost = (e0["kinetic_translational"] + e0["kinetic_rotational"]
             - e1["kinetic_translational"] - e1["kinetic_rotational"])
@@ -140,15 +147,9 @@ def test_two_free_nodes_rebound_with_the_requested_restitution(e):
     dt = Simulation(*node_pair(e)).dt
     for phase in TOUCH_PHASES:
         sim = Simulation(*node_pair(e, gap=(10 + phase) * dt))
-        touched = False
-        for _ in range(10000):
-            sim.run(n_steps=1)
-            n = int(sim.bond_energy[5])
-            touched |= n > 0
-            if touched and n == 0:
-                break
+        assert run_through_contact(sim)
         v = sim.state.vel
-        assert touched and (v[1, 0] - v[0, 0]) / 1.0 == pytest.approx(e, rel=0.01), phase
+        assert (v[1, 0] - v[0, 0]) / 1.0 == pytest.approx(e, rel=0.01), phase
 
 
 def test_a_free_nodes_damped_contact_sets_the_automatic_step():
