@@ -4,11 +4,12 @@ import itertools
 import numpy as np
 import pytest
 
-from prism.contact.narrowphase import PAIR_NAMES
-from prism.contact.slots import GEO_CLIP_A, GEO_CLIP_B
+from prism.contact.narrowphase import EE, PAIR_NAMES
+from prism.contact.slots import (CAND_BODY_A, CAND_BODY_B, CAND_FEATURE_A, CAND_FEATURE_B, CAND_KIND, GEO_CLIP_A,
+                                 GEO_CLIP_B)
 from prism.geometry import build_particle, cube_points, random_rock_points
 from prism.geometry.rotation import quat_from_axis_angle, quat_from_matrix, quat_mul, quat_rotate
-from prism.model import Material
+from prism.model import FIX_ROTATION, FIX_TRANSLATION, Material
 from prism.builder import SceneBuilder
 from prism.scenes.collision import run_collision
 from prism.simulation import Simulation
@@ -1093,15 +1094,21 @@ def test_clipped_edge_edge_contact_on_a_deformable_rock_is_the_exact_gradient_of
     narrowphase.clip_plane_forces, carry the plane's turn; the rigid couple of ee_clip_terms would
     leave force errors of 5e-6–2.4e-5 of |F| and torques of that order)."""
     sim = _rock_on_box(points, pos, quat, rigid=False)
-    model, state = sim.model, sim.state
+    model = sim.model
     t = sim.contacts.touching()
     clipped = t[(sim.contacts.geo[t, GEO_CLIP_B] >= 0) | (sim.contacts.geo[t, GEO_CLIP_A] >= 0)]
     assert (len(clipped) > 0) == clip
     n_rock = len(build_particle(points, 2500.0, 0.02).node_positions)
-    rock = np.arange(model.n_nodes - n_rock, model.n_nodes)
-    F = sim.force[rock].copy()
+    force_error, torque = _contact_force_error(sim, np.arange(model.n_nodes - n_rock, model.n_nodes))
+    assert force_error < 1e-7 and torque < 1e-12, (force_error, torque)
+
+
+def _contact_force_error(sim, nodes, eps=1e-8):
+    """max |F + ∂E/∂x| / max |F| over ``nodes`` (central differences of the contact energy, step
+    ``eps`` [m]) and max |torque| / (0.1 m · max |F|) of their contact forces."""
+    model, state = sim.model, sim.state
+    F = sim.force[nodes].copy()
     scale = np.abs(F).max()
-    eps = 1e-8
 
     def contact_energy(i, k, h):
         s = state.copy()
@@ -1109,9 +1116,36 @@ def test_clipped_edge_edge_contact_on_a_deformable_rock_is_the_exact_gradient_of
         return Simulation(model, s, dt="auto", accept_initial_overlap=True).energies()["contact_elastic"]
 
     grad = np.array([[(contact_energy(i, k, eps) - contact_energy(i, k, -eps)) / (2 * eps) for k in range(3)]
-                     for i in rock])
-    force_error = np.abs(F + grad).max() / scale
-    torque = np.abs(sim.torque[rock]).max() / (0.1 * scale)
+                     for i in nodes])
+    return np.abs(F + grad).max() / scale, np.abs(sim.torque[nodes]).max() / (0.1 * scale)
+
+
+@pytest.mark.parametrize("name, points, pos, quat, clip", _clip_configs()[3:], ids=[c[0] for c in _clip_configs()[3:]])
+def test_clipped_edge_edge_contact_on_a_partly_held_pfacet_is_the_exact_gradient(name, points, pos, quat, clip):
+    """The three configurations above where the deformable rock's own pfacet plane clips the box's
+    edge, with the node that the plane is laid through (the plane edge's first node) held: the
+    other rock nodes' contact forces are still −∂E/∂x and carry no torque. A pfacet with a held
+    node but free others does not move rigidly, so the plane's share is the forces on its nodes,
+    not the rigid couple (which leaves force errors up to 4.8e-5 of |F| here)."""
+    sim = _rock_on_box(points, pos, quat, rigid=False)
+    c = sim.contacts
+    t = c.touching()
+    n_rock = len(build_particle(points, 2500.0, 0.02).node_positions)
+    first_rock = sim.model.n_nodes - n_rock
+    edge_nodes = c.topology.edge_nodes
+    rock_body = c.topology.node_body[first_rock:].max()
+    held = set()           # the first node of each rock edge whose pfacet's plane clips the box's edge
+    for row in t[c.cand[t, CAND_KIND] == EE]:
+        if c.cand[row, CAND_BODY_A] == rock_body and c.geo[row, GEO_CLIP_B] >= 0:
+            held.add(int(edge_nodes[c.cand[row, CAND_FEATURE_A], 0]))
+        if c.cand[row, CAND_BODY_B] == rock_body and c.geo[row, GEO_CLIP_A] >= 0:
+            held.add(int(edge_nodes[c.cand[row, CAND_FEATURE_B], 0]))
+    assert held and all(i >= first_rock for i in held)
+    model = sim.model
+    model.node_fixed[list(held)] = FIX_TRANSLATION | FIX_ROTATION
+    sim = Simulation(model, sim.state, dt="auto", accept_initial_overlap=True)
+    free = np.array([i for i in range(first_rock, model.n_nodes) if i not in held])
+    force_error, torque = _contact_force_error(sim, free)
     assert force_error < 1e-7 and torque < 1e-12, (force_error, torque)
 
 

@@ -453,12 +453,27 @@ def _weighted_point(c_nodes, c_w, c, side, pos):
 
 
 @njit(inline="always", **NJ_NO_NRT)
+def _plane_moves_rigidly(ca, body, edge, slot):
+    """Whether the clipping plane of ``edge`` (of ``body``; its pfacet's slot ``slot``, -1 where the
+    plane clips nothing) moves only rigidly: a rigid body's, or a pfacet whose three nodes are all
+    held (without a plane: the edge's first node held), so that :func:`_clip_point_terms` may take
+    the couple."""
+    if ca.body_master[body] >= 0:
+        return True
+    if ca.inv_mass[ca.edge_nodes[edge, 0]] != 0.0:
+        return False
+    return slot < 0 or (ca.inv_mass[ca.edge_nodes[edge, 1]] == 0.0
+                        and ca.inv_mass[ca.edge_third[edge, slot]] == 0.0)
+
+
+@njit(inline="always", **NJ_NO_NRT)
 def _clip_point_terms(c, ov, fn_el, n, pos, ca, force):
     """The clip terms of candidate c, an edge–edge contact at a clip point (spring force ``fn_el`` =
     kδ, overlap ``ov``, normal ``n``), times kδ, as (x, y, z) tuples (e, c_A, c_B, e_B, e_A): e at the
     core points of both sides and the couples c_A on A's nodes, c_B on B's (:func:`ee_clip_terms`)
-    for a rigid or held body's plane, exact for its rigid motions (a held node's forces and moments
-    move nothing). A deformable body's plane moves with its pfacet's nodes: the forces on those
+    for a plane that moves rigidly (:func:`_plane_moves_rigidly`), exact for its rigid motions (a
+    held node's forces and moments move nothing). A deformable body's plane moves with its pfacet's
+    nodes: the forces on those
     three nodes go into ``force`` (:func:`clip_plane_forces`, exact for any motion of them), and
     the other side's slide term goes on that side's weights only (e_B on B's, e_A on A's)."""
     nx, ny, nz = n
@@ -467,8 +482,8 @@ def _clip_point_terms(c, ov, fn_el, n, pos, ca, force):
     slot_b = int(ca.c_geo[c, GEO_CLIP_B])
     slot_a = int(ca.c_geo[c, GEO_CLIP_A])
     d = ca.edge_radius[fa] + ca.edge_radius[fb] - ov
-    rigid_a = ca.body_master[ca.cand[c, CAND_BODY_A]] >= 0 or ca.inv_mass[ca.edge_nodes[fa, 0]] == 0.0
-    rigid_b = ca.body_master[ca.cand[c, CAND_BODY_B]] >= 0 or ca.inv_mass[ca.edge_nodes[fb, 0]] == 0.0
+    rigid_a = _plane_moves_rigidly(ca, ca.cand[c, CAND_BODY_A], fa, slot_b)
+    rigid_b = _plane_moves_rigidly(ca, ca.cand[c, CAND_BODY_B], fb, slot_a)
     zero = (0.0, 0.0, 0.0)
     if rigid_a and rigid_b:
         ex, ey, ez, tax, tay, taz, tbx, tby, tbz = ee_clip_terms(
