@@ -31,10 +31,11 @@ corner of a face–face or edge–face interface, :func:`prism.contact.narrowpha
 point slides along its edge as the bodies move, and the gradient has a part ``kn δ·e`` along the
 clipping planes' normals; the kernel adds it at the core points with the couples ``kn δ·c_A``,
 ``kn δ·c_B`` that put each part where it acts (recomputed from the clip slots ``c_geo[:, GEO_CLIP_B]``, ``c_geo[:, GEO_CLIP_A]``).
-The couples are exact for a rigid or held body's rigid motions; on a deformable body the clipping
-plane's share is forces on its pfacet's three nodes instead
-(:func:`prism.contact.narrowphase.clip_plane_forces`), exact for any motion of them. Momentum is exact either way, and the force is the exact gradient
-(energy conserved). The shear force acts at the contact point ``c`` on both
+The couples are exact for the plane's rigid motions (a rigid body's, or a pfacet whose three nodes
+are all held); on a deformable body the clipping plane's share is forces on its pfacet's three
+nodes instead (:func:`prism.contact.narrowphase.clip_plane_forces`), exact for any motion of them.
+Momentum is exact either way, and the force is the exact gradient (energy conserved). The shear
+force acts at the contact point ``c`` on both
 sides, so every node also gets the moment ``(c − x_k) × w_k Fs`` — including on pfacet faces, where
 Yade drops it. Total
 linear and angular momentum are therefore conserved to round-off, with or without friction. The
