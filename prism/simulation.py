@@ -258,7 +258,7 @@ class Simulation:
         with the rest of its body, which the critical estimate's rows count, and counts here as an
         immovable partner."""
         c, m = self.contacts, self.model
-        if c is None or not len(c.mat_zeta) or not np.any(c.mat_zeta > 0):
+        if c is None or not np.any(c.mat_zeta > 0):
             return np.inf
         k = c.max_stiffness_per_node(m.n_nodes)
         free = ((m.node_particle == NO_PARTICLE) & (m.node_master < 0) & ((m.node_fixed & FIX_TRANSLATION) == 0)

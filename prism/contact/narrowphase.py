@@ -621,8 +621,8 @@ def clip_plane_forces(pos, edge_nodes, edge_third, edge_inward, plane_edge, slot
     With ``coef`` = kδ when the clipped edge is B's and −kδ when it is A's, these are the exact
     gradient of ½kδ² with respect to the plane's nodes (the clip point slides along the clipped
     edge as the plane moves and turns), for any motion of them: :func:`ee_clip_terms`' couple,
-    exact for rigid motions only, is for rigid bodies. Returns nothing; their sum is coef · σ t
-    (the plane's nodes turn t, they do not translate it)."""
+    exact for rigid motions only, is for rigid bodies and fully held pfacets. Returns nothing;
+    their sum is coef · σ t (the plane's nodes turn t, they do not translate it)."""
     px, py, pz = p
     nx, ny, nz = n
     lo = edge_nodes[plane_edge, 0]

@@ -123,18 +123,18 @@ def speed_limited_dt(vel, radius, fraction: float = SPEED_FRACTION) -> tuple[flo
 def damped_contact_dt(stiffness, mass, zeta, resolution: float = DAMPED_CONTACT_RESOLUTION) -> tuple[float, int]:
     """(dt, node): the largest step that resolves a damped normal contact of each node, stiffness
     ``stiffness`` [N/m], effective ``mass`` [kg] (the node's; with a movable partner, the two in
-    series), damping ratio ``zeta``
-    (arrays over the nodes; inf and -1 if no node has a damped contact):
+    series), damping ratio ``zeta`` (arrays over the nodes; inf and -1 if no node has a damped
+    contact):
     ``resolution · (√(1 + ζ²) − ζ) / ω`` with ω = √(k/m), i.e. ``resolution``/2 of the contact's own
     stability limit (2/ω)(√(1 + ζ²) − ζ).
 
     The restitution of one contact, stepped at a fixed dt, depends on where in a step the touch
     falls: the force's kinks at the touch and at the release, and the dashpot's onset, cost an
     impulse of order (ω·dt)² that no correction of the damper removes (the undamped contact of a
-    sphere node rebounds −2.0 % to +2.2 % off at ω·dt = 0.5 over twenty phases of the touch). At ``resolution`` = 0.25 the rebound of a sphere node on a
-    fixed face is within 0.95 % of the requested e for e from 0.05 to 0.95 over sixteen phases of the
-    touch, at 13 to 28 steps per contact for e from 0.8 to 0.2 (85 at e = 0.05; docs/physics.md,
-    "Contact damping")."""
+    sphere node rebounds −2.0 % to +2.2 % off at ω·dt = 0.5 over twenty phases of the touch). At
+    ``resolution`` = 0.25 the rebound of a sphere node on a fixed face is within 0.95 % of the
+    requested e for e from 0.05 to 0.95 over sixteen phases of the touch, at 13 to 28 steps per
+    contact for e from 0.8 to 0.2 (85 at e = 0.05; docs/physics.md, "Contact damping")."""
     k = np.asarray(stiffness, dtype=np.float64)
     m = np.asarray(mass, dtype=np.float64)
     z = np.asarray(zeta, dtype=np.float64)
