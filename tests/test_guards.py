@@ -157,16 +157,33 @@ def test_a_resting_contact_and_a_resumed_state_start():
 @pytest.mark.parametrize("rigid, dt", [(False, 1.2e-4), (True, 4e-4), (True, 8e-4)])
 def test_settling_pile_at_a_forced_unstable_dt_is_reported(rigid, dt):
     """The 64-cube settling pile at a forced dt far above its critical estimate: the kinetic energy
-    grew to 2.5e10 J (deformable) or cubes fell through the floor (rigid), the dissipation growing
-    with it, and each run returned normally. The energy balance (energy made) stops it."""
+    grows to 2.5e10 J (deformable), cubes fall through the floor or the pile makes energy that its
+    friction books as dissipated (rigid; at 4e-4 s about 150 J/s of a 945 J scene, while the pile
+    seems at rest), and without the guards each run returns normally. The energy balance (energy
+    made) or the core-crossing guard stops it (the rigid pile at 4e-4 s: the balance at 2.2 s)."""
     model, state = settling_scene(64, rigid=rigid)
     sim = Simulation(model, state, dt=dt, force_dt=True)
     with pytest.raises(SimulationUnstable) as exc:
-        sim.run(duration=0.5)
+        sim.run(duration=3.0)
     assert exc.value.quantity in ("energy balance", "core crossing", "energy")
     floor = -0.05 - 0.005
     free = model.node_fixed == 0
     assert sim.state.pos[free, 2].min() > floor          # nothing below the floor in the state kept
+
+
+def test_the_balance_guard_runs_however_the_run_is_cut():
+    """The guards run every ``check_every`` steps of the state, before the refresh test, not every
+    ``check_every`` steps of one call of the time loop: the deformable pile at a forced dt, its cores
+    allowed to cross (only the energy guards are left to stop it), refreshes its contacts at nearly
+    every step once it blows up, and so ran to the end with a balance of 7e8 J; run in chunks of 37
+    steps it would never have reached a check either. Both runs stop at the first check."""
+    for chunk in (2000, 37):
+        model, state = settling_scene(64, rigid=False)
+        sim = Simulation(model, state, dt=1.2e-4, force_dt=True, allow_core_crossing=True)
+        with pytest.raises(SimulationUnstable) as exc:
+            sim.run(duration=0.5, chunk=chunk)
+        assert exc.value.quantity in ("energy balance", "energy")
+        assert exc.value.step == 100
 
 
 # ----------------------------------------------------------------------------- 4. false alarms

@@ -542,6 +542,14 @@ def _stops(s, step0, dt, nodes, gravity, n_cand, cargs, control, e_cross):
         row, _ = deepest_crossing(cargs, n_cand, control.guard[GUARD_CROSSING])
         if row >= 0:
             return _stop(status, STATUS_CROSSING, step, row, QUANTITY_CROSSING)
+    check_every = control.check_every
+    # by the state's step, not the call's, and before the refresh test: a loop that returns often
+    # (for a refresh at every step of a pile that blows up, every few dozen steps in a jittering
+    # one) would otherwise never reach a check
+    if check_every > 0 and step % check_every == 0:
+        qty = _energy_guard(nodes, gravity, control)
+        if qty >= 0:
+            return _stop(status, STATUS_RUNAWAY, step, _fastest_node(vel), qty)
     # a refresh when some node may have used up the margin, or when the skip bounds have grown
     # stale: the rows evaluated beyond the count after the last refresh reached their budget
     half_margin = control.half_margin
@@ -550,11 +558,6 @@ def _stops(s, step0, dt, nodes, gravity, n_cand, cargs, control, e_cross):
         status[STATUS_CODE] = STATUS_REFRESH
         status[STATUS_STEP] = step
         return True
-    check_every = control.check_every
-    if check_every > 0 and (s + 1) % check_every == 0:
-        qty = _energy_guard(nodes, gravity, control)
-        if qty >= 0:
-            return _stop(status, STATUS_RUNAWAY, step, _fastest_node(vel), qty)
     return False
 
 
