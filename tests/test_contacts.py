@@ -172,9 +172,10 @@ def test_refresh_carries_history_of_every_surviving_candidate():
     start empty, and inside each body-pair block the rows are in increasing feature-pair order
     (the invariant the linear merge relies on)."""
     model, state = random_rock_scene(n=24, seed=5, friction=0.5, spacing=0.22, speed=3.0)
-    # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed): a test
-    # of the refresh's bookkeeping
-    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True)
+    # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed, which
+    # makes energy: no energy guards): a test of the refresh's bookkeeping
+    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True,
+                     check_every=0)
     sim.run(n_steps=300, chunk=300)      # while the rocks are still together (245 candidates)
     c = sim.contacts
     n0 = c.n_cand
@@ -666,8 +667,9 @@ def test_region_slack_drops_and_skips_only_pairs_that_cannot_touch(scene):
         model, state = cube_pile() if scene == "cube pile" else random_rock_scene(
             n=24, seed=7, friction=np.radians(30), spacing=0.22)
         # the pile's bottom cubes start 4 mm into the floor; the rocks, 0.22 m apart at a 0.2 m
-        # sieve, start interpenetrating (cores crossed)
-        sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True)
+        # sieve, start interpenetrating (cores crossed), which makes energy: no energy guards
+        sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True,
+                         check_every=0)
         eng = sim.contacts
         eng.region_prune = prune
         eng.stale_budget = np.inf       # the pruning changes the rows evaluated, and so stale refreshes
@@ -786,8 +788,10 @@ def test_vertex_edge_rows_find_their_edge_edge_rows(scene):
     else:
         model, state = rocks_on_a_net(height=-5e-4, rigid_every=2)       # 0.5 mm into the wires
     # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed), the pile's
-    # bottom cubes 4 mm into the floor, the rocks on the net 0.5 mm into the wires
-    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True)
+    # bottom cubes 4 mm into the floor, the rocks on the net 0.5 mm into the wires; the crossed
+    # cores make energy: no energy guards
+    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True,
+                     check_every=0)
     sim.run(n_steps=300)
     c, t = sim.contacts, sim.contacts.topology
     n = c.n_cand
@@ -828,9 +832,10 @@ def test_refresh_in_parallel_ranges_gives_the_serial_candidates(chunks):
     engines = []
     for n_chunks, threads in ((1, 1), (chunks, 1), (chunks, min(2, numba.config.NUMBA_NUM_THREADS))):
         model, state = random_rock_scene(n=20, seed=3, spacing=0.22, friction=0.5)
-        # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed): a test
-        # of the refresh's candidates
-        sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True)
+        # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed, which
+        # makes energy: no energy guards): a test of the refresh's candidates
+        sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True,
+                         check_every=0)
         eng = sim.contacts
         sim.run(n_steps=300)                   # the same state for the three refreshes
         eng.refresh_parallel_min_candidates = 0
@@ -896,9 +901,10 @@ def test_random_rocks_conserve_momentum_in_parallel_chunks(friction):
     from the start), with the kernel's block loop in 3 parallel chunks: the buffers' sums keep every
     force pair equal and opposite."""
     model, state = random_rock_scene(n=24, seed=5, friction=friction, spacing=0.22, speed=3.0)
-    # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed): a test of
-    # momentum conservation, not of the rocks' motion
-    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True)
+    # the rocks, 0.22 m apart at a 0.2 m sieve, start interpenetrating (cores crossed, which makes
+    # energy: no energy guards): a test of momentum conservation, not of the rocks' motion
+    sim = Simulation(model, state, dt="auto", accept_initial_overlap=True, allow_core_crossing=True,
+                     check_every=0)
     sim.contacts.parallel_min_candidates = 0
     sim.contacts.chunks = 3
     P0, L0 = sim.linear_momentum(), sim.angular_momentum()
