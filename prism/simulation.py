@@ -23,7 +23,7 @@ from .geometry.rotation import quat_to_matrix
 from .integrate.arrays import RunControl, load_arrays
 from .integrate.slots import QUANTITY_CROSSING, STATUS_CODE, STATUS_SLOTS
 from .integrate.leapfrog import (QUANTITY_NAMES, STATUS_CROSSING, STATUS_NONFINITE, STATUS_OK, STATUS_REFRESH, advance,
-                                 gravity_potential, kinetic_energies)
+                                 gravity_potential, kinetic_energies, leapfrog_term)
 from .integrate.timestep import (DEFAULT_SAFETY, SPEED_FRACTION, critical_time_step, damped_contact_dt,
                                  rigid_contact_compliance, speed_limited_dt)
 from .model import FIX_ROTATION, FIX_TRANSLATION, NO_PARTICLE, Model
@@ -945,13 +945,20 @@ class Simulation:
         return c.n_cand, c.kernel_args(), c.friction, c.half_margin
 
     def energies(self) -> dict:
+        """The energies [J] at the current step: kinetic (synchronised velocities), the leapfrog term
+        (:func:`prism.integrate.leapfrog.leapfrog_term`: with it the kinetic energy is the half-step
+        one, ½v(n−½)·M v(n+½), that the step conserves), bond energies by mode, contact elastic,
+        gravity potential, work of loads, dissipated, plastic work, their ``total`` and the
+        ``balance`` (total against the run's start; docs/physics.md, "Energy bookkeeping")."""
         m, s = self.model, self.state
         et, er = kinetic_energies(m.node_mass, m.node_inertia, m.node_aspherical, s.vel, s.quat, s.angmom)
         ug = gravity_potential(m.node_mass, s.pos, m.gravity)
         ub = float(self.bond_energy[:N_BOND_ENERGIES].sum())
         uc = float(self.bond_energy[ENERGY_CONTACT])
-        total = et + er + ub + uc + ug - self._acc[ACC_WORK_EXTERNAL] + self._acc[ACC_DISSIPATED]
-        out = {"kinetic_translational": et, "kinetic_rotational": er, "bond_elastic": ub,
+        ul = leapfrog_term(self.dt, m.node_mass, m.node_inertia, m.node_aspherical, m.node_fixed, s.quat, self.force,
+                           self.torque, m.gravity)
+        total = et + er + ul + ub + uc + ug - self._acc[ACC_WORK_EXTERNAL] + self._acc[ACC_DISSIPATED]
+        out = {"kinetic_translational": et, "kinetic_rotational": er, "leapfrog_term": ul, "bond_elastic": ub,
                "bond_axial": self.bond_energy[ENERGY_AXIAL], "bond_shear": self.bond_energy[ENERGY_SHEAR],
                "bond_bending": self.bond_energy[ENERGY_BENDING], "bond_twisting": self.bond_energy[ENERGY_TWISTING],
                "contact_elastic": uc,

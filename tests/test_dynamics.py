@@ -538,6 +538,58 @@ def test_mass_scaled_bonds_allow_a_larger_step():
     assert dts["mass_scaled"] > dts["material"]
 
 
+# ----------------------------------------------------------------------------- the leapfrog's energy
+def node_between_boxes():
+    """A sphere node (r = 1 cm, 10.5 g) pressed 50 µm into each of two fixed boxes, moving at 1 m/s
+    across them and 0.32 m/s along them, frictionless: both contacts touch throughout (amplitude
+    23 µm), so its forces are linear in its position."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e9, density=2500.0))
+    sb.add_fixed_box((0, 0, -0.05), (1.0, 1.0, 0.1), m, 0.01)
+    sb.add_fixed_box((0, 0, 0.0399 + 0.05), (1.0, 1.0, 0.1), m, 0.01)
+    sb.add_node((0.013, 0.021, 0.01995), 0.01, m, velocity=(0.3, 0.1, 1.0))
+    return sb.build()
+
+
+def test_the_balance_is_exact_for_forces_linear_in_the_positions():
+    """The leapfrog conserves ½v(n−½)·M v(n+½) + U exactly where the forces are linear in the
+    positions: with its leapfrog term the balance of the node between two boxes stays at round-off
+    over 900 steps (measured 1.3e-14 J of 0.03 J of contact energy); the balance without the term
+    swings by (ω·dt)²/4 of the contact energy (measured 7.7e-4 J)."""
+    sim = Simulation(*node_between_boxes(), dt="auto", accept_initial_overlap=True)
+    balance, plain, contact = [], [], []
+    for _ in range(300):
+        sim.run(n_steps=3)
+        e = sim.energies()
+        assert sim.bond_energy[5] == 2
+        balance.append(e["balance"])
+        plain.append(e["balance"] - e["leapfrog_term"])
+        contact.append(e["contact_elastic"])
+    scale = max(contact)
+    assert np.abs(balance).max() <= 1e-11 * scale
+    assert np.ptp(plain) > 0.01 * scale
+
+
+def test_the_leapfrog_term_is_the_half_step_kinetic_energy():
+    """kinetic + leapfrog term at step n is ½m·v(n−½)·v(n+½), with the half-step velocities measured
+    from the positions: (x(n) − x(n−1))/dt and (x(n+1) − x(n))/dt."""
+    sim = Simulation(*node_between_boxes(), dt="auto", accept_initial_overlap=True)
+    mass = sim.model.node_mass[-1]
+    x = [sim.state.pos[-1].copy()]
+    e, term = [], []
+    for _ in range(40):
+        sim.run(n_steps=1)
+        x.append(sim.state.pos[-1].copy())
+        en = sim.energies()
+        e.append(en["kinetic_translational"] + en["kinetic_rotational"] + en["leapfrog_term"])
+        term.append(en["leapfrog_term"])
+    x = np.array(x)
+    v_half = np.diff(x, axis=0) / sim.dt
+    measured = 0.5 * mass * np.einsum("ij,ij->i", v_half[:-1], v_half[1:])
+    np.testing.assert_allclose(np.array(e[:-1]), measured, rtol=1e-8)
+    assert np.abs(term).max() > 1e-5 * max(e)        # the comparison sees the term
+
+
 # ----------------------------------------------------------------------------- time step and blow-ups
 def test_dt_above_critical_is_refused_with_both_numbers():
     model, state, _ = build_torque_scene()

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from prism.geometry.rotation import quat_to_matrix
 from prism.io import load_state, read_trajectory
 from prism.scenes.elastic import CASES, observed_orders, reference_dt, run_case, run_elastic
 from prism.simulation import Simulation
@@ -55,19 +56,26 @@ def test_output_holds_the_trajectory_of_the_run(tmp_path):
 
 
 def test_the_balance_is_that_of_an_independent_energy_sum():
-    """The scene's max |balance| is Simulation.energies()'s balance: kinetic + contact elastic +
-    gravity potential against its start value, recomputed here from the state (no dissipation,
-    no external work in these scenes)."""
+    """The scene's max |balance| is Simulation.energies()'s balance: kinetic + leapfrog term +
+    contact elastic + gravity potential against its start value, recomputed here from the state
+    (no dissipation, no external work in these scenes; the leapfrog term −dt²/8·(|F + Mg|²/M +
+    T·I⁻¹·T) from the cube's master node's force and moment)."""
     build, duration, _ = CASES["tumble"]
     model, state = build()
     sim = Simulation(model, state, dt=reference_dt("tumble"))
     m = model.node_mass
+    i = model.particle_centroid_node[0]
     e0 = None
     for _ in range(40):
         sim.run(n_steps=50)
         e = sim.energies()
         ug = -float((m[:, None] * sim.state.pos * np.asarray(model.gravity)).sum())
-        total = e["kinetic_translational"] + e["kinetic_rotational"] + e["contact_elastic"] + ug
+        f = sim.force[i] + m[i] * np.asarray(model.gravity)
+        rot = quat_to_matrix(sim.state.quat[i])
+        t_body = rot.T @ sim.torque[i]
+        term = -sim.dt ** 2 / 8.0 * (f @ f / m[i] + (t_body ** 2 / model.node_inertia[i]).sum())
+        assert e["leapfrog_term"] == pytest.approx(term, rel=1e-9, abs=1e-300)
+        total = e["kinetic_translational"] + e["kinetic_rotational"] + term + e["contact_elastic"] + ug
         assert e["dissipated"] == 0.0 and e["work_external"] == 0.0
         e0 = total - e["balance"] if e0 is None else e0
         assert total - e0 == pytest.approx(e["balance"], abs=1e-9 * abs(total))

@@ -265,7 +265,8 @@ def test_cyclic_hysteresis_area_is_the_plastic_work_and_the_balance_closes():
 
 def test_energy_balance_of_a_cycled_chain_with_inertia():
     """Six nodes, interior ones free: W_ext = U_e + W_p + KE up to the leapfrog's bounded
-    Σ dt²|F|²/(8m) term; with that term the discrete balance closes to round-off."""
+    Σ dt²|F|²/(8m) term; the balance holds that term (energies()["leapfrog_term"]) and closes to
+    round-off, and without it strays by up to 1e-6 of the plastic work."""
     v = 0.2
     model, state = wire(6, v=v)
     sim = Simulation(model, state, dt="auto")
@@ -274,9 +275,12 @@ def test_energy_balance_of_a_cycled_chain_with_inertia():
     steps = int(round(3 * 5 * uy / (v * sim.dt)))           # ±3 u_y per bond per segment
     free = model.node_fixed == 0
 
-    def modified_balance(s):
+    def plain_balance(s):
         f2 = (s.force[free] ** 2).sum(axis=1)
-        return s.energies()["balance"] - (s.dt ** 2 / 8 * f2 / model.node_mass[free]).sum()
+        e = s.energies()
+        assert e["leapfrog_term"] == pytest.approx(-(s.dt ** 2 / 8 * f2 / model.node_mass[free]).sum(), rel=1e-12,
+                                                   abs=1e-300)
+        return e["balance"] - e["leapfrog_term"]
 
     j = model.n_nodes - 1
     worst_plain = worst_mod = 0.0
@@ -285,8 +289,8 @@ def test_energy_balance_of_a_cycled_chain_with_inertia():
         sim.state.vel[j] = (v if seg % 2 == 0 else -v) * AXIS
         for _ in range(steps // 50):
             sim.run(n_steps=50, chunk=50)
-            worst_plain = max(worst_plain, abs(sim.energies()["balance"]))
-            worst_mod = max(worst_mod, abs(modified_balance(sim)))
+            worst_plain = max(worst_plain, abs(plain_balance(sim)))
+            worst_mod = max(worst_mod, abs(sim.energies()["balance"]))
             n_max = max(n_max, np.abs(sim.state.bond_axial_force).max())
     e = sim.energies()
     assert np.all(sim.state.bond_plastic_path > 2 * uy)

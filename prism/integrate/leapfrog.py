@@ -48,7 +48,7 @@ from .slots import (GUARD_BALANCE, GUARD_CROSSING, GUARD_E0, GUARD_GRAVITY0, GUA
                     QUANTITY_BALANCE, QUANTITY_CROSSING, QUANTITY_ENERGY, QUANTITY_POSITION, QUANTITY_VELOCITY,
                     STATUS_CODE, STATUS_NODE, STATUS_QUANTITY, STATUS_STEP)
 
-__all__ = ["advance", "kinetic_energies", "gravity_potential", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY",
+__all__ = ["advance", "kinetic_energies", "leapfrog_term", "gravity_potential", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY",
            "STATUS_REFRESH", "STATUS_CROSSING", "QUANTITY_NAMES", "RUNAWAY_FACTOR"]
 
 STATUS_OK = 0
@@ -430,6 +430,36 @@ def kinetic_energies(mass, inertia, aspherical, vel, quat, angmom):
 
 
 @njit(**NJ_NO_NRT)
+def leapfrog_term(dt, mass, inertia, aspherical, fixed, quat, force, torque, gravity):
+    """−dt²/8·Σ (|F + m·g|²/m + T·I⁻¹·T) [J] over the nodes the kicks move (not rigid slaves, whose
+    forces are their masters'; no translation term for an imposed velocity, no rotation term for a
+    fixed rotation), F, T the forces and moments at the state's step. Added to the synchronised
+    kinetic energy it is ½ v(n−½)·M v(n+½), the kinetic part of the kick–drift–kick leapfrog's
+    modified energy, which the step conserves exactly for forces linear in the positions (the
+    trapezoid rule of their work is exact): the balance holds it, so that it measures the
+    integrator's error and not the difference of the two kinetic energies (for a contact,
+    (ω·dt)²/4 of its elastic energy)."""
+    s = 0.0
+    for i in range(mass.shape[0]):
+        if fixed[i] & RIGID_SLAVE:
+            continue
+        if not fixed[i] & FIX_TRANSLATION and mass[i] > 0.0:
+            fx = force[i, 0] + mass[i] * gravity[0]
+            fy = force[i, 1] + mass[i] * gravity[1]
+            fz = force[i, 2] + mass[i] * gravity[2]
+            s += (fx * fx + fy * fy + fz * fz) / mass[i]
+        if fixed[i] & FIX_ROTATION:
+            continue
+        if aspherical[i]:
+            bx, by, bz = rotate_inv_xyz(quat[i][0], quat[i][1], quat[i][2], quat[i][3], torque[i, 0], torque[i, 1],
+                                        torque[i, 2])
+            s += bx * bx / inertia[i, 0] + by * by / inertia[i, 1] + bz * bz / inertia[i, 2]
+        elif inertia[i, 0] > 0.0:
+            s += (torque[i, 0] ** 2 + torque[i, 1] ** 2 + torque[i, 2] ** 2) / inertia[i, 0]
+    return -0.125 * dt * dt * s
+
+
+@njit(**NJ_NO_NRT)
 def gravity_potential(mass, pos, gravity):
     u = 0.0
     for i in range(mass.shape[0]):
@@ -507,16 +537,18 @@ def _stop(status, code, step, node, quantity):
 
 
 @njit(inline="always", **NJ)
-def _energy_guard(nodes, gravity, control):
-    """The runaway and balance guards (see :func:`advance`) at the current state: the quantity that
-    fails (QUANTITY_ENERGY, QUANTITY_BALANCE) or -1."""
+def _energy_guard(nodes, gravity, control, dt):
+    """The runaway and balance guards (see :func:`advance`) at the current state (time step ``dt``):
+    the quantity that fails (QUANTITY_ENERGY, QUANTITY_BALANCE) or -1."""
     energy, acc, guard = control.energy, control.acc, control.guard
     et, er = kinetic_energies(nodes.mass, nodes.inertia, nodes.aspherical, nodes.vel, nodes.quat, nodes.angmom)
     ub = (energy[ENERGY_AXIAL] + energy[ENERGY_SHEAR] + energy[ENERGY_BENDING] + energy[ENERGY_TWISTING]
           + energy[ENERGY_CONTACT])
     ug = gravity_potential(nodes.mass, nodes.pos, gravity)
+    ul = leapfrog_term(dt, nodes.mass, nodes.inertia, nodes.aspherical, nodes.fixed, nodes.quat, nodes.force,
+                       nodes.torque, gravity)
     ref = guard[GUARD_SCALE] + abs(acc[ACC_WORK_EXTERNAL]) + abs(acc[ACC_DISSIPATED]) + abs(ug - guard[GUARD_GRAVITY0])
-    made = abs(et + er + ub + ug - acc[ACC_WORK_EXTERNAL] + acc[ACC_DISSIPATED] - guard[GUARD_E0])
+    made = abs(et + er + ul + ub + ug - acc[ACC_WORK_EXTERNAL] + acc[ACC_DISSIPATED] - guard[GUARD_E0])
     if et + er + ub > RUNAWAY_FACTOR * ref + 1e-300:
         return QUANTITY_ENERGY
     return QUANTITY_BALANCE if made > guard[GUARD_BALANCE] * ref + 1e-300 else -1
@@ -547,7 +579,7 @@ def _stops(s, step0, dt, nodes, gravity, n_cand, cargs, control, e_cross):
     # (for a refresh at every step of a pile that blows up, every few dozen steps in a jittering
     # one) would otherwise never reach a check
     if check_every > 0 and step % check_every == 0:
-        qty = _energy_guard(nodes, gravity, control)
+        qty = _energy_guard(nodes, gravity, control, dt)
         if qty >= 0:
             return _stop(status, STATUS_RUNAWAY, step, _fastest_node(vel), qty)
     # a refresh when some node may have used up the margin, or when the skip bounds have grown
