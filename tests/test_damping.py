@@ -129,6 +129,51 @@ def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
         assert dissipated == pytest.approx(lost, rel=0.1), phase
 
 
+@pytest.mark.parametrize("lead", ["node", "face", "vertex"])
+def test_an_elastic_impact_rebounds_at_its_speed_wherever_the_touch_falls(lead):
+    """Restitution 1, at dt auto (the critical estimate's: ω·dt ≈ 0.5 for the node): the rebound
+    speed is the impact speed to round-off at eight phases of the touch in a step (measured 9e-14),
+    because the spring's touch and release steps keep the leapfrog's energy continuous
+    (docs/physics.md, "Touch and release"); the plain spring kδ rebounds −1.2 % to +1.6 % off
+    (node), ±0.07 % (face), ±0.03 % (vertex)."""
+    dt = Simulation(*impact_scene(lead, 1.0)).dt
+    for phase in np.arange(8) / 8:
+        got, _, _ = measured_restitution(*impact_scene(lead, 1.0, gap=(10 + phase) * dt))
+        assert got == pytest.approx(1.0, abs=1e-11), phase
+
+
+def test_the_touch_and_release_spring_solves_the_leapfrogs_energy_equation():
+    """_touch_release_spring's force F at a touch (u·dt > δ) solves ½u·dt·F − ½kδ² + ½(u − F·dt/m)·dt·
+    (F − kδ) = 0, at a release ½v·dt·(F − kδ) + ½(v + F·dt/m)·dt·F − ½kδ² = 0; 0 < F ≤ kδ; F tends to
+    kδ where the condition ends; a contact that goes on (resting, or touching since the last step)
+    keeps kδ."""
+    spring = law._touch_release_spring.py_func
+    k, m, dt = 1e7, 0.01, 1e-5
+    for u in (0.2, 1.0, 5.0):
+        for frac in (1e-3, 0.3, 0.7, 0.999):
+            d = frac * u * dt
+            f = spring(k, d, -u, 1.0 / m, True, None, None, None, dt)
+            assert 0.0 < f <= k * d
+            assert 0.5 * u * dt * f - 0.5 * k * d * d + 0.5 * (u - f * dt / m) * dt * (f - k * d) == pytest.approx(
+                0.0, abs=1e-12 * k * d * d)
+            f = spring(k, d, u, 1.0 / m, False, None, None, None, dt)
+            assert 0.0 < f <= k * d
+            assert 0.5 * u * dt * (f - k * d) + 0.5 * (u + f * dt / m) * dt * f - 0.5 * k * d * d == pytest.approx(
+                0.0, abs=1e-12 * k * d * d)
+        d = u * dt * (1 - 1e-9)
+        assert spring(k, d, -u, 1.0 / m, True, None, None, None, dt) == pytest.approx(k * d, rel=1e-6)
+        d = 1.5 * u * dt                       # touching since before the last step: not a touch
+        assert spring(k, d, -u, 1.0 / m, True, None, None, None, dt) == k * d
+        d = 0.5 * u * dt                       # approaching, but it touched at the last step
+        assert spring(k, d, -u, 1.0 / m, False, None, None, None, dt) == k * d
+    # the release ends where the overlap would not fall below 0 by the next step: δ = (v + F·dt/m)·dt
+    v = 1.0
+    d_end = v * dt / (1.0 - k * dt * dt / m)
+    assert spring(k, d_end * (1 - 1e-9), v, 1.0 / m, False, None, None, None, dt) == pytest.approx(k * d_end,
+                                                                                                  rel=1e-6)
+    assert spring(k, 1e-4, 1e-3, 1.0 / m, False, None, None, None, dt) == k * 1e-4       # resting
+
+
 def node_pair(e, gap=1e-3):
     """Two equal sphere nodes (r = 1 cm) meeting head-on at 0.5 m/s each, ``gap`` [m] apart."""
     sb = SceneBuilder()

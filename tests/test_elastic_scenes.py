@@ -87,21 +87,15 @@ def test_observed_order_is_log2_of_the_fall_per_halving():
     assert observed_orders(runs) == pytest.approx([2.0, 0.0])
 
 
-TUMBLE = ("the tumbling rigid cube's balance falls as dt² (orders 1.92, 2.19, 2.25 over dt/dt_auto = 1, "
-          "0.5, 0.25, 0.1) but is 6.1e-6 of its kinetic energy at dt_auto/10, against the target 1e-6 "
-          "(measured). At dt_auto/10 the balance changes by 1.10e-4 J in the 6 steps where a contact "
-          "starts or ends (−2.2e-4 J at a touch, +3.5e-4 J at its release) and by −4e-6 J in all "
-          "others, final 1.06e-4 J: the penalty spring's kink at the touch and the release, an "
-          "impulse error of order (ω·dt)²; the synchronous-velocity energy's dt²|F|²/(8m) term is "
-          "not it (the balance with that term taken out: 6.30e-6)")
-
-
-@pytest.mark.parametrize("case", ["slide", pytest.param("tumble", marks=pytest.mark.xfail(strict=True,
-                                                                                          reason=TUMBLE))])
+@pytest.mark.parametrize("case", ["slide", "tumble"])
 def test_frictionless_rigid_cube_keeps_its_energy_to_the_integrators_error(case):
     """A frictionless rigid cube sliding over another across its edge and off its corner, and one
-    tumbling on a fixed box: |balance| ≤ 1e-6 of the kinetic energy at dt_auto/10, and falling as
-    dt² from dt_auto to dt_auto/10 (at least 50× of the 100×; measured 87× slide, 136× tumble)."""
+    tumbling on a fixed box: |balance| ≤ 1e-6 of the kinetic energy at dt_auto/10 (measured 5.4e-9
+    slide, 1.3e-7 tumble), and falling as dt² from dt_auto to dt_auto/10 (at least 50× of the 100×;
+    measured 185× slide, 98× tumble). The tumble needs both the spring's touch and release steps
+    (docs/physics.md, "Touch and release": without them its final balance is 1.1e-4 J, made in the
+    6 steps where a contact starts or ends, against 4e-6 J) and the balance's leapfrog term (without
+    it the balance mid-contact is (ω·dt)²/4 of the contact's energy: 9.6e-6 of the kinetic energy)."""
     dt_auto = reference_dt(case)
     coarse = run_case(case, 1.0, sample_steps=10, dt_auto=dt_auto)
     fine = run_case(case, 0.1, sample_steps=100, dt_auto=dt_auto)

@@ -14,6 +14,10 @@ cap (Numba kernel, called every step for the current candidates):
   (:data:`DAMPER_STEP_SHARE`). ζ comes from the restitution by the clamped dashpot's relation
   (:func:`damping_ratio`), and the energy the damper removes is booked after each kick
   (:func:`damping_dissipation`; docs/physics.md, "Contact damping");
+* at a contact's first step and at its last before the release, the spring's ``kn·δ`` is replaced
+  by the force that keeps the leapfrog's modified energy continuous across the spring's kink at
+  δ = 0 (:func:`_touch_release_spring`; docs/physics.md, "Touch and release"): an elastic impact
+  rebounds at its speed wherever in a step the touch falls;
 * shear: the stored shear force is first turned into the new tangent plane (projected, length
   kept), then ``Fs −= ks·v_t·dt`` with ``v_t`` the tangential relative velocity of the two contact
   points, then capped at ``|Fs| ≤ tan φ · kn·δ``. The slip work counted as dissipated is
@@ -345,6 +349,65 @@ def _core_normal_velocity(ids, w, nx, ny, nz, nodes, inv_mass):
 
 
 @njit(inline="always", **NJ_NO_NRT)
+def _core_normal_speed(ids, w, nx, ny, nz, vel):
+    """n·Σ w_k v_k, the normal velocity of one side's core point (its nodes ``ids``, weights ``w``),
+    as :func:`_core_normal_velocity` without the effective mass."""
+    v = 0.0
+    for k in range(3):
+        i = ids[k]
+        if i >= 0:
+            v += w[k] * (vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz)
+    return v
+
+
+@njit(inline="always", **NJ_NO_NRT)
+def _touch_release_spring(kn, ov, vd, im, new, sides, nodes, ca, dt):
+    """The normal spring's force of a contact (stiffness ``kn``, overlap ``ov``, the core points'
+    normal separation velocity ``vd`` at the half step, their inverse effective mass ``im`` or -1
+    if not computed yet; ``new``: the row did not touch at the last step; ``sides`` = (A's nodes,
+    weights, B's nodes, weights, normal) for that mass) at the step of its touch and at the last
+    step before its release: the force F that keeps the leapfrog's modified energy
+    ½ v(n−½)·M v(n+½) + U continuous across the kink of the spring at δ = 0; kn·δ at every other
+    step (docs/physics.md, "Touch and release").
+
+    At the touch, the overlap grew from below 0 to δ in the step before (speed u = −vd, δ < u·dt),
+    and the leapfrog's trapezoids of the two steps around this one are exact only if
+    ½u·dt·F − ½kδ² + ½(u − F·dt/m)·dt·(F − kδ) = 0; at the release (vd > 0, and the overlap
+    falls below 0 by the next step: δ < (vd + F·dt/m)·dt) the mirror equation
+    ½vd·dt·(F − kδ) + ½(vd + F·dt/m)·dt·F − ½kδ² = 0. F is the root of each near kδ; it equals kδ
+    where the condition ends (δ = u·dt, δ = (vd + F·dt/m)·dt), so the force is continuous in the
+    phase of the touch. It is ≤ kδ, never a tension. A linear contact then rebounds with its exact
+    speed wherever in a step the touch falls (the plain spring: ±2 % at ω·dt = 0.5)."""
+    fn = kn * ov
+    if dt <= 0.0:
+        return fn
+    touch = new and vd < 0.0 and ov < -vd * dt
+    # a release needs ov < (vd + kn·ov·dt/m)·dt; the first test keeps resting contacts (slow
+    # vd, finite ov) out when ω·dt is near 1
+    release = vd > 0.0 and ov < 2.0 * vd * dt
+    if not (touch or release):
+        return fn
+    if im < 0.0:
+        na, wa, nb, wb, n = sides
+        im = (_core_normal_velocity(na, wa, n[0], n[1], n[2], nodes, ca.inv_mass)[1]
+              + _core_normal_velocity(nb, wb, n[0], n[1], n[2], nodes, ca.inv_mass)[1])
+    a = 0.5 * dt * dt * im
+    if touch:
+        # a·F² − (u·dt + a·kδ)·F + ½kδ(δ + u·dt) = 0, the smaller root
+        u = -vd
+        b = u * dt + a * fn
+        cc = 0.5 * fn * (ov + u * dt)
+        disc = max(b * b - 4.0 * a * cc, 0.0)
+        return 2.0 * cc / (b + math.sqrt(disc))
+    # a·F² + vd·dt·F − ½kδ(δ + vd·dt) = 0, the positive root
+    cc = 0.5 * fn * (ov + vd * dt)
+    f = 2.0 * cc / (vd * dt + math.sqrt((vd * dt) ** 2 + 4.0 * a * cc))
+    if ov < (vd + f * dt * im) * dt:
+        return f
+    return fn
+
+
+@njit(inline="always", **NJ_NO_NRT)
 def _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc):
     """A wire junction's correction term (weight ``wt`` ≤ −1, see the module docstring) of candidate
     c, stiffness ``kn``, overlap ``ov``, spring force ``fn_el``: a normal spring only, no damper and
@@ -583,13 +646,14 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
     kn = c_phys[c, PHYS_KN]
     fn_el = kn * ov
     fn = fn_el
+    fn_sp = fn_el                      # the spring's force as applied (see _touch_release_spring)
     fsx = 0.0
     fsy = 0.0
     fsz = 0.0
     wt = c_geo[c, GEO_WEIGHT]
     if wt != 1.0:
         fn, energy = _junction_term(c, kn, ov, fn_el, wt, energy, ca, acc)
-    elif friction or c_phys[c, PHYS_ZETA] > 0.0:
+    else:
         na, wa = ca.c_nodes[c, NODES_A:NODES_A + 3], ca.c_w[c, NODES_A:NODES_A + 3]
         nb, wb = ca.c_nodes[c, NODES_B:NODES_B + 3], ca.c_w[c, NODES_B:NODES_B + 3]
         rv = (0.0, 0.0, 0.0, 0.0)
@@ -599,12 +663,23 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
             vbx, vby, vbz = _point_velocity(nb, wb, cp[0], cp[1], cp[2], nodes, ca.node_omega)
             rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
             rv = (rvx, rvy, rvz, rvx * n[0] + rvy * n[1] + rvz * n[2])
+        # the normal separation velocity of the core points (where the normal force acts), and
+        # their inverse effective mass along n (-1: not computed; the damper always needs it)
+        im = -1.0
+        if c_phys[c, PHYS_ZETA] > 0.0:
+            va, ia = _core_normal_velocity(na, wa, n[0], n[1], n[2], nodes, ca.inv_mass)
+            vb, ib = _core_normal_velocity(nb, wb, n[0], n[1], n[2], nodes, ca.inv_mass)
+            vd = vb - va
+            im = ia + ib
+        else:
+            vd = (_core_normal_speed(nb, wb, n[0], n[1], n[2], nodes.vel)
+                  - _core_normal_speed(na, wa, n[0], n[1], n[2], nodes.vel))
+        fn_sp = _touch_release_spring(kn, ov, vd, im, ca.c_active[c] == 0, (na, wa, nb, wb, n), nodes, ca, dt)
+        fn = fn_sp
         if c_phys[c, PHYS_ZETA] > 0.0:
             # the damper's force acts at the core points without moments, so its velocity is
             # theirs (work-conjugate: it only removes energy)
-            va, ia = _core_normal_velocity(na, wa, n[0], n[1], n[2], nodes, ca.inv_mass)
-            vb, ib = _core_normal_velocity(nb, wb, n[0], n[1], n[2], nodes, ca.inv_mass)
-            fn = _damped_normal_force(c, kn, ov, fn_el, vb - va, ia + ib, ca, dt)
+            fn = _damped_normal_force(c, kn, ov, fn_sp, vd, im, ca, dt)
         if friction and c_phys[c, PHYS_FRICTION] > 0.0:
             fsx, fsy, fsz, energy = _shear_force(c, fn_el, n, rv, energy, ca, dt, acc)
     # 1: a plain contact; 2: a wire junction's correction term (no shear history to hand on).
@@ -615,7 +690,7 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
     ca.c_fn[c] = fn
     if wt == 1.0:
         energy += 0.5 * kn * ov * ov
-    _apply_contact_force(c, ov, fn, fn_el, (fsx, fsy, fsz), n, cp, nodes.pos, ca, force, torque)
+    _apply_contact_force(c, ov, fn, fn_sp, (fsx, fsy, fsz), n, cp, nodes.pos, ca, force, torque)
     return energy
 
 
