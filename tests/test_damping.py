@@ -285,7 +285,7 @@ MANIFOLD = ("one touching point becomes two: at t = 0.2731 s a vertex of the mid
             "(+0.069 J) while no contact ends. Before, the vertex's contact with that edge had yielded to the "
             "edge–edge crossing of the edge with one of the vertex's own edges (crossing_weight), whose closest "
             "point lies 1 % along that edge from the vertex; the crossing stays in the edge's wedge and keeps "
-            "touching (0.127 mm). The balance peaks at +0.067 J = +0.12 % of the scene (measured)")
+            "touching (0.127 mm). The balance peaks at +0.066 J = +0.11 % of the scene (measured)")
 
 
 @pytest.mark.parametrize("friction", [pytest.param(0.0, marks=pytest.mark.xfail(strict=True, reason=MANIFOLD)),

@@ -555,13 +555,13 @@ def test_stack_of_cubes_comes_to_rest_at_its_p_delta_lean(rigid, n, seconds):
 
 
 ELASTIC_STACK_GAIN = ("elastic rigid stack (no damping, friction, restitution 1) gains energy: balance "
-                      "+2.2 J after 1 s at dt auto (measured). 190 steps change it by more than 0.02 J "
-                      "(summing to +2.21 J, both signs; python tools/contact_events.py --case stack): "
+                      "+2.24 J after 1 s at dt auto (measured). 194 steps change it by more than 0.02 J "
+                      "(summing to +2.46 J, both signs; python tools/contact_events.py --case stack): "
                       "frictionless, the cubes slide and turn, their rim edges lie nearly parallel on "
-                      "each other, and the edge-edge crossing of two such edges (sine of their angle "
-                      "below 0.2: 132 rows, 27.7 J, 15 of them where the sine passes the clip bound "
-                      "CLIP_MIN_SINE = 0.1) and the vertex-edge rows at the ends of their overlap, "
-                      "which yield to it (87 rows, 9.1 J), start and end at finite overlap")
+                      "each other, and the edge-edge crossings of such edges (140 rows start holding "
+                      "13.3 J, 115 end holding 12.0 J) and the vertex-edge rows at the ends of their "
+                      "overlap, which yield to them (27 and 25 starts holding 3.2 and 2.7 J), start "
+                      "and end at finite overlap")
 
 
 @pytest.mark.xfail(strict=True, reason=ELASTIC_STACK_GAIN)
