@@ -174,6 +174,26 @@ def test_the_touch_and_release_spring_solves_the_leapfrogs_energy_equation():
     assert spring(k, 1e-4, 1e-3, 1.0 / m, False, None, None, None, dt) == k * 1e-4       # resting
 
 
+def test_the_touch_and_release_steps_are_for_bodies_no_bond_pulls_on():
+    """The touch and release steps predict a node's next velocity from the contact's own force, so
+    they act only between bodies no bond pulls on: a fixed box, a sphere node and a rigid cube are
+    such bodies, a deformable cube is not (on the deformable collision the steps lost 14.5 J of
+    50 kJ, the plain spring 4.4 J)."""
+    sb = SceneBuilder()
+    m = sb.add_material(Material("rock", young=1e9, density=2500.0))
+    sb.add_fixed_box((0, 0, -0.05), (1.0, 1.0, 0.1), m, 0.01)
+    sb.add_node((0.3, 0.3, 0.1), 0.01, m)
+    part = build_particle(cube_points(0.2), 2500.0, 0.01)
+    sb.add_particle(part, m, position=(-0.3, 0.0, 0.2), rigid=True)
+    sb.add_particle(part, m, position=(0.0, -0.3, 0.2))
+    model, state = sb.build()
+    sim = Simulation(model, state)
+    node_body = sim.contacts.topology.node_body
+    flags = [int(sim.contacts.body_unbonded[node_body[i]]) for i in (0, model.n_nodes - 1)]
+    assert flags == [1, 0]                                   # the box, the deformable cube
+    assert sim.contacts.body_unbonded.tolist().count(1) == 3  # and the node and the rigid cube
+
+
 def node_pair(e, gap=1e-3):
     """Two equal sphere nodes (r = 1 cm) meeting head-on at 0.5 m/s each, ``gap`` [m] apart."""
     sb = SceneBuilder()
@@ -285,7 +305,7 @@ MANIFOLD = ("one touching point becomes two: at t = 0.2731 s a vertex of the mid
             "(+0.069 J) while no contact ends. Before, the vertex's contact with that edge had yielded to the "
             "edge–edge crossing of the edge with one of the vertex's own edges (crossing_weight), whose closest "
             "point lies 1 % along that edge from the vertex; the crossing stays in the edge's wedge and keeps "
-            "touching (0.127 mm). The balance peaks at +0.066 J = +0.11 % of the scene (measured)")
+            "touching (0.127 mm). The balance peaks at +0.067 J = +0.12 % of the scene (measured)")
 
 
 @pytest.mark.parametrize("friction", [pytest.param(0.0, marks=pytest.mark.xfail(strict=True, reason=MANIFOLD)),

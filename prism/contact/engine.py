@@ -225,6 +225,17 @@ def _transfer(old, new, nb, nf):
             j += 1
 
 
+def _unbonded_bodies(node_body, bond_nodes, inv_mass, body_master, n_bodies):
+    """Per body, 1 if no bond pulls on its moving nodes (a rigid body, a sphere node without bonds,
+    a held body), else 0: the contact law's touch and release steps (law._touch_release_spring)
+    predict a node's next velocity from the contact's own force, which bonds would change."""
+    on = node_body >= 0
+    bonded = np.zeros(len(node_body), bool)
+    bonded[np.asarray(bond_nodes, dtype=np.int64).ravel()] = True
+    pulled = np.bincount(node_body[on], weights=(bonded & (inv_mass > 0.0))[on], minlength=n_bodies)
+    return ((body_master >= 0) | (pulled == 0)).astype(np.uint8)
+
+
 def _body_masters(node_body, node_master, masters, n_bodies):
     """Per body, the master node all its nodes follow (a rigid particle: the master itself, one of
     ``masters``, is in its body too), else -1."""
@@ -275,6 +286,7 @@ class ContactEngine:
         # a body whose nodes all follow one master turns its surface frames with it: they are
         # computed once here in the master's body frame (narrowphase.rigid_surface_frames)
         self.body_master = _body_masters(t.node_body, model.node_master, self.rigid_masters, nb)
+        self.body_unbonded = _unbonded_bodies(t.node_body, model.bond_nodes, self.inv_mass, self.body_master, nb)
         # the flat diagonals of a deformable body fold as it deforms: the pfacets on either side own
         # a touching vertex by distance there (flat sign ±2, narrowphase.face_region)
         if t.n_faces:
@@ -601,7 +613,8 @@ class ContactEngine:
             face_flat_sign=t.face_flat_sign, face_edge_slot=t.face_edge_slot, node_body=t.node_body,
             body_framed_edge_ptr=t.body_framed_edge_ptr, body_framed_edge=t.body_framed_edge,
             body_face_ptr=t.body_face_ptr, body_face=t.body_face, inv_mass=self.inv_mass,
-            rigid_masters=self.rigid_masters, body_master=self.body_master, edge_inward_body=self.edge_inward_body,
+            rigid_masters=self.rigid_masters, body_master=self.body_master, body_unbonded=self.body_unbonded,
+            edge_inward_body=self.edge_inward_body,
             face_normal_body=self.face_normal_body,
             cand=self.cand, c_phys=self.phys, c_shear=self.shear, c_active=self.active, c_point=self.point,
             c_overlap=self.overlap, c_fn=self.fn, c_damp=self.damp, c_nodes=self.nodes, c_w=self.weights, c_geo=self.geo,

@@ -51,6 +51,7 @@ CONTACT_ARRAY_FIELDS = (
     ("inv_mass", _F, (0,), "1 / mass of every node, its rigid body's for a surface node; 0 held [1/kg]"),
     ("rigid_masters", _I, (0,), "the master nodes of the rigid particles"),
     ("body_master", _I, (0,), "per body, the master node all its nodes follow (-1: deformable)"),
+    ("body_unbonded", _U8, (0,), "per body, 1 if no bond pulls on its moving nodes (rigid, a lone sphere node, held)"),
     ("edge_inward_body", _F, (0, 2, 3), "rigid bodies' edge frames in their master's body frame"),
     ("face_normal_body", _F, (0, 4), "rigid bodies' pfacet normals (and areas) in their master's body frame"),
     # candidates' rows

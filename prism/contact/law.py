@@ -14,10 +14,11 @@ cap (Numba kernel, called every step for the current candidates):
   (:data:`DAMPER_STEP_SHARE`). ζ comes from the restitution by the clamped dashpot's relation
   (:func:`damping_ratio`), and the energy the damper removes is booked after each kick
   (:func:`damping_dissipation`; docs/physics.md, "Contact damping");
-* at a contact's first step and at its last before the release, the spring's ``kn·δ`` is replaced
-  by the force that keeps the leapfrog's modified energy continuous across the spring's kink at
-  δ = 0 (:func:`_touch_release_spring`; docs/physics.md, "Touch and release"): an elastic impact
-  rebounds at its speed wherever in a step the touch falls;
+* at a contact's first step and at its last before the release, between two bodies no bond pulls
+  on (``body_unbonded``: rigid bodies, sphere nodes, held bodies), the spring's ``kn·δ`` is
+  replaced by the force that keeps the leapfrog's modified energy continuous across the spring's
+  kink at δ = 0 (:func:`_touch_release_spring`; docs/physics.md, "Touch and release"): an elastic
+  impact rebounds at its speed wherever in a step the touch falls;
 * shear: the stored shear force is first turned into the new tangent plane (projected, length
   kept), then ``Fs −= ks·v_t·dt`` with ``v_t`` the tangential relative velocity of the two contact
   points, then capped at ``|Fs| ≤ tan φ · kn·δ``. The slip work counted as dissipated is
@@ -674,7 +675,8 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
         else:
             vd = (_core_normal_speed(nb, wb, n[0], n[1], n[2], nodes.vel)
                   - _core_normal_speed(na, wa, n[0], n[1], n[2], nodes.vel))
-        fn_sp = _touch_release_spring(kn, ov, vd, im, ca.c_active[c] == 0, (na, wa, nb, wb, n), nodes, ca, dt)
+        if ca.body_unbonded[ca.cand[c, CAND_BODY_A]] and ca.body_unbonded[ca.cand[c, CAND_BODY_B]]:
+            fn_sp = _touch_release_spring(kn, ov, vd, im, ca.c_active[c] == 0, (na, wa, nb, wb, n), nodes, ca, dt)
         fn = fn_sp
         if c_phys[c, PHYS_ZETA] > 0.0:
             # the damper's force acts at the core points without moments, so its velocity is
@@ -705,7 +707,7 @@ _BlockArrays = namedtuple("_BlockArrays", [
     "edge_inward", "edge_third", "body_master", "face_nodes", "face_edges", "face_flat_sign", "face_edge_slot",
     "face_normal",
     "inv_mass", "node_disp", "node_omega", "body_disp", "blk_ptr", "blk_bodies", "blk_min",
-    "blk_order", "skip_sorted", "blk_live", "blk_active", "blk_eval", "blk_lim"])
+    "blk_order", "skip_sorted", "blk_live", "blk_active", "blk_eval", "blk_lim", "body_unbonded"])
 
 
 @njit(inline="always", **NJ_NO_NRT)
@@ -1240,7 +1242,7 @@ def contact_forces(nodes, ca, dt, friction, acc, node_split, body_split):
                        ca.edge_third, ca.body_master, ca.face_nodes, ca.face_edges, ca.face_flat_sign,
                        ca.face_edge_slot, ca.face_normal, ca.inv_mass, ca.node_disp, ca.node_omega, ca.body_disp,
                        ca.blk_ptr, ca.blk_bodies, ca.blk_min, ca.blk_order, ca.skip_sorted,
-                       ca.blk_live, ca.blk_active, ca.blk_eval, ca.blk_lim)
+                       ca.blk_live, ca.blk_active, ca.blk_eval, ca.blk_lim, ca.body_unbonded)
     if n_chunks <= 1:
         # np.int64(0), not 0: a literal 0 makes Numba compile a second copy of a range function for
         # its serial call (Literal[int](0) against the parallel callers' int64): _block_range took
