@@ -207,8 +207,8 @@ def node_pair(e, gap=1e-3):
 def test_two_free_nodes_rebound_with_the_requested_restitution(e):
     """Two sphere nodes head-on: their relative speed after / before is e within 1 % at dt auto
     wherever in a step the touch falls; the damped-contact step takes the pair's reduced mass
-    (with each node's own mass, e = 0.5 rebounds up to 1.54 % off). Measured over eight phases:
-    0.46, 0.69, 0.51 % at e = 0.2, 0.5, 0.8."""
+    (with each node's own mass, e = 0.5 rebounds up to 1.54 % off with the plain spring). Measured
+    over eight phases: 0.24, 0.69, 0.74 % at e = 0.2, 0.5, 0.8."""
     dt = Simulation(*node_pair(e)).dt
     for phase in TOUCH_PHASES:
         sim = Simulation(*node_pair(e, gap=(10 + phase) * dt))

@@ -128,13 +128,14 @@ def damped_contact_dt(stiffness, mass, zeta, resolution: float = DAMPED_CONTACT_
     ``resolution · (√(1 + ζ²) − ζ) / ω`` with ω = √(k/m), i.e. ``resolution``/2 of the contact's own
     stability limit (2/ω)(√(1 + ζ²) − ζ).
 
-    The restitution of one contact, stepped at a fixed dt, depends on where in a step the touch
-    falls: the force's kinks at the touch and at the release, and the dashpot's onset, cost an
-    impulse of order (ω·dt)² that no correction of the damper removes (the undamped contact of a
-    sphere node rebounds −2.0 % to +2.2 % off at ω·dt = 0.5 over twenty phases of the touch). At
-    ``resolution`` = 0.25 the rebound of a sphere node on a fixed face is within 0.95 % of the
-    requested e for e from 0.05 to 0.95 over sixteen phases of the touch, at 13 to 28 steps per
-    contact for e from 0.8 to 0.2 (85 at e = 0.05; docs/physics.md, "Contact damping")."""
+    The restitution of one damped contact, stepped at a fixed dt, depends on where in a step the
+    touch falls: the spring's touch and release steps are exact (the undamped contact rebounds at
+    its speed to round-off, :func:`prism.contact.law._touch_release_spring`), but the dashpot's
+    onset and its end at the clamp are not (a sphere node at e = 0.2 rebounds −1.6 % to +39 % off
+    at 0.8 × the critical estimate). At ``resolution`` = 0.25 the rebound of a sphere node on a
+    fixed face is within 0.91 % of the requested e for e from 0.05 to 0.95 over sixteen phases of
+    the touch, at 13 to 28 steps per contact for e from 0.8 to 0.2 (85 at e = 0.05; docs/physics.md,
+    "Contact damping")."""
     k = np.asarray(stiffness, dtype=np.float64)
     m = np.asarray(mass, dtype=np.float64)
     z = np.asarray(zeta, dtype=np.float64)
