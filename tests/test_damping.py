@@ -177,8 +177,8 @@ def test_the_touch_and_release_spring_solves_the_leapfrogs_energy_equation():
 def test_the_touch_and_release_steps_are_for_bodies_no_bond_pulls_on():
     """The touch and release steps predict a node's next velocity from the contact's own force, so
     they act only between bodies no bond pulls on: a fixed box, a sphere node and a rigid cube are
-    such bodies, a deformable cube is not (on the deformable collision the steps lost 14.5 J of
-    50 kJ, the plain spring 4.4 J)."""
+    such bodies, a deformable cube is not (with the steps the deformable collision loses 14.5 J of
+    50 kJ, with the plain spring 4.4 J)."""
     sb = SceneBuilder()
     m = sb.add_material(Material("rock", young=1e9, density=2500.0))
     sb.add_fixed_box((0, 0, -0.05), (1.0, 1.0, 0.1), m, 0.01)

@@ -175,8 +175,9 @@ def test_the_balance_guard_runs_however_the_run_is_cut():
     """The guards run every ``check_every`` steps of the state, before the refresh test, not every
     ``check_every`` steps of one call of the time loop: the deformable pile at a forced dt, its cores
     allowed to cross (only the energy guards are left to stop it), refreshes its contacts at nearly
-    every step once it blows up, and so ran to the end with a balance of 7e8 J; run in chunks of 37
-    steps it would never have reached a check either. Both runs stop at the first check."""
+    every step once it blows up: checks counted in the steps of one call let it run to the end with
+    a balance of 7e8 J, as they would a run in chunks of 37 steps. Both runs stop at the first
+    check."""
     for chunk in (2000, 37):
         model, state = settling_scene(64, rigid=False)
         sim = Simulation(model, state, dt=1.2e-4, force_dt=True, allow_core_crossing=True)
