@@ -664,23 +664,26 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
             vbx, vby, vbz = _point_velocity(nb, wb, cp[0], cp[1], cp[2], nodes, ca.node_omega)
             rvx, rvy, rvz = vbx - vax, vby - vay, vbz - vaz
             rv = (rvx, rvy, rvz, rvx * n[0] + rvy * n[1] + rvz * n[2])
-        # the normal separation velocity of the core points (where the normal force acts), and
-        # their inverse effective mass along n (-1: not computed; the damper always needs it)
+        # the normal separation velocity of the core points, which the damper and the touch and
+        # release steps read (the damper's force acts there without moments, so this is the
+        # velocity it does work against: it only removes energy), and their inverse effective
+        # mass along n (-1: not computed; the damper always needs it)
+        damped = c_phys[c, PHYS_ZETA] > 0.0
+        unbonded = ca.body_unbonded[ca.cand[c, CAND_BODY_A]] and ca.body_unbonded[ca.cand[c, CAND_BODY_B]]
+        vd = 0.0
         im = -1.0
-        if c_phys[c, PHYS_ZETA] > 0.0:
+        if damped:
             va, ia = _core_normal_velocity(na, wa, n[0], n[1], n[2], nodes, ca.inv_mass)
             vb, ib = _core_normal_velocity(nb, wb, n[0], n[1], n[2], nodes, ca.inv_mass)
             vd = vb - va
             im = ia + ib
-        else:
+        elif unbonded:
             vd = (_core_normal_speed(nb, wb, n[0], n[1], n[2], nodes.vel)
                   - _core_normal_speed(na, wa, n[0], n[1], n[2], nodes.vel))
-        if ca.body_unbonded[ca.cand[c, CAND_BODY_A]] and ca.body_unbonded[ca.cand[c, CAND_BODY_B]]:
+        if unbonded:
             fn_sp = _touch_release_spring(kn, ov, vd, im, ca.c_active[c] == 0, (na, wa, nb, wb, n), nodes, ca, dt)
         fn = fn_sp
-        if c_phys[c, PHYS_ZETA] > 0.0:
-            # the damper's force acts at the core points without moments, so its velocity is
-            # theirs (work-conjugate: it only removes energy)
+        if damped:
             fn = _damped_normal_force(c, kn, ov, fn_sp, vd, im, ca, dt)
         if friction and c_phys[c, PHYS_FRICTION] > 0.0:
             fsx, fsy, fsz, energy = _shear_force(c, fn_el, n, rv, energy, ca, dt, acc)
