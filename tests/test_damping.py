@@ -119,14 +119,15 @@ def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
     the effective mass M of each corner, face-on rebounds at about e/3). The node's step is the
     damped-contact bound (:func:`prism.integrate.timestep.damped_contact_dt`): at the critical
     estimate's step, 4 to 6 steps per contact, its rebound ranges from −5.0 % to +39 % of e = 0.2
-    over the touch's phase. The dissipation booked is the kinetic energy lost to within the penalty
-    spring's own error at the touch and the release, which is of order (ω·dt)² of the impact's
-    energy."""
+    over the touch's phase. The dissipation booked is the kinetic energy lost to 0.5 % (measured
+    worst over eight phases: 0.36 %, the node at e = 0.8; face 0.05 %, vertex 0.003 %; while the
+    damper's booking also took the touch and release steps' change of the spring: 3.1 %, 0.57 % and
+    0.15 %)."""
     dt = Simulation(*impact_scene(lead, e)).dt
     for phase in TOUCH_PHASES:
         got, dissipated, lost = measured_restitution(*impact_scene(lead, e, gap=(10 + phase) * dt))
         assert got == pytest.approx(e, rel=0.01), phase
-        assert dissipated == pytest.approx(lost, rel=0.1), phase
+        assert dissipated == pytest.approx(lost, rel=5e-3), phase
 
 
 @pytest.mark.parametrize("lead", ["node", "face", "vertex"])

@@ -61,7 +61,7 @@ CONTACT_ARRAY_FIELDS = (
     ("c_active", _U8, (0,), "1 a touching contact, 2 a wire junction's correction term, 0 none"),
     ("c_point", _F, (0, 3), "contact point at the last step [m] (history)"),
     ("c_overlap", _F, (0,), "overlap δ [m] (> 0: touching)"),
-    ("c_fn", _F, (0,), "normal force at the last step [N]"),
+    ("c_fn", _F, (0,), "kn·δ plus the damper's force at the last step [N]"),
     ("c_damp", _F, (0,), "the damper's power f_d·v_d at the last step, at the velocities it read [W]"),
     ("c_nodes", _I, (0, 6), "the nodes the contact force acts on (3 per side, -1 none)"),
     ("c_w", _F, (0, 6), "their weights"),

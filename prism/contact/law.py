@@ -692,7 +692,9 @@ def _contact_force(c, ov, energy, nodes, ca, dt, friction, force, torque, acc):
     # its candidate at a refresh, c_geo's rows do not (they are rewritten when a pair touches)
     ca.c_active[c] = 1 if wt == 1.0 else 2
     ca.c_point[c, 0], ca.c_point[c, 1], ca.c_point[c, 2] = cp
-    ca.c_fn[c] = fn
+    # kn·δ plus the damper's force, which damping_dissipation books: the touch and release steps'
+    # change of the spring (fn_sp − kn·δ) is no damper work
+    ca.c_fn[c] = fn_el + (fn - fn_sp)
     if wt == 1.0:
         energy += 0.5 * kn * ov * ov
     _apply_contact_force(c, ov, fn, fn_sp, (fsx, fsy, fsz), n, cp, nodes.pos, ca, force, torque)
