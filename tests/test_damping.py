@@ -120,8 +120,8 @@ def test_normal_impact_rebounds_with_the_requested_restitution(lead, e):
     damped-contact bound (:func:`prism.integrate.timestep.damped_contact_dt`): at the critical
     estimate's step, 4 to 6 steps per contact, its rebound ranges from −5.0 % to +39 % of e = 0.2
     over the touch's phase. The dissipation booked is the kinetic energy lost to 0.5 % (measured
-    worst over eight phases: 0.36 %, the node at e = 0.8; face 0.05 %, vertex 0.003 %; while the
-    damper's booking also took the touch and release steps' change of the spring: 3.1 %, 0.57 % and
+    worst over eight phases: 0.36 %, the node at e = 0.8; face 0.05 %, vertex 0.003 %; booking the
+    touch and release steps' change of the spring as damper work too gives 3.1 %, 0.57 % and
     0.15 %)."""
     dt = Simulation(*impact_scene(lead, e)).dt
     for phase in TOUCH_PHASES:
