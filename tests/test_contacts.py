@@ -481,7 +481,7 @@ def test_cube_resting_on_ground_does_not_drift_or_jitter():
 def test_collision_conserves_momentum_and_is_symmetric(dt):
     """The paper's two-cube collision, at the automatic dt (1.5e-6 s) and at 4e-7 s: momentum to
     round-off, the symmetric spin, energy balance within 1e-3 of the kinetic energy (measured
-    −3.1 J and −2.4 J of 50 kJ). At 4e-7 s, clipping nearly parallel rim edges (the cubes' coinciding
+    −4.4 J and −2.6 J of 50 kJ). At 4e-7 s, clipping nearly parallel rim edges (the cubes' coinciding
     top and bottom rims) once gained 22 kJ in two steps: the clip terms grow like 1/sine of the
     crossing angle, hence :data:`prism.contact.narrowphase.CLIP_MIN_SINE`."""
     r = run_collision(dt=dt)

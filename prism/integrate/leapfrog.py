@@ -48,8 +48,8 @@ from .slots import (GUARD_BALANCE, GUARD_CROSSING, GUARD_E0, GUARD_GRAVITY0, GUA
                     QUANTITY_BALANCE, QUANTITY_CROSSING, QUANTITY_ENERGY, QUANTITY_POSITION, QUANTITY_VELOCITY,
                     STATUS_CODE, STATUS_NODE, STATUS_QUANTITY, STATUS_STEP)
 
-__all__ = ["advance", "kinetic_energies", "leapfrog_term", "gravity_potential", "STATUS_OK", "STATUS_NONFINITE", "STATUS_RUNAWAY",
-           "STATUS_REFRESH", "STATUS_CROSSING", "QUANTITY_NAMES", "RUNAWAY_FACTOR"]
+__all__ = ["advance", "kinetic_energies", "leapfrog_term", "gravity_potential", "STATUS_OK", "STATUS_NONFINITE",
+           "STATUS_RUNAWAY", "STATUS_REFRESH", "STATUS_CROSSING", "QUANTITY_NAMES", "RUNAWAY_FACTOR"]
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
