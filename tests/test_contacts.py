@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from prism.contact.narrowphase import EE, PAIR_NAMES
+from prism.contact.topology import build_contact_topology
 from prism.contact.slots import (CAND_BODY_A, CAND_BODY_B, CAND_FEATURE_A, CAND_FEATURE_B, CAND_KIND, GEO_CLIP_A,
                                  GEO_CLIP_B, GEO_TURN, GEO_WEIGHT)
 from prism.geometry import build_particle, cube_points, random_rock_points
@@ -1140,6 +1141,88 @@ def test_rims_lying_along_each_other_in_a_patch_keep_its_energy():
         energies.append(sim.energies()["contact_elastic"] / unit)
     assert "edge-edge" in kinds, kinds
     np.testing.assert_allclose(energies, 4.0, rtol=0, atol=2 * 2 * turn / np.pi)
+
+
+def _triangular_prism(side=0.3, height=0.2, turn=np.radians(10.0)):
+    """Points of a prism on an equilateral triangle (side ``side``, corner 0 at angle ``turn`` from
+    +x), axis along z, centred at the origin: its two end faces are single pfacets with 60° corners."""
+    ang = turn + np.array([0.0, 2.0, 4.0]) * np.pi / 3
+    tri = side / np.sqrt(3) * np.c_[np.cos(ang), np.sin(ang)]
+    return np.vstack([np.c_[tri, np.full(3, -height / 2)], np.c_[tri, np.full(3, height / 2)]])
+
+
+def test_corner_turning_coefficients():
+    """A cube's corners are right angles, also where a face's two pfacets split one (45° + 45°):
+    no coefficient. A triangular prism's end pfacets have 60° corners: each turns the outline by
+    120° = 4/3 right angles, coefficient 1/3 (topology._corner_turning); its side rectangles' corners none."""
+    for pts, n, coef in ((cube_points(0.2), 0, None), (_triangular_prism(), 6, 1.0 / 3.0)):
+        sb = SceneBuilder()
+        m = sb.add_material(ROCK)
+        sb.add_particle(build_particle(pts, 2500.0, 0.02), m, rigid=True)
+        model, state = sb.build()
+        t = build_contact_topology(model, state.pos)
+        assert len(t.vert_turn_coef) == n
+        if n:
+            np.testing.assert_allclose(t.vert_turn_coef, coef, rtol=0, atol=1e-12)
+            assert np.all(np.diff(t.vert_turn_ptr) == 1)       # one end pfacet at each vertex
+
+
+def test_a_60_degree_corner_passing_over_a_rim_keeps_the_patch_energy_constant():
+    """A triangular prism standing on an end face on the box, slid so that one of the face's 60°
+    corners passes over the box's top rim (the corner's bisector 10° from the rim's normal). Each
+    corner turns the patch's outline by 4/3 right angles, so the vertex–face contacts carry 4/3 of a
+    point (narrowphase.corner_turning) and the patch 4·½kδ² before, while and after the corner
+    splits into two rim crossings (their turnings add up to the corner's), to 1e-9. With weight 1
+    at the corners the energy steps from 3 to 10/3 units (measured)."""
+    r, delta, side = 0.02, 1e-4, 0.3
+    pts = _triangular_prism(side)
+    x_corner = side / np.sqrt(3) * np.cos(np.radians(10.0))
+    energies, kinds = [], set()
+    for dx in np.linspace(-3e-3, 3e-3, 31):
+        sim = _rock_on_box(pts, np.array([0.5 - x_corner + dx, 0.0, 0.5 + 0.1 + 2 * r - delta]),
+                           np.array([1.0, 0.0, 0.0, 0.0]))
+        kn = sim.contacts.phys[sim.contacts.touching(), 0].max()
+        kinds |= {k for k, _, _ in touching(sim)}
+        energies.append(sim.energies()["contact_elastic"] / (0.5 * kn * delta ** 2))
+    assert {"edge-edge", "face-vertex"} <= kinds, kinds
+    np.testing.assert_allclose(energies, 4.0, rtol=0, atol=1e-9)
+
+
+def _corner_turning_configs():
+    """(name, points, centroid position, quaternion) of the triangular prism on the box tilted 12°
+    about the rim between corners 1 and 2 of its lower end face, which lies on the box's top (the
+    end face 12° from the box's top: the corners' blend λ between 0 and 1): inside the top face
+    (two vertex–face contacts of weight 1 + λ/3), and with corner 2 over the box's top rim by 1 mm
+    (its vertex–edge row takes the corner's turning less the crossing's)."""
+    r, delta = 0.02, 1e-4
+    pts = _triangular_prism()
+    p1, p2 = pts[1], pts[2]
+    d = (p2 - p1) / np.linalg.norm(p2 - p1)
+    q = quat_from_axis_angle(d, np.radians(12.0))
+    if quat_rotate(q, pts[0])[2] < p1[2]:
+        q = quat_from_axis_angle(d, np.radians(-12.0))          # corner 0 lifts off
+    out = []
+    for name, x2 in (("on the face", 0.3), ("corner over the rim", 0.501)):
+        # corner 2 at (x2, 0.1), the rim's nodes at the height of a contact of overlap δ
+        target = np.array([x2, 0.1, 0.5 + 2 * r - delta])
+        out.append((name, pts, target - quat_rotate(q, p2), q))
+    return out
+
+
+@pytest.mark.parametrize("name, points, pos, quat", _corner_turning_configs(),
+                         ids=[c[0] for c in _corner_turning_configs()])
+def test_corner_turning_is_in_the_exact_gradient(name, points, pos, quat):
+    """With the corner turning of a 60° corner on partly aligned faces (narrowphase.corner_turning,
+    at vertex–face contacts and in the rest of a vertex–edge row) the force and moment on the rigid
+    prism are minus the gradient of Σ w·½kδ², the weights' couples included, and momentum is exact
+    (:func:`_assert_rigid_rock_gradient`)."""
+    sim = _rock_on_box(points, pos, quat)
+    c = sim.contacts
+    t = c.touching()
+    w = c.geo[t, GEO_WEIGHT]
+    turned = (w > 1.01) | ((w > 0.0) & (w < 0.99))
+    assert turned.any() and np.abs(c.geo[t[turned], GEO_TURN:GEO_TURN + 3]).max() > 0.01, w
+    _assert_rigid_rock_gradient(sim, points, pos, quat)
 
 
 def _turning_weight_configs():

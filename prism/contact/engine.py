@@ -608,7 +608,8 @@ class ContactEngine:
             self.chunk_torque = np.zeros((chunks - 1, n_nodes, 3))
         return ContactArrays(
             node_radius=self.node_radius, vert_node=t.vert_node, vert_nbr_ptr=t.vert_nbr_ptr, vert_nbr=t.vert_nbr,
-            vert_wire=t.vert_wire, edge_nodes=t.edge_nodes, edge_radius=t.edge_radius, edge_faces=t.edge_faces,
+            vert_wire=t.vert_wire, vert_turn_ptr=t.vert_turn_ptr, vert_turn_face=t.vert_turn_face,
+            vert_turn_coef=t.vert_turn_coef, edge_nodes=t.edge_nodes, edge_radius=t.edge_radius, edge_faces=t.edge_faces,
             edge_third=t.edge_third, face_nodes=t.face_nodes, face_edges=t.face_edges,
             face_flat_sign=t.face_flat_sign, face_edge_slot=t.face_edge_slot, node_body=t.node_body,
             body_framed_edge_ptr=t.body_framed_edge_ptr, body_framed_edge=t.body_framed_edge,

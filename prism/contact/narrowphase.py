@@ -107,10 +107,12 @@ def vertex_weight(pos, vert_node, vert_nbr_ptr, vert_nbr, vert_wire, v, px, py, 
 
 
 @njit(inline="always", **NJ)
-def crossing_weight(vert_nbr_ptr, vert_wire, v, ee_ptr, ee_pos, ee_ok, blk_order, c_geo, row, visited_end):
+def crossing_weight(vert_nbr_ptr, vert_wire, v, ee_ptr, ee_pos, ee_ok, blk_order, c_geo, row, visited_end,
+                    turn):
     """Weight of the contact of vertex v with an edge e (vertex–edge row ``row``) and its gradient in
     body A's rotation: ``(w, gx, gy, gz)``. The crossings of v's own edges with e carry part of the
-    touching point: the rest x = 1 − Σ w_c over those that are contacts (w_c their weights,
+    touching point: the rest x = T − Σ w_c over those that are contacts (T, its gradient: ``turn``,
+    v's corner turning, :func:`corner_turning`, 1 outside a face–face patch; w_c their weights,
     :func:`turning_weight`, 1 outside a face–face patch, so that one crossing takes the whole
     point there), 0 up to :data:`RESIDUAL_ZERO` = x₁ and rounded into x up to
     :data:`RESIDUAL_ROUNDING` = x₀ (a cubic, continuous in value and slope); the gradient is ∂w/∂x
@@ -135,10 +137,7 @@ def crossing_weight(vert_nbr_ptr, vert_wire, v, ee_ptr, ee_pos, ee_ok, blk_order
     crossing (in a settled pile of cubes about 1,400 a step, for none touching) cost a few
     look-ups, and the handover is exact (one decision serves both rows)."""
     n_in = 0
-    w = 1.0
-    gx = 0.0
-    gy = 0.0
-    gz = 0.0
+    w, gx, gy, gz = turn
     k0 = vert_nbr_ptr[v]
     for k in range(k0, vert_nbr_ptr[v + 1]):
         p = ee_pos[ee_ptr[row] + k - k0]
@@ -184,6 +183,51 @@ PATCH_NONE_DEG = 25.0
 PATCH_FULL_DEG = 5.0
 _PATCH_C0 = math.cos(math.radians(PATCH_NONE_DEG))
 _PATCH_C1 = math.cos(math.radians(PATCH_FULL_DEG))
+
+
+@njit(inline="always", **NJ)
+def patch_blend(c):
+    """How much two faces whose normals' cosine is −c form a face–face patch: λ, a smoothstep of
+    c from 0 at cos PATCH_NONE_DEG to 1 at cos PATCH_FULL_DEG, and dλ/dc: ``(λ, dλ/dc)``."""
+    if c <= _PATCH_C0:
+        return 0.0, 0.0
+    x = (c - _PATCH_C0) / (_PATCH_C1 - _PATCH_C0)
+    if x >= 1.0:
+        return 1.0, 0.0
+    return x * x * (3.0 - 2.0 * x), 6.0 * x * (1.0 - x) / (_PATCH_C1 - _PATCH_C0)
+
+
+@njit(inline="always", **NJ)
+def corner_turning(vert_turn_ptr, vert_turn_face, vert_turn_coef, face_normal, v, f, v_on_a):
+    """Turning of vertex v's corner against face f of the other body, in right angles, and its
+    gradient in A's rotation (``v_on_a``: v is on side A): ``(T, gx, gy, gz)``.
+
+    In a face–face patch the corner of v's face g that lies on f is a corner of the patch's
+    outline and turns it by π − A (A: g's angle at v), (2 − 2A/π) right angles: 1 for a right angle,
+    4/3 for a 60° corner; so that a vertex–face point carries what the two crossings it splits into
+    at a rim carry (:func:`turning_weight`). T = 1 + Σ_g λ_g c_g over v's pfacets g, c_g = α_g/A −
+    2α_g/π (α_g the pfacet's angle at v; its face's pfacets share 1 − 2A/π; static, from the
+    topology's ``vert_turn_*``, which lists only the non-zero ones), λ_g = :func:`patch_blend` of
+    −n_g·n_f; ∂(−n_A·n_B)/∂θ_A = −(n_A × n_B)."""
+    w = 1.0
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    nfx, nfy, nfz = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2]
+    for k in range(vert_turn_ptr[v], vert_turn_ptr[v + 1]):
+        g = vert_turn_face[k]
+        ngx, ngy, ngz = face_normal[g, 0], face_normal[g, 1], face_normal[g, 2]
+        lam, dlam = patch_blend(-(ngx * nfx + ngy * nfy + ngz * nfz))
+        if lam == 0.0:
+            continue
+        cg = vert_turn_coef[k]
+        w += cg * lam
+        if dlam != 0.0:
+            s_ = cg * dlam if v_on_a else -cg * dlam      # n_g × n_f, or n_f × n_g = −(n_g × n_f)
+            gx -= s_ * (ngy * nfz - ngz * nfy)
+            gy -= s_ * (ngz * nfx - ngx * nfz)
+            gz -= s_ * (ngx * nfy - ngy * nfx)
+    return w, gx, gy, gz
 
 
 @njit(inline="always", **NJ)
@@ -826,8 +870,23 @@ def _ve_points(kind, fa, fb, pos, ca, row, visited_end):
     edge–edge one: decided first, without geometry (:func:`crossing_weight`); then the vertex in
     the edge's region (:func:`edge_region`) and within reach."""
     v, e = (fa, fb) if kind == VE else (fb, fa)
+    turn = (1.0, 0.0, 0.0, 0.0)
+    if (ca.vert_turn_ptr[v + 1] > ca.vert_turn_ptr[v] and ca.body_unbonded[ca.cand[row, CAND_BODY_A]]
+            and ca.body_unbonded[ca.cand[row, CAND_BODY_B]]):
+        # the corner's turning against each of e's faces (each adds its share above 1)
+        t_, tx, ty, tz = 1.0, 0.0, 0.0, 0.0
+        for i in range(2):
+            f = ca.edge_faces[e, i]
+            if f >= 0:
+                wi, gxi, gyi, gzi = corner_turning(ca.vert_turn_ptr, ca.vert_turn_face, ca.vert_turn_coef,
+                                                   ca.face_normal, v, f, kind == VE)
+                t_ += wi - 1.0
+                tx += gxi
+                ty += gyi
+                tz += gzi
+        turn = (t_, tx, ty, tz)
     weight, gx, gy, gz = crossing_weight(ca.vert_nbr_ptr, ca.vert_wire, v, ca.ee_ptr, ca.ee_pos, ca.ee_ok,
-                                         ca.blk_order, ca.c_geo, row, visited_end)
+                                         ca.blk_order, ca.c_geo, row, visited_end, turn)
     if weight == 0.0:
         return _no_points()
     edge_nodes = ca.edge_nodes
@@ -852,10 +911,12 @@ def _ve_points(kind, fa, fb, pos, ca, row, visited_end):
 
 
 @njit(inline="always", **NJ)
-def _vf_points(kind, fa, fb, pos, ca):
-    """Vertex–face (VF) or face–vertex (FV) pair (fa, fb): the per-kind tuple of
+def _vf_points(kind, fa, fb, pos, ca, row):
+    """Vertex–face (VF) or face–vertex (FV) pair (fa, fb), row ``row``: the per-kind tuple of
     :func:`pair_geometry`: the vertex in front of the face within reach of its plane, in its region
-    (:func:`face_region`); the face's point is the barycentric combination of its nodes."""
+    (:func:`face_region`); the face's point is the barycentric combination of its nodes. Between
+    bodies that move rigidly the weight is the vertex's corner turning (:func:`corner_turning`),
+    its gradient in ``ca.c_geo[row, GEO_TURN:GEO_TURN + 3]``."""
     v, f = (fa, fb) if kind == VF else (fb, fa)
     iv = ca.vert_node[v]
     px, py, pz = pos[iv, 0], pos[iv, 1], pos[iv, 2]
@@ -871,11 +932,17 @@ def _vf_points(kind, fa, fb, pos, ca):
     qx = u * pos[f0, 0] + w1 * pos[f1, 0] + w2 * pos[f2, 0]
     qy = u * pos[f0, 1] + w1 * pos[f1, 1] + w2 * pos[f2, 1]
     qz = u * pos[f0, 2] + w1 * pos[f1, 2] + w2 * pos[f2, 2]
+    weight, gx, gy, gz = 1.0, 0.0, 0.0, 0.0
+    if (ca.vert_turn_ptr[v + 1] > ca.vert_turn_ptr[v] and ca.body_unbonded[ca.cand[row, CAND_BODY_A]]
+            and ca.body_unbonded[ca.cand[row, CAND_BODY_B]]):
+        weight, gx, gy, gz = corner_turning(ca.vert_turn_ptr, ca.vert_turn_face, ca.vert_turn_coef,
+                                            ca.face_normal, v, f, kind == VF)
+    ca.c_geo[row, GEO_TURN], ca.c_geo[row, GEO_TURN + 1], ca.c_geo[row, GEO_TURN + 2] = gx, gy, gz
     if kind == VF:
         return (True, (px, py, pz), rv, (qx, qy, qz), rf, (iv, -1, -1), (1.0, 0.0, 0.0), (f0, f1, f2),
-                (u, w1, w2), 1.0, -1, -1)
+                (u, w1, w2), weight, -1, -1)
     return (True, (qx, qy, qz), rf, (px, py, pz), rv, (f0, f1, f2), (u, w1, w2), (iv, -1, -1),
-            (1.0, 0.0, 0.0), 1.0, -1, -1)
+            (1.0, 0.0, 0.0), weight, -1, -1)
 
 
 @njit(inline="always", **NJ)
@@ -934,7 +1001,7 @@ def pair_geometry(kind, fa, fb, pos, ca, row, at, visited_end):
     elif kind == VE or kind == EV:
         g = _ve_points(kind, fa, fb, pos, ca, row, visited_end)
     elif kind == VF or kind == FV:
-        g = _vf_points(kind, fa, fb, pos, ca)
+        g = _vf_points(kind, fa, fb, pos, ca, row)
     else:  # EE
         g = _ee_points(fa, fb, pos, ca, row, at)
     ok, pa, ra, pb, rb, na, wa, nb, wb, weight, slot_b, slot_a = g
@@ -955,8 +1022,8 @@ def pair_geometry(kind, fa, fb, pos, ca, row, at, visited_end):
     nx, ny, nz = dx / d, dy / d, dz / d
     ca.c_geo[row, GEO_CLIP_B] = slot_b
     ca.c_geo[row, GEO_CLIP_A] = slot_a
-    if kind == VV or kind == VF or kind == FV:
-        # no turning weight (the edge passes wrote theirs)
+    if kind == VV:
+        # no turning weight (the edge and face passes wrote theirs)
         ca.c_geo[row, GEO_TURN], ca.c_geo[row, GEO_TURN + 1], ca.c_geo[row, GEO_TURN + 2] = 0.0, 0.0, 0.0
     h = ra - 0.5 * overlap          # contact point midway between the two surfaces
     return True, overlap, nx, ny, nz, pax + h * nx, pay + h * ny, paz + h * nz, weight

@@ -48,6 +48,14 @@ class ContactTopology:
     vert_nbr: np.ndarray         #: neighbour nodes along connections
     vert_nbr_edge: np.ndarray    #: the edge feature to each neighbour (-1: a flat edge, no feature)
     vert_wire: np.ndarray        #: (nv,) uint8, 1 for a wire vertex: its connections have no pfacet
+    #: the corners' turning coefficients (CSR over vertices, only the non-zero ones): for pfacet
+    #: ``vert_turn_face[k]`` at the vertex, ``vert_turn_coef[k]`` = α(1/A − 2/π), α the pfacet's
+    #: angle at the vertex, A the angle of its face there (the coplanar pfacets joined by flat edges
+    #: at the vertex): the corner's turning in a face–face patch, in right angles, is
+    #: 1 + Σ coefficients (narrowphase.corner_turning); a right-angled corner has none
+    vert_turn_ptr: np.ndarray
+    vert_turn_face: np.ndarray
+    vert_turn_coef: np.ndarray
     # edges (= connections)
     edge_nodes: np.ndarray       #: (ne, 2), lower node index first
     edge_radius: np.ndarray      #: (ne,)
@@ -111,10 +119,13 @@ def build_contact_topology(model: Model, pos: np.ndarray, vel: np.ndarray | None
     vert_node, vert_nbr_ptr, vert_nbr, vert_nbr_edge, vert_wire = _vertices(model.n_nodes, surface, conn,
                                                                             edge_faces, edge_flat)
     lists = _body_feature_lists(node_body, nbodies, vert_node, conn, faces, edge_faces, edge_flat)
+    vert_turn_ptr, vert_turn_face, vert_turn_coef = _corner_turning(pos, faces, edge_faces, edge_flat, conn,
+                                                                    vert_node, model.n_nodes)
     return ContactTopology(
         n_bodies=nbodies, node_body=node_body, body_fixed=body_fixed, body_mass=body_mass,
         vert_node=vert_node, vert_nbr_ptr=vert_nbr_ptr, vert_nbr=vert_nbr, vert_nbr_edge=vert_nbr_edge,
-        vert_wire=vert_wire,
+        vert_wire=vert_wire, vert_turn_ptr=vert_turn_ptr, vert_turn_face=vert_turn_face,
+        vert_turn_coef=vert_turn_coef,
         edge_nodes=conn, edge_radius=np.ascontiguousarray(model.connection_radius, dtype=np.float64),
         edge_faces=edge_faces, edge_third=edge_third, edge_flat=edge_flat,
         face_nodes=np.ascontiguousarray(faces), face_edges=face_edges, face_flat_sign=face_flat_sign,
@@ -216,6 +227,51 @@ def _flatness(pos, faces, edge_faces, face_edges):
             else:
                 face_edge_slot[f, k] = 0 if edge_faces[e, 0] == f else 1
     return edge_flat, face_flat_sign, face_edge_slot
+
+
+def _corner_turning(pos, faces, edge_faces, edge_flat, conn, vert_node, n):
+    """(vert_turn_ptr, vert_turn_face, vert_turn_coef) at the rest positions ``pos`` (see
+    :class:`ContactTopology`): each pfacet corner's angle α, the angle A of its face at that corner
+    (the corners of the pfacets joined across the flat edges at the node, by union–find), and the
+    coefficient α/A − 2α/π, kept where it is not 0 (to 1e-9: a right angle has none)."""
+    nf = len(faces)
+    if nf == 0:
+        return np.zeros(len(vert_node) + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)
+    alpha = np.zeros((nf, 3))
+    for k in range(3):
+        p = pos[faces[:, k]]
+        u = pos[faces[:, (k + 1) % 3]] - p
+        w = pos[faces[:, (k + 2) % 3]] - p
+        alpha[:, k] = np.arctan2(np.linalg.norm(np.cross(u, w), axis=1), np.einsum("ij,ij->i", u, w))
+    parent = np.arange(3 * nf)
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for e in np.flatnonzero(edge_flat):
+        g1, g2 = edge_faces[e]
+        for node in conn[e]:
+            a = root(3 * g1 + int(np.flatnonzero(faces[g1] == node)[0]))
+            b = root(3 * g2 + int(np.flatnonzero(faces[g2] == node)[0]))
+            parent[max(a, b)] = min(a, b)
+    roots = np.array([root(i) for i in range(3 * nf)])
+    total = np.zeros(3 * nf)
+    np.add.at(total, roots, alpha.ravel())
+    a = alpha.ravel()
+    coef = a / total[roots] - 2.0 * a / np.pi
+    keep = np.abs(coef) > 1e-9
+    vid = np.full(n, -1, dtype=np.int64)
+    vid[vert_node] = np.arange(len(vert_node))
+    corner_vert = vid[faces.ravel()]
+    keep &= corner_vert >= 0
+    order = np.argsort(corner_vert[keep], kind="stable")
+    ptr = np.zeros(len(vert_node) + 1, dtype=np.int64)
+    np.add.at(ptr, corner_vert[keep] + 1, 1)
+    return (np.cumsum(ptr), (np.flatnonzero(keep) // 3)[order].astype(np.int64),
+            np.ascontiguousarray(coef[keep][order]))
 
 
 def _vertices(n, surface, conn, edge_faces, edge_flat):
