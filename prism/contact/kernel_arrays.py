@@ -35,7 +35,7 @@ CONTACT_ARRAY_FIELDS = (
     ("vert_nbr_ptr", _I, (0,), "CSR offsets of each vertex's neighbours along connections"),
     ("vert_nbr", _I, (0,), "those neighbour nodes"),
     ("vert_wire", _U8, (0,), "1 for a wire vertex (its connections have no pfacet)"),
-    ("vert_turn_ptr", _I, (1,), "CSR offsets of each vertex's corner turning coefficients"),
+    ("vert_turn_ptr", _I, (0,), "CSR offsets of each vertex's corner turning coefficients"),
     ("vert_turn_face", _I, (0,), "the pfacet of each coefficient"),
     ("vert_turn_coef", _F, (0,), "the coefficients (topology.ContactTopology)"),
     ("edge_nodes", _I, (0, 2), "the two nodes of each edge feature (connection)"),

@@ -21,8 +21,9 @@ its force are continuous through the tilt reversal. Its force is made the exact 
 ``½kδ²`` by the clip terms (:func:`ee_clip_terms`).
 
 Turning weights. Between two bodies that move rigidly a crossing in a face–face patch carries the
-turning of the patch's outline there, in units of a right angle (:func:`turning_weight`), and a
-vertex–edge row the rest of its vertex's right angle (:func:`crossing_weight`): the outline of a
+turning of the patch's outline there, in units of a right angle (:func:`turning_weight`), a
+vertex–face row its corner's turning (:func:`corner_turning`: 1 for a right angle, 4/3 for a 60°
+corner) and a vertex–edge row the rest of it (:func:`crossing_weight`): the outline of a
 convex patch turns by 2π whatever its shape, so a corner passing over a rim (one point becoming two
 crossings) or two rims lying along each other (a crossing that turns the outline by their small
 angle) keep the energy ``Σ w·½kδ²``. The weights turn with the bodies; the law adds their couples
