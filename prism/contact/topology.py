@@ -251,13 +251,18 @@ def _corner_turning(pos, faces, edge_faces, edge_flat, conn, vert_node, n):
             i = parent[i]
         return i
 
+    joined = []
     for e in np.flatnonzero(edge_flat):
         g1, g2 = edge_faces[e]
         for node in conn[e]:
-            a = root(3 * g1 + int(np.flatnonzero(faces[g1] == node)[0]))
-            b = root(3 * g2 + int(np.flatnonzero(faces[g2] == node)[0]))
+            i1 = 3 * g1 + int(np.flatnonzero(faces[g1] == node)[0])
+            i2 = 3 * g2 + int(np.flatnonzero(faces[g2] == node)[0])
+            a, b = root(i1), root(i2)
             parent[max(a, b)] = min(a, b)
-    roots = np.array([root(i) for i in range(3 * nf)])
+            joined += [i1, i2]
+    roots = np.arange(3 * nf)          # a corner on no flat edge is its own face's
+    for i in joined:
+        roots[i] = root(i)
     total = np.zeros(3 * nf)
     np.add.at(total, roots, alpha.ravel())
     a = alpha.ravel()
