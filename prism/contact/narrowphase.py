@@ -232,6 +232,14 @@ def corner_turning(vert_turn_ptr, vert_turn_face, vert_turn_coef, face_normal, v
 
 
 @njit(inline="always", **NJ)
+def _has_corner_turning(ca, v, row):
+    """Vertex v of row ``row`` has corner turning coefficients and both bodies move rigidly: its
+    vertex–face and vertex–edge rows take :func:`corner_turning`."""
+    return (ca.vert_turn_ptr[v + 1] > ca.vert_turn_ptr[v] and ca.body_unbonded[ca.cand[row, CAND_BODY_A]]
+            and ca.body_unbonded[ca.cand[row, CAND_BODY_B]])
+
+
+@njit(inline="always", **NJ)
 def turning_weight(edge_faces, edge_inward, face_normal, fa, fb):
     """Weight of the crossing of edges fa (of A) and fb (of B) and its gradient in A's rotation
     (B's is the opposite): ``(w, gx, gy, gz)``.
@@ -264,13 +272,7 @@ def turning_weight(edge_faces, edge_inward, face_normal, fa, fb):
             c = -(nax * nbx + nay * nby + naz * nbz)
             if c <= _PATCH_C0:
                 continue
-            x = (c - _PATCH_C0) / (_PATCH_C1 - _PATCH_C0)
-            if x >= 1.0:
-                lam = 1.0
-                dlam = 0.0
-            else:
-                lam = x * x * (3.0 - 2.0 * x)
-                dlam = 6.0 * x * (1.0 - x) / (_PATCH_C1 - _PATCH_C0)
+            lam, dlam = patch_blend(c)
             mbx, mby, mbz = edge_inward[fb, j, 0], edge_inward[fb, j, 1], edge_inward[fb, j, 2]
             cm = max_ * mbx + may * mby + maz * mbz
             cx, cy, cz = may * mbz - maz * mby, maz * mbx - max_ * mbz, max_ * mby - may * mbx
@@ -872,8 +874,7 @@ def _ve_points(kind, fa, fb, pos, ca, row, visited_end):
     the edge's region (:func:`edge_region`) and within reach."""
     v, e = (fa, fb) if kind == VE else (fb, fa)
     turn = (1.0, 0.0, 0.0, 0.0)
-    if (ca.vert_turn_ptr[v + 1] > ca.vert_turn_ptr[v] and ca.body_unbonded[ca.cand[row, CAND_BODY_A]]
-            and ca.body_unbonded[ca.cand[row, CAND_BODY_B]]):
+    if _has_corner_turning(ca, v, row):
         # the corner's turning against each of e's faces (each adds its share above 1)
         t_, tx, ty, tz = 1.0, 0.0, 0.0, 0.0
         for i in range(2):
@@ -934,8 +935,7 @@ def _vf_points(kind, fa, fb, pos, ca, row):
     qy = u * pos[f0, 1] + w1 * pos[f1, 1] + w2 * pos[f2, 1]
     qz = u * pos[f0, 2] + w1 * pos[f1, 2] + w2 * pos[f2, 2]
     weight, gx, gy, gz = 1.0, 0.0, 0.0, 0.0
-    if (ca.vert_turn_ptr[v + 1] > ca.vert_turn_ptr[v] and ca.body_unbonded[ca.cand[row, CAND_BODY_A]]
-            and ca.body_unbonded[ca.cand[row, CAND_BODY_B]]):
+    if _has_corner_turning(ca, v, row):
         weight, gx, gy, gz = corner_turning(ca.vert_turn_ptr, ca.vert_turn_face, ca.vert_turn_coef,
                                             ca.face_normal, v, f, kind == VF)
     ca.c_geo[row, GEO_TURN], ca.c_geo[row, GEO_TURN + 1], ca.c_geo[row, GEO_TURN + 2] = gx, gy, gz
